@@ -1,0 +1,198 @@
+"""Accelerometer error models: the paper's eq. 5 and the two linear baselines it beats.
+
+Every model maps true (theoretical) readings to measured ones, axis by axis, as a linear combination
+of terms of the true reading, so that one least-squares solver fits them all:
+
+    yan2017  (eq. 5)  a_j = k_j1·a_xi + k_j2·a_yi + k_j3·a_zi + b_j + k_j4·a_ji² + … + k_j7·a_ji⁵
+    linear12          a_j = k_j1·a_xi + k_j2·a_yi + k_j3·a_zi + b_j
+    linear6           a_j = k_jj·a_ji + b_j
+
+The models work on readings normalised by G0 (local gravity in the readings' unit), so a coefficient
+means the same whatever unit the probe reports in: k are dimensionless, b is in units of G0, and the
+nonlinear terms are powers of the normalised true value. `Solution` (solver.py) does the scaling.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+AXES = ("x", "y", "z")
+
+#: Correction stops when the forward map reproduces the measurement to this, in units of G0.
+CORRECTION_TOLERANCE = 1e-13
+CORRECTION_MAX_ITERATIONS = 30
+
+
+class CorrectionError(ValueError):
+    """The correction could not invert the forward map for some readings."""
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """One error model: which terms each axis has. Its coefficients are named as in the paper."""
+
+    name: str
+    version: int
+    description: str
+    cross_axis: bool  # a full 3×3 matrix (scale and misalignment) or a scale per axis only
+    max_power: int  # 1: linear; 5: eq. 5's 2nd- to 5th-order nonlinearity in the axis' own value
+
+    def axis_coefficient_names(self, axis: int) -> list[str]:
+        """Names of axis ``axis`` (0, 1, 2) in the order of its design-matrix columns."""
+        j = axis + 1
+        linear = [f"k{j}{m}" for m in (1, 2, 3)] if self.cross_axis else [f"k{j}{j}"]
+        powers = [f"k{j}{power + 2}" for power in range(2, self.max_power + 1)]
+        return linear + [f"b{j}"] + powers
+
+    @cached_property
+    def coefficient_names(self) -> list[str]:
+        return [name for axis in range(3) for name in self.axis_coefficient_names(axis)]
+
+    @property
+    def parameters_per_axis(self) -> int:
+        return len(self.axis_coefficient_names(0))
+
+    def identity(self) -> dict[str, float]:
+        """Coefficients of a perfect probe: unit scale, everything else zero."""
+        return {name: (1.0 if name in ("k11", "k22", "k33") else 0.0) for name in self.coefficient_names}
+
+    def design_matrix(self, true_normalised: np.ndarray, axis: int) -> np.ndarray:
+        """Columns of axis ``axis`` evaluated at the true readings (n, 3): shape (n, parameters)."""
+        t = np.asarray(true_normalised, dtype=float)
+        own = t[:, axis]
+        linear = [t[:, 0], t[:, 1], t[:, 2]] if self.cross_axis else [own]
+        powers = [own**power for power in range(2, self.max_power + 1)]
+        return np.column_stack(linear + [np.ones_like(own)] + powers)
+
+    def split(self, coefficients: dict[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Coefficients by name into the matrix K (3, 3), bias b (3,) and powers P (3, max_power − 1).
+
+        P[j, n − 2] multiplies a_ji**n.
+        """
+        missing = [name for name in self.coefficient_names if name not in coefficients]
+        if missing:
+            raise ValueError(f"model {self.name} needs coefficients {', '.join(missing)}; they are missing")
+        matrix = np.zeros((3, 3))
+        bias = np.zeros(3)
+        powers = np.zeros((3, self.max_power - 1))
+        for j in range(3):
+            for m in range(3):
+                name = f"k{j + 1}{m + 1}"
+                if self.cross_axis or m == j:
+                    matrix[j, m] = coefficients[name]
+            bias[j] = coefficients[f"b{j + 1}"]
+            for power in range(2, self.max_power + 1):
+                powers[j, power - 2] = coefficients[f"k{j + 1}{power + 2}"]
+        return matrix, bias, powers
+
+    def forward(self, coefficients: dict[str, float], true_normalised) -> np.ndarray:
+        """Eq. 5 (or the linear baseline): measured readings from true ones, both normalised by G0."""
+        matrix, bias, powers = self.split(coefficients)
+        t = np.asarray(true_normalised, dtype=float)
+        return t @ matrix.T + bias + _own_axis_polynomial(t, powers)
+
+    def correct(self, coefficients: dict[str, float], measured_normalised) -> np.ndarray:
+        """Invert the forward map: true readings from measured ones, vectorised over (n, 3).
+
+        Starts from the linear solution K⁻¹(a − b) and takes Newton steps with the exact Jacobian
+        K + diag(d/dt of the own-axis polynomial) until the forward map reproduces every reading to
+        CORRECTION_TOLERANCE of G0. Raises CorrectionError naming the readings it could not invert.
+        """
+        matrix, bias, powers = self.split(coefficients)
+        m = np.atleast_2d(np.asarray(measured_normalised, dtype=float))
+        if not np.all(np.isfinite(m)):
+            bad = np.flatnonzero(~np.all(np.isfinite(m), axis=1))
+            raise CorrectionError(f"readings at index {_first(bad)} are not finite numbers; remove or re-measure them")
+        t = (m - bias) @ np.linalg.inv(matrix).T
+        if self.max_power < 2:
+            return t.reshape(np.shape(measured_normalised))
+        for _ in range(CORRECTION_MAX_ITERATIONS):
+            error = t @ matrix.T + bias + _own_axis_polynomial(t, powers) - m
+            if np.max(np.abs(error)) <= CORRECTION_TOLERANCE:
+                return t.reshape(np.shape(measured_normalised))
+            jacobian = np.broadcast_to(matrix, (len(t), 3, 3)).copy()
+            slope = _own_axis_polynomial_slope(t, powers)
+            jacobian[:, 0, 0] += slope[:, 0]
+            jacobian[:, 1, 1] += slope[:, 1]
+            jacobian[:, 2, 2] += slope[:, 2]
+            t = t - _solve_3x3(jacobian, error)
+        error = t @ matrix.T + bias + _own_axis_polynomial(t, powers) - m
+        bad = np.flatnonzero(~(np.max(np.abs(error), axis=1) <= CORRECTION_TOLERANCE))
+        if bad.size:
+            raise CorrectionError(
+                f"the correction did not converge for {bad.size} reading(s) (index {_first(bad)}): they lie "
+                "outside the range the coefficients describe; check the unit (g0) and the coefficient file"
+            )
+        return t.reshape(np.shape(measured_normalised))
+
+
+def _own_axis_polynomial(t: np.ndarray, powers: np.ndarray) -> np.ndarray:
+    """Σ_n P[j, n−2]·t_j**n for n = 2..max_power, by Horner's rule: shape of t."""
+    if powers.shape[1] == 0:
+        return np.zeros_like(t)
+    result = np.zeros_like(t)
+    for column in range(powers.shape[1] - 1, -1, -1):
+        result = (result + powers[:, column]) * t
+    return result * t
+
+
+def _own_axis_polynomial_slope(t: np.ndarray, powers: np.ndarray) -> np.ndarray:
+    """d/dt_j of _own_axis_polynomial: Σ_n n·P[j, n−2]·t_j**(n−1)."""
+    result = np.zeros_like(t)
+    for column in range(powers.shape[1] - 1, -1, -1):
+        result = result * t + (column + 2) * powers[:, column]
+    return result * t
+
+
+def _solve_3x3(matrices: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """Solve many 3×3 systems by Cramer's rule: elementwise, so a million take milliseconds."""
+    a = matrices
+    c0 = np.cross(a[:, :, 1], a[:, :, 2])
+    c1 = np.cross(a[:, :, 2], a[:, :, 0])
+    c2 = np.cross(a[:, :, 0], a[:, :, 1])
+    determinant = np.einsum("ij,ij->i", a[:, :, 0], c0)
+    return np.stack(
+        [np.einsum("ij,ij->i", vectors, c0), np.einsum("ij,ij->i", vectors, c1), np.einsum("ij,ij->i", vectors, c2)],
+        axis=1,
+    ) / determinant[:, None]
+
+
+def _first(indices: np.ndarray, limit: int = 5) -> str:
+    shown = ", ".join(str(int(i)) for i in indices[:limit])
+    return shown + (" …" if indices.size > limit else "")
+
+
+YAN2017 = ErrorModel(
+    name="yan2017",
+    version=1,
+    description="eq. 5 of YAN 2017: 3×3 scale/misalignment, bias, 2nd-5th order own-axis nonlinearity (24)",
+    cross_axis=True,
+    max_power=5,
+)
+LINEAR12 = ErrorModel(
+    name="linear12",
+    version=1,
+    description="full 3×3 scale and misalignment matrix and bias (12)",
+    cross_axis=True,
+    max_power=1,
+)
+LINEAR6 = ErrorModel(
+    name="linear6",
+    version=1,
+    description="scale and bias per axis (6)",
+    cross_axis=False,
+    max_power=1,
+)
+
+MODELS: dict[str, ErrorModel] = {model.name: model for model in (YAN2017, LINEAR12, LINEAR6)}
+DEFAULT_MODEL = YAN2017.name
+
+
+def get_model(name: str) -> ErrorModel:
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise ValueError(f"unknown error model {name!r}; choose one of {', '.join(MODELS)}") from None

@@ -1,0 +1,238 @@
+"""Least-squares fit of an error model, with the diagnostics a calibration engineer asks for.
+
+Eq. 5 is linear in its coefficients, so each axis is an ordinary least-squares problem X·c = a_j
+over the poses (the paper: at least 8 poses an axis; more make it overdetermined). Columns are
+scaled to unit norm before the SVD, because t, t³ and t⁵ of values under 1 differ by orders of
+magnitude and would otherwise spoil the condition number. A rank deficiency is an error that names
+the coefficients the poses cannot determine: never a silent minimum-norm fit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rig import __version__
+from rig.calibration.frames import gravity_vector
+from rig.calibration.models import AXES, ErrorModel, get_model
+
+COEFFICIENT_FORMAT = "rig-coefficients"
+COEFFICIENT_FORMAT_VERSION = 1
+
+#: Relative singular value below which a scaled design matrix counts as rank deficient.
+RANK_TOLERANCE = 1e-9
+#: A pose is an outlier when its externally studentized residual exceeds this on any axis.
+DEFAULT_OUTLIER_THRESHOLD = 4.5
+#: Residuals below this (units of G0) are never flagged: they are round-off, not a slip of the probe.
+OUTLIER_ABSOLUTE_FLOOR = 1e-9
+#: |reading| / G0 must lie within this band, or the readings are in another unit than G0's.
+UNIT_BAND = (0.75, 1.33)
+
+
+class CalibrationError(ValueError):
+    """Data that cannot give a calibration; the message says what is wrong and what to do."""
+
+
+class UnderdeterminedError(CalibrationError):
+    """The poses cannot determine some coefficients of the model."""
+
+    def __init__(self, message: str, axis: str, coefficients: list[str]):
+        super().__init__(message)
+        self.axis = axis
+        self.coefficients = coefficients
+
+
+@dataclass
+class Solution:
+    """A fitted (or known) set of coefficients that knows its model, G0, unit and format version."""
+
+    model: ErrorModel
+    coefficients: dict[str, float]
+    g0: float = 1.0
+    unit: str = "g"
+    standard_errors: dict[str, float | None] = field(default_factory=dict)
+    diagnostics: dict = field(default_factory=dict)
+
+    def forward(self, true_readings) -> np.ndarray:
+        """Measured readings that this probe gives for true ones, in the readings' unit."""
+        return self.g0 * self.model.forward(self.coefficients, np.asarray(true_readings, dtype=float) / self.g0)
+
+    def correct(self, measured_readings) -> np.ndarray:
+        """True readings from measured ones (the inverse of eq. 5), in the readings' unit."""
+        return self.g0 * self.model.correct(self.coefficients, np.asarray(measured_readings, dtype=float) / self.g0)
+
+    def to_dict(self) -> dict:
+        """The coefficient file (docs/formats.md): plain JSON, readable without this software."""
+        return {
+            "format": COEFFICIENT_FORMAT,
+            "format_version": COEFFICIENT_FORMAT_VERSION,
+            "model": self.model.name,
+            "model_version": self.model.version,
+            "model_description": self.model.description,
+            "g0": self.g0,
+            "unit": self.unit,
+            "convention": "a_measured/g0 = model(a_true/g0); k dimensionless, b in units of g0",
+            "coefficients": {
+                name: {"value": self.coefficients[name], "standard_error": self.standard_errors.get(name)}
+                for name in self.model.coefficient_names
+            },
+            "diagnostics": self.diagnostics,
+            "software_version": __version__,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Solution":
+        if not isinstance(data, dict) or data.get("format") != COEFFICIENT_FORMAT:
+            raise CalibrationError(f"not a coefficient file: its 'format' must be {COEFFICIENT_FORMAT!r}")
+        version = data.get("format_version")
+        if version != COEFFICIENT_FORMAT_VERSION:
+            raise CalibrationError(
+                f"coefficient file format_version {version!r} is not supported (this software reads "
+                f"{COEFFICIENT_FORMAT_VERSION}); re-export it with a matching rig version"
+            )
+        try:
+            model = get_model(data["model"])
+        except (KeyError, ValueError) as error:
+            raise CalibrationError(f"coefficient file: {error}") from None
+        entries = data.get("coefficients") or {}
+        missing = [name for name in model.coefficient_names if name not in entries]
+        if missing:
+            raise CalibrationError(f"coefficient file lacks {', '.join(missing)} of model {model.name}")
+        try:
+            values = {name: float(entries[name]["value"]) for name in model.coefficient_names}
+            g0 = float(data.get("g0", 1.0))
+        except (TypeError, ValueError, KeyError) as error:
+            raise CalibrationError(f"coefficient file has a value that is not a number: {error}") from None
+        if not all(np.isfinite(list(values.values()))) or not np.isfinite(g0) or g0 <= 0:
+            raise CalibrationError("coefficient file has a non-finite coefficient or a g0 that is not positive")
+        errors = {name: entries[name].get("standard_error") for name in model.coefficient_names}
+        return cls(model, values, g0, str(data.get("unit", "g")), errors, data.get("diagnostics", {}))
+
+
+def check_unit(readings, g0: float) -> None:
+    """Refuse readings whose size says they are in another unit than G0's (g against m/s², say)."""
+    magnitude = float(np.median(np.linalg.norm(np.asarray(readings, dtype=float), axis=-1)))
+    ratio = magnitude / g0
+    if not UNIT_BAND[0] <= ratio <= UNIT_BAND[1]:
+        hint = " (they look like m/s²: pass --g0 9.80665, or the local gravity)" if 8 < ratio < 11 else ""
+        raise CalibrationError(
+            f"the readings' magnitude is about {magnitude:.4g} but g0 is {g0:g}: the readings are in another "
+            f"unit than g0{hint}; give g0 as local gravity in the readings' unit"
+        )
+
+
+def fit(
+    model: ErrorModel,
+    true_readings,
+    measured_readings,
+    *,
+    g0: float = 1.0,
+    unit: str = "g",
+    positions: list[int] | None = None,
+    outlier_threshold: float = DEFAULT_OUTLIER_THRESHOLD,
+) -> Solution:
+    """Fit ``model`` to measured readings at poses whose true readings are known (both (n, 3))."""
+    true_normalised = np.asarray(true_readings, dtype=float) / g0
+    measured_normalised = np.asarray(measured_readings, dtype=float) / g0
+    if true_normalised.ndim != 2 or true_normalised.shape[1] != 3 or true_normalised.shape != measured_normalised.shape:
+        raise CalibrationError("true and measured readings must both be (poses, 3) arrays of the same size")
+    if not (np.all(np.isfinite(true_normalised)) and np.all(np.isfinite(measured_normalised))):
+        raise CalibrationError("a reading is NaN or infinite; re-measure that pose before fitting")
+    poses = len(true_normalised)
+    positions = list(range(1, poses + 1)) if positions is None else list(positions)
+
+    coefficients: dict[str, float] = {}
+    standard_errors: dict[str, float | None] = {}
+    axes: dict[str, dict] = {}
+    outliers: list[dict] = []
+    for axis, axis_name in enumerate(AXES):
+        names = model.axis_coefficient_names(axis)
+        result = _fit_axis(model.design_matrix(true_normalised, axis), measured_normalised[:, axis], names, axis_name)
+        coefficients.update(zip(names, result["values"]))
+        standard_errors.update(zip(names, result["standard_errors"]))
+        studentized = result["studentized"]
+        flagged = np.flatnonzero(
+            (np.abs(studentized) > outlier_threshold) & (np.abs(result["residuals"]) > OUTLIER_ABSOLUTE_FLOOR)
+        )
+        outliers += [
+            {"pose_index": int(i), "position": positions[i], "axis": axis_name,
+             "studentized_residual": float(studentized[i])}
+            for i in flagged
+        ]
+        axes[axis_name] = {
+            "rank": result["rank"],
+            "parameters": len(names),
+            "condition_number": result["condition_number"],
+            "rms_residual": g0 * result["rms"],
+            "residuals": (g0 * result["residuals"]).tolist(),
+            "studentized_residuals": studentized.tolist(),
+        }
+    diagnostics = {
+        "poses": poses,
+        "positions": positions,
+        "residual_unit": unit,
+        "outlier_threshold": outlier_threshold,
+        "axes": axes,
+        "outliers": sorted(outliers, key=lambda o: (o["pose_index"], o["axis"])),
+    }
+    return Solution(model, coefficients, g0, unit, standard_errors, diagnostics)
+
+
+def fit_at_angles(model: ErrorModel, inclination_deg, toolface_deg, measured_readings, *, g0: float = 1.0, **options):
+    """Fit with the true readings taken from the stand's angles (the theoretical G of PAPER.md)."""
+    return fit(model, gravity_vector(inclination_deg, toolface_deg, g0), measured_readings, g0=g0, **options)
+
+
+def _fit_axis(design: np.ndarray, measured: np.ndarray, names: list[str], axis_name: str) -> dict:
+    poses, parameters = design.shape
+    column_norms = np.linalg.norm(design, axis=0)
+    scale = np.where(column_norms > 0, column_norms, 1.0)
+    scaled = design / scale
+    u, singular, vt = np.linalg.svd(scaled, full_matrices=False)
+    rank = int(np.sum(singular > RANK_TOLERANCE * singular[0])) if singular.size and singular[0] > 0 else 0
+    if rank < parameters:
+        null_space = _null_space(scaled)
+        undetermined = [names[c] for c in range(parameters) if np.max(np.abs(null_space[:, c])) > 1e-8]
+        raise UnderdeterminedError(
+            f"axis {axis_name}: the {poses} poses cannot determine {', '.join(undetermined)} "
+            f"(rank {rank} of {parameters}: on these poses those terms are combinations of the others). "
+            "Use a richer sequence, such as yan2017-36, or a smaller model (linear12 or linear6).",
+            axis_name,
+            undetermined,
+        )
+    values_scaled = vt.T @ ((u.T @ measured) / singular)
+    values = values_scaled / scale
+    residuals = measured - design @ values
+    dof = poses - parameters
+    rss = float(residuals @ residuals)
+    if dof > 0:
+        sigma2 = rss / dof
+        covariance_scaled = (vt.T / singular**2) @ vt * sigma2
+        standard_errors = (np.sqrt(np.diag(covariance_scaled)) / scale).tolist()
+    else:
+        standard_errors = [None] * parameters
+    leverage = np.sum(u**2, axis=1)
+    studentized = np.zeros(poses)
+    if dof > 1:
+        free = 1.0 - leverage
+        testable = free > 1e-10
+        sigma2_without = (rss - np.where(testable, residuals**2 / np.where(testable, free, 1.0), 0.0)) / (dof - 1)
+        denominator = np.sqrt(np.clip(sigma2_without, 0.0, None) * np.where(testable, free, 1.0))
+        ok = testable & (denominator > 0)
+        studentized[ok] = residuals[ok] / denominator[ok]
+    return {
+        "values": values.tolist(),
+        "standard_errors": standard_errors,
+        "residuals": residuals,
+        "rms": float(np.sqrt(rss / poses)),
+        "rank": rank,
+        "condition_number": float(singular[0] / singular[-1]),
+        "studentized": studentized,
+    }
+
+
+def _null_space(matrix: np.ndarray) -> np.ndarray:
+    _, singular, vt = np.linalg.svd(matrix, full_matrices=True)
+    rank = int(np.sum(singular > RANK_TOLERANCE * singular[0])) if singular.size and singular[0] > 0 else 0
+    return vt[rank:]

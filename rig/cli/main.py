@@ -1,0 +1,51 @@
+"""The `rig` command: one sub-command module per group of operations, each with register(subparsers).
+
+Every command exits non-zero with one clear message on bad input (no traceback): commands raise
+`CommandError`, or any of the domain errors listed in EXPECTED_ERRORS, and main() prints them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from rig import __version__
+
+#: The modules that add sub-commands, in the order `rig --help` lists them.
+COMMAND_MODULES = [
+    "rig.cli.calibration_commands",
+]
+
+
+class CommandError(Exception):
+    """A user-facing failure: the message says what is wrong and what to do."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rig", description="Calibration-stand automation for survey probes.")
+    parser.add_argument("--version", action="version", version=f"rig {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module_name in COMMAND_MODULES:
+        importlib.import_module(module_name).register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "handler", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.handler(args) or 0)
+    except KeyboardInterrupt:
+        print("rig: interrupted", file=sys.stderr)
+        return 130
+    except (CommandError, ValueError, OSError) as error:
+        print(f"rig {args.command}: error: {error}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
