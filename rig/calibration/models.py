@@ -113,12 +113,7 @@ class ErrorModel:
             error = t @ matrix.T + bias + _own_axis_polynomial(t, powers) - m
             if np.max(np.abs(error)) <= CORRECTION_TOLERANCE:
                 return t.reshape(np.shape(measured_normalised))
-            jacobian = np.broadcast_to(matrix, (len(t), 3, 3)).copy()
-            slope = _own_axis_polynomial_slope(t, powers)
-            jacobian[:, 0, 0] += slope[:, 0]
-            jacobian[:, 1, 1] += slope[:, 1]
-            jacobian[:, 2, 2] += slope[:, 2]
-            t = t - _solve_3x3(jacobian, error)
+            t = t - _newton_step(matrix, _own_axis_polynomial_slope(t, powers), error)
         error = t @ matrix.T + bias + _own_axis_polynomial(t, powers) - m
         bad = np.flatnonzero(~(np.max(np.abs(error), axis=1) <= CORRECTION_TOLERANCE))
         if bad.size:
@@ -147,17 +142,30 @@ def _own_axis_polynomial_slope(t: np.ndarray, powers: np.ndarray) -> np.ndarray:
     return result * t
 
 
-def _solve_3x3(matrices: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """Solve many 3×3 systems by Cramer's rule: elementwise, so a million take milliseconds."""
-    a = matrices
-    c0 = np.cross(a[:, :, 1], a[:, :, 2])
-    c1 = np.cross(a[:, :, 2], a[:, :, 0])
-    c2 = np.cross(a[:, :, 0], a[:, :, 1])
-    determinant = np.einsum("ij,ij->i", a[:, :, 0], c0)
-    return np.stack(
-        [np.einsum("ij,ij->i", vectors, c0), np.einsum("ij,ij->i", vectors, c1), np.einsum("ij,ij->i", vectors, c2)],
-        axis=1,
-    ) / determinant[:, None]
+def _newton_step(matrix: np.ndarray, slope: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """Solve (K + diag(slope)) · step = error for every reading, by the adjugate of the 3×3.
+
+    Only the diagonal varies from reading to reading, so the off-diagonal entries stay scalars and
+    the whole batch is a few dozen elementwise operations: a million readings in milliseconds.
+    """
+    (_, k01, k02), (k10, _, k12), (k20, k21, _) = matrix
+    j00 = matrix[0, 0] + slope[:, 0]
+    j11 = matrix[1, 1] + slope[:, 1]
+    j22 = matrix[2, 2] + slope[:, 2]
+    a00 = j11 * j22 - k12 * k21
+    a01 = k02 * k21 - k01 * j22
+    a02 = k01 * k12 - k02 * j11
+    a10 = k12 * k20 - k10 * j22
+    a11 = j00 * j22 - k02 * k20
+    a12 = k02 * k10 - j00 * k12
+    a20 = k10 * k21 - j11 * k20
+    a21 = k01 * k20 - j00 * k21
+    a22 = j00 * j11 - k01 * k10
+    determinant = j00 * a00 + k01 * a10 + k02 * a20
+    e0, e1, e2 = error[:, 0], error[:, 1], error[:, 2]
+    return np.column_stack([a00 * e0 + a01 * e1 + a02 * e2,
+                            a10 * e0 + a11 * e1 + a12 * e2,
+                            a20 * e0 + a21 * e1 + a22 * e2]) / determinant[:, None]
 
 
 def _first(indices: np.ndarray, limit: int = 5) -> str:

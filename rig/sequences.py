@@ -1,0 +1,151 @@
+"""Sequences: the poses of a calibration or verification, as plain TOML data files in sequences/.
+
+A sequence is data that the runner interprets (Bluesky's plan-as-data): a name, a description, a
+purpose and the poses in order as [inclination_deg, toolface_deg, azimuth_deg]. The file's SHA-256
+goes into every certificate, so a certificate names exactly the poses it was made from.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+SEQUENCES_DIR = Path(__file__).resolve().parents[1] / "sequences"
+PURPOSES = ("calibration", "verification")
+
+
+class SequenceError(ValueError):
+    """A sequence file that cannot be used; the message names the file and what to fix."""
+
+
+@dataclass(frozen=True)
+class Pose:
+    position: int  # 1-based, as in the paper's Table 1
+    inclination_deg: float
+    toolface_deg: float
+    azimuth_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class Sequence:
+    name: str
+    description: str
+    purpose: str
+    poses: tuple[Pose, ...]
+    sha256: str
+    source: str = ""
+
+    @property
+    def inclinations_deg(self) -> np.ndarray:
+        return np.array([pose.inclination_deg for pose in self.poses])
+
+    @property
+    def toolfaces_deg(self) -> np.ndarray:
+        return np.array([pose.toolface_deg for pose in self.poses])
+
+    @property
+    def azimuths_deg(self) -> np.ndarray:
+        return np.array([pose.azimuth_deg for pose in self.poses])
+
+    def summary(self) -> dict:
+        return {"name": self.name, "purpose": self.purpose, "poses": len(self.poses),
+                "description": self.description, "sha256": self.sha256}
+
+    def to_dict(self) -> dict:
+        return {**self.summary(), "source": self.source,
+                "pose_list": [[p.position, p.inclination_deg, p.toolface_deg, p.azimuth_deg] for p in self.poses]}
+
+
+def search_path() -> list[Path]:
+    """sequences/ of the repository, then any folders in RIG_SEQUENCES_PATH (os.pathsep separated)."""
+    extra = [Path(p) for p in os.environ.get("RIG_SEQUENCES_PATH", "").split(os.pathsep) if p]
+    return [SEQUENCES_DIR, *extra]
+
+
+def available() -> dict[str, Path]:
+    found: dict[str, Path] = {}
+    for folder in search_path():
+        if folder.is_dir():
+            for path in sorted(folder.glob("*.toml")):
+                found.setdefault(path.stem, path)
+    return found
+
+
+def load(name_or_path: str | os.PathLike) -> Sequence:
+    """A sequence by name (from the search path) or by the path of a .toml file."""
+    candidate = Path(name_or_path)
+    if candidate.suffix == ".toml" and candidate.exists():
+        return parse(candidate.read_bytes(), str(candidate))
+    path = available().get(str(name_or_path))
+    if path is None:
+        raise SequenceError(
+            f"no sequence named {str(name_or_path)!r}; `rig sequences` lists them: {', '.join(available())}"
+        )
+    return parse(path.read_bytes(), str(path))
+
+
+def parse(content: bytes, origin: str = "<sequence>") -> Sequence:
+    """Parse and validate a sequence file's bytes. Errors name the file and the position."""
+    try:
+        data = tomllib.loads(content.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise SequenceError(f"{origin}: not valid TOML: {error}") from None
+    name = data.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise SequenceError(f"{origin}: needs a 'name' (a non-empty string)")
+    purpose = data.get("purpose", "calibration")
+    if purpose not in PURPOSES:
+        raise SequenceError(f"{origin}: 'purpose' must be one of {', '.join(PURPOSES)}, not {purpose!r}")
+    raw_poses = data.get("poses")
+    if not isinstance(raw_poses, list) or not raw_poses:
+        raise SequenceError(f"{origin}: has no poses; give 'poses' as a list of [inclination_deg, toolface_deg, azimuth_deg]")
+    poses = []
+    seen: dict[tuple[float, float, float], int] = {}
+    for position, raw in enumerate(raw_poses, start=1):
+        pose = _parse_pose(raw, position, origin)
+        key = (pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
+        if key in seen:
+            raise SequenceError(f"{origin}: position {position} repeats position {seen[key]} {list(key)}; remove one")
+        seen[key] = position
+        poses.append(pose)
+    return Sequence(name, str(data.get("description", "")), purpose, tuple(poses),
+                    hashlib.sha256(content).hexdigest(), str(data.get("source", "")))
+
+
+def _parse_pose(raw, position: int, origin: str) -> Pose:
+    where = f"{origin}: position {position}"
+    if not isinstance(raw, list) or len(raw) not in (2, 3):
+        raise SequenceError(f"{where}: a pose is [inclination_deg, toolface_deg] or [.., .., azimuth_deg], not {raw!r}")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in raw):
+        raise SequenceError(f"{where}: every angle must be a finite number, not {raw!r}")
+    inclination, toolface, azimuth = (float(v) for v in (*raw, 0.0)[:3])
+    if not -90.0 <= inclination <= 90.0:
+        raise SequenceError(f"{where}: inclination {inclination}° is outside −90°..+90°")
+    for label, value in (("toolface", toolface), ("azimuth", azimuth)):
+        if not 0.0 <= value < 360.0:
+            raise SequenceError(f"{where}: {label} {value}° is outside 0°..360° (360 is written 0)")
+    return Pose(position, inclination, toolface, azimuth)
+
+
+def fibonacci_sphere_angles(count: int) -> list[tuple[float, float]]:
+    """Stand angles (inclination_deg, toolface_deg) of ``count`` gravity directions spread evenly.
+
+    A Fibonacci lattice, turned by the golden angle so that no two poses share an axis value (a
+    symmetric set such as an icosahedron has too few distinct values to determine eq. 5's fifth
+    power). This is how the files yan2017-sphere-12/24/48 were made, rounded to 0.01°.
+    """
+    golden_angle = math.pi * (3.0 - math.sqrt(5.0))
+    angles = []
+    for i in range(count):
+        down = 1.0 - 2.0 * (i + 0.5) / count  # −sin θ, the normalised Gy
+        around = golden_angle * i + 0.5
+        inclination = math.degrees(math.asin(-down))
+        toolface = math.degrees(around) % 360.0
+        angles.append((round(inclination, 2), round(toolface, 2) % 360.0))
+    return angles
