@@ -1,0 +1,25 @@
+"""The calibration database: SQLite through sqlite-utils, plain tables and views (docs/database.md).
+
+Open one connection per thread with `open_db()` (cheap; a Database is bound to its thread) and
+close it when done. Every write function commits by itself, or joins the caller's
+`write_transaction(db)` (so several calls can be made atomic together).
+"""
+
+from rig.store.backup import backup
+from rig.store.certificates import (certificate_document, certificate_history, find_certificates,
+                                    get_certificate, latest_solution, next_certificate_number,
+                                    revoke_certificate, store_certificate, store_solution)
+from rig.store.connection import open_db, resolve_db_path, utc_now, write_transaction
+from rig.store.errors import (CertificateConflict, DuplicateReading, NotFound, RunFinished, SchemaTooNew,
+                              StandBusy, StandCalibrationOverdue, StoreError)
+from rig.store.migrations import LATEST_VERSION, MIGRATIONS, migrate, schema_version
+from rig.store.runs import (all_readings, append_event, committed_readings, create_run, get_run, list_runs,
+                            next_pose_index, record_reading, release_stand, run_events, run_state,
+                            unfinished_runs)
+from rig.store.schema import ACTIVE_STATES, ROLES, RUN_STATES, TERMINAL_STATES
+from rig.store.stands import ensure_probe, get_probe, get_stand, list_probes, list_stands, upsert_stand
+from rig.store.users import (add_user, audit, audit_entries, count_users, create_token, get_user, list_tokens,
+                             list_users, revoke_token, set_disabled, set_password, user_for_token,
+                             verify_password)
+
+__all__ = [name for name in dir() if not name.startswith("_")]

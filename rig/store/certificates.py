@@ -1,0 +1,174 @@
+"""Solutions, certificates, supersessions and revocations: issued once, never changed.
+
+A certificate row holds its signed body (canonical JSON, the bytes the signature covers) and its
+signature block; rig.certificates makes and checks both, this module only keeps them. A reissue is a
+new row whose `supersedes` names its predecessor, with a reason (a partial UNIQUE index lets each
+certificate be superseded once, so the chain is a line). A revocation is a row in `revocations`.
+The view `certificate_status` gives each certificate's status: valid, superseded or revoked.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sqlite3
+from datetime import date, timedelta
+
+import sqlite_utils
+
+from rig.store import _json
+from rig.store.connection import utc_now, write_transaction
+from rig.store.errors import CertificateConflict, NotFound
+
+NUMBER_PREFIX = "RIG"
+_NUMBER_PATTERN = re.compile(r"^(?P<prefix>[A-Z0-9]+)-(?P<year>\d{4})-(?P<serial>\d{6,})$")
+
+
+def store_solution(db: sqlite_utils.Database, run_id, solution: dict) -> int:
+    """Keep a fit (Solution.to_dict(), the coefficient file) for a run; returns its id."""
+    if not isinstance(solution, dict) or "coefficients" not in solution:
+        raise ValueError("store_solution wants Solution.to_dict() (a dict with 'model' and 'coefficients')")
+    with write_transaction(db):
+        return db.execute(
+            "INSERT INTO solutions (run_id, model, coefficients, created_at) VALUES (?, ?, ?, ?)",
+            [int(run_id), solution.get("model"), _json.dumps(solution), utc_now()],
+        ).lastrowid
+
+
+def latest_solution(db: sqlite_utils.Database, run_id) -> dict | None:
+    """The run's most recent solution (the coefficient file dict), or None."""
+    row = db.execute("SELECT coefficients FROM solutions WHERE run_id = ? ORDER BY id DESC LIMIT 1",
+                     [int(run_id)]).fetchone()
+    return json.loads(row[0]) if row else None
+
+
+def next_certificate_number(db: sqlite_utils.Database, year: int | None = None, prefix: str = NUMBER_PREFIX) -> str:
+    """The next free number of the year, e.g. RIG-2026-000123.
+
+    Call it inside write_transaction(db) together with store_certificate, so that no other writer can
+    take the same number between the two (the UNIQUE constraint is the backstop).
+    """
+    year = year or date.today().year
+    like = f"{prefix}-{year:04d}-%"
+    highest = 0
+    for (number,) in db.execute("SELECT number FROM certificates WHERE number LIKE ?", [like]):
+        match = _NUMBER_PATTERN.match(number)
+        if match:
+            highest = max(highest, int(match["serial"]))
+    return f"{prefix}-{year:04d}-{highest + 1:06d}"
+
+
+def store_certificate(db: sqlite_utils.Database, certificate: dict) -> int:
+    """Store a signed certificate (its dict with a 'signature' block); returns the new row id.
+
+    The row's columns (number, run_id, probe_serial, stand_id, issued_at, result, supersedes, reason)
+    come from the body, so they always agree with what was signed. Raises CertificateConflict if the
+    number is taken or the predecessor is already superseded or does not exist.
+    """
+    if "signature" not in certificate:
+        raise ValueError("the certificate is not signed; sign it (rig.certificates.signing.sign) before storing")
+    body = {k: v for k, v in certificate.items() if k != "signature"}
+    supersedes = body.get("supersedes") or None
+    supersedes_id = supersedes.get("id") if isinstance(supersedes, dict) else supersedes
+    reason = supersedes.get("reason") if isinstance(supersedes, dict) else body.get("reason")
+    stand = body.get("stand") or {}
+    run = body.get("run") or {}
+    row = [
+        body["number"], run.get("id"), body["probe_serial"], stand.get("id"), body["issued_at"], body["result"],
+        _canonical(body), _canonical(certificate["signature"]), supersedes_id, reason,
+    ]
+    with write_transaction(db):
+        try:
+            return db.execute(
+                "INSERT INTO certificates (number, run_id, probe_serial, stand_id, issued_at, result, body, "
+                "signature, supersedes, reason) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row).lastrowid
+        except sqlite3.IntegrityError as error:
+            text = str(error)
+            if "certificates.number" in text:
+                raise CertificateConflict(f"certificate number {body['number']} is already taken") from None
+            if "certificates.supersedes" in text:
+                newer = db.execute("SELECT number FROM certificates WHERE supersedes = ?", [supersedes_id]).fetchone()
+                raise CertificateConflict(
+                    f"certificate {supersedes_id} is already superseded by {newer[0] if newer else 'another'}; "
+                    "reissue the newest certificate of the chain instead") from None
+            if "FOREIGN KEY" in text:
+                raise CertificateConflict(
+                    "the certificate names a run, probe, stand or predecessor that is not in this database"
+                ) from None
+            raise
+
+
+def _canonical(value) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+
+
+def _certificate_id(db, id_or_number) -> int:
+    if isinstance(id_or_number, int) or str(id_or_number).isdigit():
+        row = db.execute("SELECT id FROM certificates WHERE id = ?", [int(id_or_number)]).fetchone()
+    else:
+        row = db.execute("SELECT id FROM certificates WHERE number = ?", [str(id_or_number)]).fetchone()
+    if row is None:
+        raise NotFound(f"no certificate {id_or_number!r}; search with find_certificates (`rig certificates list`)")
+    return row[0]
+
+
+def get_certificate(db: sqlite_utils.Database, id_or_number) -> dict:
+    """{"id", "status", ..., "certificate": the signed dict exactly as issued} by id or number."""
+    cert_id = _certificate_id(db, id_or_number)
+    status = list(db.query("SELECT * FROM certificate_status WHERE id = ?", [cert_id]))[0]
+    body, signature = db.execute("SELECT body, signature FROM certificates WHERE id = ?", [cert_id]).fetchone()
+    certificate = json.loads(body)
+    certificate["signature"] = json.loads(signature)
+    status["certificate"] = certificate
+    return status
+
+
+def certificate_document(db: sqlite_utils.Database, id_or_number) -> dict:
+    """Just the signed certificate dict (what the JSON export writes and verify() checks)."""
+    return get_certificate(db, id_or_number)["certificate"]
+
+
+def find_certificates(db: sqlite_utils.Database, serial: str | None = None, date_from: str | None = None,
+                      date_to: str | None = None, stand_id: str | None = None, result: str | None = None, *,
+                      status: str | None = None, run_id=None, limit: int | None = None,
+                      offset: int = 0) -> list[dict]:
+    """Rows of view certificate_status (no body), newest first. Dates are ISO; date_to is inclusive."""
+    clauses, params = [], []
+    for column, value in (("probe_serial", serial), ("stand_id", stand_id), ("result", result),
+                          ("status", status), ("run_id", run_id)):
+        if value is not None:
+            clauses.append(f"{column} = ?")
+            params.append(value)
+    if date_from:
+        clauses.append("issued_at >= ?")
+        params.append(date.fromisoformat(str(date_from)[:10]).isoformat())
+    if date_to:
+        clauses.append("issued_at < ?")
+        params.append((date.fromisoformat(str(date_to)[:10]) + timedelta(days=1)).isoformat())
+    sql = "SELECT * FROM certificate_status" + (" WHERE " + " AND ".join(clauses) if clauses else "")
+    sql += " ORDER BY issued_at DESC, id DESC"
+    if limit is not None:
+        sql += " LIMIT ? OFFSET ?"
+        params += [int(limit), int(offset)]
+    return list(db.query(sql, params))
+
+
+def revoke_certificate(db: sqlite_utils.Database, id_or_number, by: str, reason: str) -> int:
+    """Record a revocation (a row; the certificate stays as issued); returns the revocation id."""
+    if not reason or not reason.strip():
+        raise ValueError("a revocation needs a reason; say why the certificate is withdrawn")
+    if not by or not str(by).strip():
+        raise ValueError("a revocation needs the name of who revokes it")
+    with write_transaction(db):
+        cert_id = _certificate_id(db, id_or_number)
+        try:
+            return db.execute("INSERT INTO revocations (certificate_id, at, by, reason) VALUES (?, ?, ?, ?)",
+                              [cert_id, utc_now(), by, reason.strip()]).lastrowid
+        except sqlite3.IntegrityError:
+            raise CertificateConflict(f"certificate {id_or_number} is already revoked") from None
+
+
+def certificate_history(db: sqlite_utils.Database, serial: str) -> list[dict]:
+    """All certificates of one probe, oldest first, with their status: its life on the stand."""
+    return list(db.query("SELECT * FROM certificate_status WHERE probe_serial = ? ORDER BY issued_at, id",
+                         [serial]))

@@ -1,0 +1,125 @@
+"""Opening the database: path resolution, per-connection pragmas, and the write transaction.
+
+Connections are per thread. A sqlite-utils `Database` wraps one sqlite3 connection, which is bound
+to the thread that made it: each thread, request or worker opens its own with `open_db()` and
+closes it when done. `open_db` is cheap (a connect, four pragmas and one SELECT of the schema
+version; see docs/database.md for the measurement), so there is no need to share one.
+
+Every connection gets WAL (readers never block the writer), foreign keys ON (SQLite's default is
+OFF, per connection) and a busy timeout (a writer waits for another instead of failing at once).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sqlite3
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Iterator
+
+import sqlite_utils
+
+import rig
+
+#: How long a connection waits for another writer before "database is locked", in milliseconds.
+BUSY_TIMEOUT_MS = 10_000
+DB_ENV = "RIG_DB"
+DEFAULT_DB_NAME = "calibrations.db"
+
+
+def repository_root() -> Path:
+    return Path(rig.__file__).resolve().parents[1]
+
+
+def resolve_db_path(path: str | os.PathLike | None = None) -> Path:
+    """The database file: the explicit path, else $RIG_DB, else calibrations.db at the repository root."""
+    if path is not None and str(path) != "":
+        return Path(path)
+    from_env = os.environ.get(DB_ENV)
+    if from_env:
+        return Path(from_env)
+    return repository_root() / DEFAULT_DB_NAME
+
+
+def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
+    """A configured connection without migrating (open_db migrates; use that)."""
+    db_path = resolve_db_path(path)
+    if db_path.parent and not db_path.parent.exists():
+        raise FileNotFoundError(
+            f"the database folder {db_path.parent} does not exist; create it or choose another --db / {DB_ENV}"
+        )
+    conn = sqlite3.connect(str(db_path), timeout=BUSY_TIMEOUT_MS / 1000)
+    db = sqlite_utils.Database(conn)
+    conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+    conn.execute("PRAGMA foreign_keys = ON")
+    mode = conn.execute("PRAGMA journal_mode").fetchone()[0]
+    if mode.lower() != "wal":
+        conn.execute("PRAGMA journal_mode = WAL")
+    # NORMAL is durable across application crashes in WAL mode; FULL adds power-loss durability of
+    # the last transaction, which a calibration journal wants (a lost committed pose would be re-measured
+    # fine, but a lost certificate after reporting PASS would not).
+    conn.execute("PRAGMA synchronous = FULL")
+    db.path = db_path  # type: ignore[attr-defined]  # where it lives, for backup and the key folder
+    return db
+
+
+def open_db(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
+    """Open (creating and migrating if needed) the calibration database for this thread.
+
+    Path: the explicit ``path``, else the RIG_DB environment variable, else ``calibrations.db`` at the
+    repository root. The returned Database may only be used by the calling thread; close it with
+    ``db.close()`` (or use ``with closing(open_db()) as db``).
+    """
+    from rig.store.migrations import migrate
+
+    db = connect(path)
+    try:
+        migrate(db)
+    except BaseException:
+        db.close()
+        raise
+    return db
+
+
+def db_path_of(db: sqlite_utils.Database) -> Path | None:
+    """The file behind a Database opened by open_db (None for others)."""
+    path = getattr(db, "path", None)
+    if path is not None:
+        return Path(path)
+    row = db.conn.execute("PRAGMA database_list").fetchone()
+    return Path(row[2]) if row and row[2] else None
+
+
+@contextlib.contextmanager
+def write_transaction(db: sqlite_utils.Database) -> Iterator[sqlite_utils.Database]:
+    """One atomic write: BEGIN IMMEDIATE at the outermost level, a savepoint when nested.
+
+    Why not db.atomic() alone: it starts with a deferred BEGIN, and a deferred transaction that reads
+    and then writes can fail with SQLITE_BUSY at once (no busy wait) when another connection wrote in
+    between. IMMEDIATE takes the write lock first, so check-then-insert (is the stand free? next
+    certificate number?) is serialised across threads and processes, and waits up to busy_timeout.
+    """
+    if db.conn.in_transaction:
+        with db.atomic():
+            yield db
+        return
+    db.conn.execute("BEGIN IMMEDIATE")
+    try:
+        yield db
+    except BaseException:
+        if db.conn.in_transaction:
+            db.conn.execute("ROLLBACK")
+        raise
+    else:
+        try:
+            db.conn.execute("COMMIT")
+        except BaseException:
+            if db.conn.in_transaction:
+                db.conn.execute("ROLLBACK")
+            raise
+
+
+def utc_now() -> str:
+    """Now as an ISO 8601 UTC timestamp with microseconds and a Z: sorts as text."""
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")

@@ -1,0 +1,94 @@
+"""Schema versions, applied in order; each migration runs in one transaction with its version row.
+
+Add a migration by appending to MIGRATIONS (never edit an applied one): its SQL runs after every
+earlier one, and `schema_version` records it. A database newer than this software is refused, so
+an old rig never writes into a schema it does not understand.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from dataclasses import dataclass
+
+import sqlite_utils
+
+from rig.store.connection import utc_now
+from rig.store.errors import SchemaTooNew
+from rig.store.schema import SCHEMA_V1
+
+
+@dataclass(frozen=True)
+class Migration:
+    version: int
+    description: str
+    sql: str
+
+
+MIGRATIONS: list[Migration] = [
+    Migration(1, "initial schema: stands, probes, runs, journal, readings, solutions, certificates, users, audit",
+              SCHEMA_V1),
+]
+LATEST_VERSION = MIGRATIONS[-1].version
+
+_VERSION_TABLE = """
+CREATE TABLE IF NOT EXISTS schema_version (
+    version INTEGER PRIMARY KEY,
+    description TEXT NOT NULL,
+    applied_at TEXT NOT NULL
+)
+"""
+
+
+def schema_version(db: sqlite_utils.Database) -> int:
+    """The highest applied migration, 0 for an empty database."""
+    try:
+        row = db.conn.execute("SELECT MAX(version) FROM schema_version").fetchone()
+    except sqlite3.OperationalError:
+        return 0
+    return int(row[0] or 0)
+
+
+def migrate(db: sqlite_utils.Database) -> int:
+    """Bring the schema up to LATEST_VERSION; returns the version. Safe when several processes race."""
+    current = schema_version(db)
+    if current > LATEST_VERSION:
+        raise SchemaTooNew(
+            f"the database has schema version {current} but this rig knows only up to {LATEST_VERSION}; "
+            "upgrade rig, or open another database"
+        )
+    if current == LATEST_VERSION:
+        return current
+    conn = db.conn
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        conn.execute(_VERSION_TABLE)
+        current = schema_version(db)  # again, under the write lock: another process may have migrated
+        for migration in MIGRATIONS:
+            if migration.version <= current:
+                continue
+            for statement in _statements(migration.sql):
+                conn.execute(statement)
+            conn.execute(
+                "INSERT INTO schema_version (version, description, applied_at) VALUES (?, ?, ?)",
+                (migration.version, migration.description, utc_now()),
+            )
+        conn.execute("COMMIT")
+    except BaseException:
+        if conn.in_transaction:
+            conn.execute("ROLLBACK")
+        raise
+    return schema_version(db)
+
+
+def _statements(sql: str):
+    """Split a script into complete statements (trigger bodies keep their inner semicolons)."""
+    buffer = ""
+    for line in sql.splitlines(keepends=True):
+        if not buffer and (not line.strip() or line.strip().startswith("--")):
+            continue
+        buffer += line
+        if sqlite3.complete_statement(buffer):
+            yield buffer.strip()
+            buffer = ""
+    if buffer.strip():
+        raise ValueError(f"incomplete SQL statement in migration: {buffer[:80]!r}")

@@ -1,0 +1,276 @@
+"""Runs, their journal and their pose readings: the record the runner writes and resumes from.
+
+The journal (run_events) is the truth. A run's state is its last 'state' event; nothing is updated
+in place. A reading and its 'pose' journal event commit together or not at all, so after a crash
+the runner resumes at `next_pose_index`: no pose lost, none measured twice.
+
+Pose indices are 0-based positions in the sequence (as the solver's pose_index); `position` is the
+sequence's own 1-based number (Table 1). A pose measured again (an outlier) gets attempt 2; the
+latest attempt of each pose is its committed reading.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from datetime import date
+
+import sqlite_utils
+
+from rig import __version__
+from rig.store import _json
+from rig.store.connection import utc_now, write_transaction
+from rig.store.errors import (DuplicateReading, NotFound, RunFinished, StandBusy,
+                              StandCalibrationOverdue)
+from rig.store.schema import ACTIVE_STATES, RUN_STATES, TERMINAL_STATES
+from rig.store.stands import ensure_probe, get_stand
+
+#: Columns of pose_readings that a reading dict may set; other keys go into its `extra` JSON.
+READING_COLUMNS = (
+    "position", "inclination_deg", "toolface_deg", "azimuth_deg",
+    "stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg",
+    "ax", "ay", "az", "ax_std", "ay_std", "az_std", "bx", "by", "bz",
+    "count", "rejected_count", "raw_samples", "temperature_c", "at",
+)
+REQUIRED_READING_KEYS = ("inclination_deg", "toolface_deg", "ax", "ay", "az")
+
+
+def _run_id(run_id) -> int:
+    try:
+        return int(run_id)
+    except (TypeError, ValueError):
+        raise NotFound(f"run id {run_id!r} is not a number; `rig runs list` shows the ids") from None
+
+
+def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequence_name: str,
+               sequence_sha256: str, model: str, operator: str, options: dict | None = None, *,
+               poses_total: int | None = None, probe_model: str | None = None,
+               today: date | None = None) -> int:
+    """Create a queued run holding the stand's lease; returns its id.
+
+    Raises StandBusy when the stand has an active run (the stand_leases primary key decides, so two
+    threads or processes racing for one stand cannot both win), StandCalibrationOverdue when the
+    stand's reference_due_date is before today, NotFound for an unknown stand.
+    """
+    today = today or date.today()
+    if not operator or not str(operator).strip():
+        raise ValueError("the operator is empty; give the name of the person running the calibration")
+    with write_transaction(db):
+        stand = get_stand(db, stand_id)
+        due = stand.get("reference_due_date")
+        if due and date.fromisoformat(due) < today:
+            raise StandCalibrationOverdue(stand_id, due)
+        holder = db.execute("SELECT run_id FROM stand_leases WHERE stand_id = ?", [stand_id]).fetchone()
+        if holder:
+            raise StandBusy(stand_id, holder[0])
+        ensure_probe(db, probe_serial, probe_model)
+        now = utc_now()
+        cursor = db.execute(
+            "INSERT INTO runs (stand_id, probe_serial, sequence_name, sequence_sha256, model, operator, "
+            "poses_total, software_version, created_at, options) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            [stand_id, str(probe_serial).strip(), sequence_name, sequence_sha256, model, operator,
+             poses_total, __version__, now, _json.dumps(options or {})],
+        )
+        run_id = cursor.lastrowid
+        try:
+            db.execute("INSERT INTO stand_leases (stand_id, run_id, acquired_at) VALUES (?, ?, ?)",
+                       [stand_id, run_id, now])
+        except sqlite3.IntegrityError:
+            holder = db.execute("SELECT run_id FROM stand_leases WHERE stand_id = ?", [stand_id]).fetchone()
+            raise StandBusy(stand_id, holder[0] if holder else None) from None
+        _insert_event(db, run_id, "state", "queued", None, None, {})
+    return run_id
+
+
+def _insert_event(db, run_id: int, kind: str, state, reason, pose_index, detail) -> int:
+    cursor = db.execute(
+        "INSERT INTO run_events (run_id, at, kind, state, reason, pose_index, detail) VALUES (?, ?, ?, ?, ?, ?, ?)",
+        [run_id, utc_now(), kind, state, reason, pose_index, _json.dumps(detail or {})],
+    )
+    return cursor.lastrowid
+
+
+def append_event(db: sqlite_utils.Database, run_id, kind: str, state: str | None = None,
+                 pose_index: int | None = None, detail: dict | None = None, *, reason: str | None = None) -> int:
+    """Append one journal row; returns its id. kind 'state' needs a state (one of RUN_STATES).
+
+    A reason may be given as ``reason=`` or as detail["reason"]. A terminal state (aborted, failed,
+    completed) releases the stand (trigger run_events_release_lease). No state change is accepted
+    after a terminal state: raises RunFinished.
+    """
+    run_id = _run_id(run_id)
+    if kind == "state":
+        if state not in RUN_STATES:
+            raise ValueError(f"state {state!r} is not one of {', '.join(RUN_STATES)}")
+    elif state is not None:
+        raise ValueError(f"only kind 'state' events carry a state; this is a {kind!r} event")
+    if reason is None and detail and isinstance(detail.get("reason"), str):
+        reason = detail["reason"]
+    with write_transaction(db):
+        current = _current_state(db, run_id)
+        if kind == "state" and current in TERMINAL_STATES:
+            raise RunFinished(f"run {run_id} is already {current}; it takes no further state changes")
+        return _insert_event(db, run_id, kind, state, reason, pose_index, detail)
+
+
+def _current_state(db, run_id: int) -> str:
+    row = db.execute("SELECT state FROM run_status WHERE run_id = ?", [run_id]).fetchone()
+    if row is None:
+        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs")
+    return row[0]
+
+
+def run_state(db: sqlite_utils.Database, run_id) -> dict:
+    """The run with its derived state: state, reason, state_at, poses_done, poses_total, holds_stand..."""
+    run_id = _run_id(run_id)
+    rows = list(db.query(
+        "SELECT s.*, r.sequence_sha256, r.options, r.software_version FROM run_status s "
+        "JOIN runs r ON r.id = s.run_id WHERE s.run_id = ?", [run_id]))
+    if not rows:
+        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs")
+    row = rows[0]
+    row["options"] = _json.loads(row["options"], {})
+    row["holds_stand"] = bool(row["holds_stand"])
+    row["id"] = row["run_id"]
+    return row
+
+
+get_run = run_state
+
+
+def run_events(db: sqlite_utils.Database, run_id, after_id: int = 0, kind: str | None = None) -> list[dict]:
+    """The journal of a run in order (events with id > after_id), detail decoded: for replay and SSE."""
+    sql = "SELECT * FROM run_events WHERE run_id = ? AND id > ?"
+    params: list = [_run_id(run_id), after_id]
+    if kind is not None:
+        sql += " AND kind = ?"
+        params.append(kind)
+    rows = list(db.query(sql + " ORDER BY id", params))
+    for row in rows:
+        row["detail"] = _json.loads(row["detail"], {})
+    return rows
+
+
+def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: int, reading: dict) -> int:
+    """Commit one pose's reading and its 'pose' journal event in one transaction; returns the reading id.
+
+    ``reading`` needs inclination_deg, toolface_deg, ax, ay, az; see READING_COLUMNS for the rest
+    (other keys are kept in the row's `extra` JSON). Raises DuplicateReading if (run, pose, attempt)
+    is already committed and RunFinished for a finished run.
+    """
+    run_id = _run_id(run_id)
+    missing = [key for key in REQUIRED_READING_KEYS if reading.get(key) is None]
+    if missing:
+        raise ValueError(f"the reading of pose {pose_index} lacks {', '.join(missing)}")
+    row = {key: reading[key] for key in READING_COLUMNS if key in reading}
+    row["raw_samples"] = _json.dumps(row["raw_samples"]) if row.get("raw_samples") is not None else None
+    row["extra"] = _json.dumps({k: v for k, v in reading.items() if k not in READING_COLUMNS})
+    row.setdefault("at", utc_now())
+    row["rejected_count"] = int(row.get("rejected_count") or 0)
+    row.update(run_id=run_id, pose_index=int(pose_index), attempt=int(attempt))
+    for key in ("position", "count"):
+        if row.get(key) is not None:
+            row[key] = int(row[key])
+    for key, value in list(row.items()):
+        if key not in ("raw_samples", "extra", "at") and hasattr(value, "item"):
+            row[key] = value.item()  # numpy scalars into Python numbers
+    columns = ", ".join(row)
+    placeholders = ", ".join("?" for _ in row)
+    with write_transaction(db):
+        current = _current_state(db, run_id)
+        if current in TERMINAL_STATES:
+            raise RunFinished(f"run {run_id} is {current}; it takes no more readings")
+        try:
+            reading_id = db.execute(f"INSERT INTO pose_readings ({columns}) VALUES ({placeholders})",
+                                    list(row.values())).lastrowid
+        except sqlite3.IntegrityError as error:
+            if "UNIQUE" in str(error):
+                raise DuplicateReading(
+                    f"run {run_id} already has a reading for pose {pose_index} attempt {attempt}; the next pose "
+                    f"to measure is {next_pose_index(db, run_id)}"
+                ) from None
+            raise
+        _insert_event(db, run_id, "pose", None, None, int(pose_index), {
+            "attempt": int(attempt), "reading_id": reading_id, "position": row.get("position"),
+            "inclination_deg": row["inclination_deg"], "toolface_deg": row["toolface_deg"],
+            "ax": row["ax"], "ay": row["ay"], "az": row["az"],
+        })
+    return reading_id
+
+
+def _decode_reading(row: dict) -> dict:
+    row["raw_samples"] = _json.loads(row.get("raw_samples"))
+    row["extra"] = _json.loads(row.get("extra"), {})
+    return row
+
+
+def committed_readings(db: sqlite_utils.Database, run_id) -> list[dict]:
+    """The latest attempt of each measured pose, in pose order, JSON columns decoded."""
+    rows = db.query("SELECT * FROM committed_pose_readings WHERE run_id = ? ORDER BY pose_index",
+                    [_run_id(run_id)])
+    return [_decode_reading(row) for row in rows]
+
+
+def all_readings(db: sqlite_utils.Database, run_id) -> list[dict]:
+    """Every attempt of every pose (superseded attempts too), in commit order."""
+    rows = db.query("SELECT * FROM pose_readings WHERE run_id = ? ORDER BY id", [_run_id(run_id)])
+    return [_decode_reading(row) for row in rows]
+
+
+def next_pose_index(db: sqlite_utils.Database, run_id) -> int:
+    """The first pose index (0-based) without a committed reading: where a resumed run continues."""
+    done = {row[0] for row in db.execute(
+        "SELECT DISTINCT pose_index FROM pose_readings WHERE run_id = ?", [_run_id(run_id)])}
+    index = 0
+    while index in done:
+        index += 1
+    return index
+
+
+def release_stand(db: sqlite_utils.Database, run_id) -> bool:
+    """Give up the run's stand lease (idempotent); True if it held one.
+
+    A terminal state event releases the lease by itself; call this only to free a stand without
+    ending the run (there is no such case in normal operation) or to be explicit in cleanup.
+    """
+    with write_transaction(db):
+        cursor = db.execute("DELETE FROM stand_leases WHERE run_id = ?", [_run_id(run_id)])
+    return cursor.rowcount > 0
+
+
+def unfinished_runs(db: sqlite_utils.Database) -> list[int]:
+    """Ids of runs whose state is queued, running, paused or suspended: what a restart resumes."""
+    placeholders = ", ".join("?" for _ in ACTIVE_STATES)
+    return [row[0] for row in db.execute(
+        f"SELECT run_id FROM run_status WHERE state IN ({placeholders}) ORDER BY run_id", list(ACTIVE_STATES))]
+
+
+def list_runs(db: sqlite_utils.Database, *, stand_id: str | None = None, probe_serial: str | None = None,
+              state: str | list[str] | None = None, operator: str | None = None,
+              date_from: str | None = None, date_to: str | None = None,
+              limit: int | None = None, offset: int = 0) -> list[dict]:
+    """Runs from view run_status, newest first, filtered. Dates are ISO (date_to inclusive)."""
+    clauses, params = [], []
+    for column, value in (("stand_id", stand_id), ("probe_serial", probe_serial), ("operator", operator)):
+        if value is not None:
+            clauses.append(f"{column} = ?")
+            params.append(value)
+    if state is not None:
+        states = [state] if isinstance(state, str) else list(state)
+        clauses.append(f"state IN ({', '.join('?' for _ in states)})")
+        params += states
+    if date_from:
+        clauses.append("created_at >= ?")
+        params.append(str(date_from))
+    if date_to:
+        clauses.append("substr(created_at, 1, 10) <= ?")
+        params.append(str(date_to)[:10])
+    sql = "SELECT * FROM run_status" + (" WHERE " + " AND ".join(clauses) if clauses else "")
+    sql += " ORDER BY run_id DESC"
+    if limit is not None:
+        sql += " LIMIT ? OFFSET ?"
+        params += [int(limit), int(offset)]
+    rows = list(db.query(sql, params))
+    for row in rows:
+        row["holds_stand"] = bool(row["holds_stand"])
+        row["id"] = row["run_id"]
+    return rows

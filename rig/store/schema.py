@@ -1,0 +1,250 @@
+"""The SQL of each schema version: plain tables, views and guard triggers a person can query.
+
+Why plain SQL rather than sqlite-utils' table.create(): foreign keys, CHECK constraints, partial
+indexes and the triggers that make history append-only are all part of the schema, and a person
+reading this file (or `sqlite-utils schema calibrations.db`) should see every rule in one place.
+docs/database.md describes each table and view.
+
+History is never updated in place nor deleted: the journal, the readings, solutions, certificates,
+revocations and the audit log refuse UPDATE and DELETE by trigger. A run's state is not a column:
+it is the last 'state' event in its journal (view `run_status`).
+
+One run per stand at a time is enforced by `stand_leases`: stand_id is its PRIMARY KEY, so a second
+active run on the same stand fails on insert, whatever process or thread tries. A lease is not
+history (the journal is): it is deleted when its run reaches a terminal state (trigger
+`run_events_release_lease`), or by `release_stand`. Its run_id is UNIQUE so a run holds one lease.
+"""
+
+from __future__ import annotations
+
+RUN_STATES = ("queued", "running", "paused", "suspended", "aborted", "failed", "completed")
+TERMINAL_STATES = ("aborted", "failed", "completed")
+ACTIVE_STATES = ("queued", "running", "paused", "suspended")
+ROLES = ("operator", "qa", "admin")
+
+
+def _sql_list(values) -> str:
+    return ", ".join(f"'{value}'" for value in values)
+
+
+def _append_only(table: str) -> str:
+    return f"""
+CREATE TRIGGER {table}_no_update BEFORE UPDATE ON {table}
+BEGIN SELECT RAISE(ABORT, '{table} is append-only history: add a new row instead of updating'); END;
+CREATE TRIGGER {table}_no_delete BEFORE DELETE ON {table}
+BEGIN SELECT RAISE(ABORT, '{table} is append-only history: rows are never deleted'); END;
+"""
+
+
+SCHEMA_V1 = f"""
+CREATE TABLE stands (
+    id TEXT PRIMARY KEY,
+    name TEXT NOT NULL,
+    url TEXT,
+    probe_url TEXT,
+    model TEXT,
+    reference_certificate TEXT,
+    reference_due_date TEXT,               -- ISO date YYYY-MM-DD: the stand's own calibration is due
+    reference_uncertainty_deg REAL NOT NULL DEFAULT 0.05,  -- the stand's attitude accuracy, ± degrees
+    traceability TEXT,
+    created_at TEXT NOT NULL,
+    updated_at TEXT NOT NULL
+);
+
+CREATE TABLE probes (
+    serial TEXT PRIMARY KEY,
+    model TEXT,
+    first_seen TEXT NOT NULL
+);
+
+CREATE TABLE runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    stand_id TEXT NOT NULL REFERENCES stands(id),
+    probe_serial TEXT NOT NULL REFERENCES probes(serial),
+    sequence_name TEXT NOT NULL,
+    sequence_sha256 TEXT NOT NULL,
+    model TEXT NOT NULL,
+    operator TEXT NOT NULL,
+    poses_total INTEGER,
+    software_version TEXT NOT NULL,
+    created_at TEXT NOT NULL,
+    options TEXT NOT NULL DEFAULT '{{}}' CHECK (json_valid(options))
+);
+CREATE INDEX runs_stand ON runs(stand_id, created_at);
+CREATE INDEX runs_probe ON runs(probe_serial, created_at);
+
+CREATE TABLE run_events (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    at TEXT NOT NULL,
+    kind TEXT NOT NULL,
+    state TEXT CHECK (state IS NULL OR state IN ({_sql_list(RUN_STATES)})),
+    reason TEXT,
+    pose_index INTEGER,
+    detail TEXT NOT NULL DEFAULT '{{}}' CHECK (json_valid(detail)),
+    CHECK (kind <> 'state' OR state IS NOT NULL)
+);
+CREATE INDEX run_events_run ON run_events(run_id, kind, id);
+{_append_only("run_events")}
+
+CREATE TABLE stand_leases (
+    stand_id TEXT PRIMARY KEY REFERENCES stands(id),
+    run_id INTEGER NOT NULL UNIQUE REFERENCES runs(id),
+    acquired_at TEXT NOT NULL
+);
+
+CREATE TRIGGER run_events_release_lease AFTER INSERT ON run_events
+WHEN NEW.kind = 'state' AND NEW.state IN ({_sql_list(TERMINAL_STATES)})
+BEGIN DELETE FROM stand_leases WHERE run_id = NEW.run_id; END;
+
+CREATE TABLE pose_readings (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    pose_index INTEGER NOT NULL CHECK (pose_index >= 0),
+    attempt INTEGER NOT NULL DEFAULT 1 CHECK (attempt >= 1),
+    position INTEGER,
+    inclination_deg REAL NOT NULL,         -- commanded stand angles
+    toolface_deg REAL NOT NULL,
+    azimuth_deg REAL,
+    stand_inclination_deg REAL,            -- the stand's readback when in position
+    stand_toolface_deg REAL,
+    stand_azimuth_deg REAL,
+    ax REAL NOT NULL, ay REAL NOT NULL, az REAL NOT NULL,            -- mean, in the probe's unit (g)
+    ax_std REAL, ay_std REAL, az_std REAL,                           -- sample standard deviation
+    bx REAL, by REAL, bz REAL,                                       -- magnetometer mean, if read
+    count INTEGER,                         -- samples averaged
+    rejected_count INTEGER NOT NULL DEFAULT 0,
+    raw_samples TEXT CHECK (raw_samples IS NULL OR json_valid(raw_samples)),
+    temperature_c REAL,
+    extra TEXT NOT NULL DEFAULT '{{}}' CHECK (json_valid(extra)),
+    at TEXT NOT NULL,
+    UNIQUE (run_id, pose_index, attempt)
+);
+{_append_only("pose_readings")}
+
+CREATE TABLE solutions (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    model TEXT NOT NULL,
+    coefficients TEXT NOT NULL CHECK (json_valid(coefficients)),
+    created_at TEXT NOT NULL
+);
+CREATE INDEX solutions_run ON solutions(run_id, id);
+{_append_only("solutions")}
+
+CREATE TABLE certificates (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    number TEXT NOT NULL UNIQUE,
+    run_id INTEGER REFERENCES runs(id),
+    probe_serial TEXT NOT NULL REFERENCES probes(serial),
+    stand_id TEXT REFERENCES stands(id),
+    issued_at TEXT NOT NULL,
+    result TEXT NOT NULL CHECK (result IN ('pass', 'fail')),
+    body TEXT NOT NULL CHECK (json_valid(body)),        -- the signed content, canonical JSON
+    signature TEXT NOT NULL CHECK (json_valid(signature)),
+    supersedes INTEGER REFERENCES certificates(id),
+    reason TEXT,
+    CHECK (supersedes IS NULL OR reason IS NOT NULL)
+);
+CREATE UNIQUE INDEX certificates_supersedes ON certificates(supersedes) WHERE supersedes IS NOT NULL;
+CREATE INDEX certificates_probe ON certificates(probe_serial, issued_at);
+CREATE INDEX certificates_issued ON certificates(issued_at);
+{_append_only("certificates")}
+
+CREATE TABLE revocations (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    certificate_id INTEGER NOT NULL UNIQUE REFERENCES certificates(id),
+    at TEXT NOT NULL,
+    by TEXT NOT NULL,
+    reason TEXT NOT NULL CHECK (length(trim(reason)) > 0)
+);
+{_append_only("revocations")}
+
+CREATE TABLE users (
+    name TEXT PRIMARY KEY,
+    role TEXT NOT NULL CHECK (role IN ({_sql_list(ROLES)})),
+    password_hash TEXT,
+    created_at TEXT NOT NULL,
+    disabled INTEGER NOT NULL DEFAULT 0 CHECK (disabled IN (0, 1))
+);
+
+CREATE TABLE tokens (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    user TEXT NOT NULL REFERENCES users(name),
+    token_hash TEXT NOT NULL UNIQUE,       -- sha256 hex of the token; the token itself is never stored
+    label TEXT,
+    created_at TEXT NOT NULL,
+    revoked_at TEXT
+);
+
+CREATE TABLE audit_log (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    at TEXT NOT NULL,
+    user TEXT,
+    action TEXT NOT NULL,
+    target TEXT,
+    detail TEXT NOT NULL DEFAULT '{{}}' CHECK (json_valid(detail))
+);
+CREATE INDEX audit_log_at ON audit_log(at);
+{_append_only("audit_log")}
+
+CREATE VIEW run_status AS
+SELECT
+    r.id AS run_id,
+    r.stand_id,
+    r.probe_serial,
+    r.sequence_name,
+    r.model,
+    r.operator,
+    r.created_at,
+    e.state,
+    e.reason,
+    e.at AS state_at,
+    (SELECT COUNT(DISTINCT p.pose_index) FROM pose_readings p WHERE p.run_id = r.id) AS poses_done,
+    r.poses_total,
+    (SELECT COUNT(*) FROM pose_readings p WHERE p.run_id = r.id) AS readings_total,
+    (SELECT l.stand_id FROM stand_leases l WHERE l.run_id = r.id) IS NOT NULL AS holds_stand
+FROM runs r
+LEFT JOIN run_events e ON e.id = (
+    SELECT MAX(x.id) FROM run_events x WHERE x.run_id = r.id AND x.kind = 'state'
+);
+
+CREATE VIEW committed_pose_readings AS
+SELECT p.* FROM pose_readings p
+WHERE p.attempt = (
+    SELECT MAX(q.attempt) FROM pose_readings q WHERE q.run_id = p.run_id AND q.pose_index = p.pose_index
+);
+
+CREATE VIEW certificate_status AS
+SELECT
+    c.id,
+    c.number,
+    c.run_id,
+    c.probe_serial,
+    c.stand_id,
+    c.issued_at,
+    c.result,
+    c.supersedes,
+    c.reason AS supersede_reason,
+    n.id AS superseded_by,
+    v.at AS revoked_at,
+    v.by AS revoked_by,
+    v.reason AS revoke_reason,
+    CASE WHEN v.id IS NOT NULL THEN 'revoked'
+         WHEN n.id IS NOT NULL THEN 'superseded'
+         ELSE 'valid' END AS status
+FROM certificates c
+LEFT JOIN certificates n ON n.supersedes = c.id
+LEFT JOIN revocations v ON v.certificate_id = c.id;
+
+CREATE VIEW stand_status AS
+SELECT
+    s.id AS stand_id,
+    s.name,
+    s.reference_certificate,
+    s.reference_due_date,
+    s.reference_due_date IS NOT NULL AND s.reference_due_date < date('now') AS overdue,
+    l.run_id AS active_run_id
+FROM stands s
+LEFT JOIN stand_leases l ON l.stand_id = s.id;
+"""
