@@ -1,0 +1,101 @@
+"""Faults of one simulated stand, switchable at start and at run time (CLI, control socket, or in-process).
+
+Count faults (``drop``, ``corrupt``, ``probe_corrupt``) act on that many next replies or frames and
+then clear themselves, so a test knows exactly what it provoked; rate faults act at random with
+the given probability. Every fault name is listed in FAULTS and documented in docs/protocols.md.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import asdict, dataclass, fields
+
+AXES = ("inclination", "toolface", "azimuth")
+
+#: name -> what it does (the control socket's and the CLI's vocabulary)
+FAULTS = {
+    "drop": "int: leave the next N stand replies (Modbus TCP/RTU, ASCII) unanswered",
+    "drop_rate": "float: leave each stand reply unanswered with this probability",
+    "delay_s": "float: answer every stand request this many wall seconds late",
+    "corrupt": "int: corrupt the next N stand replies (bad CRC / garbled line)",
+    "corrupt_rate": "float: corrupt each stand reply with this probability",
+    "stall": "axis name or '': that axis stops following; stall alarm after 0.5 sim s",
+    "following_error": "axis name or '': latch a following-error alarm on that axis",
+    "estop": "bool: E-stop pressed (axes halt, moves refused, alarm latched until reset after release)",
+    "probe_disconnect": "bool: the probe goes silent (pty) and its TCP port drops and refuses connections",
+    "probe_corrupt": "int: corrupt the next N probe frames (alternately a bad checksum and a truncated frame)",
+    "probe_corrupt_rate": "float: corrupt each probe frame with this probability",
+    "probe_delay_s": "float: answer every probe command this many wall seconds late",
+}
+
+
+@dataclass
+class Faults:
+    drop: int = 0
+    drop_rate: float = 0.0
+    delay_s: float = 0.0
+    corrupt: int = 0
+    corrupt_rate: float = 0.0
+    stall: str = ""
+    following_error: str = ""
+    estop: bool = False
+    probe_disconnect: bool = False
+    probe_corrupt: int = 0
+    probe_corrupt_rate: float = 0.0
+    probe_delay_s: float = 0.0
+
+    def __post_init__(self):
+        self._rng = random.Random(0xFA17)
+
+    def set(self, name: str, value=True) -> None:
+        """Switch a fault by name; the value is converted to the fault's type (axis names are checked)."""
+        kinds = {f.name: f.type for f in fields(self)}
+        if name not in kinds:
+            raise ValueError(f"unknown fault {name!r}; faults: {', '.join(FAULTS)}")
+        kind = getattr(type(self), name).__class__
+        if kind is bool:
+            value = value if isinstance(value, bool) else str(value).lower() in ("1", "true", "on", "yes")
+        elif kind is int:
+            value = int(value)
+        elif kind is float:
+            value = float(value)
+        else:
+            value = "" if value in (None, False, "", "none", "off") else str(value)
+            if value and value not in AXES:
+                raise ValueError(f"fault {name} takes an axis ({', '.join(AXES)}), not {value!r}")
+        setattr(self, name, value)
+
+    def clear(self) -> None:
+        for f in fields(self):
+            setattr(self, f.name, f.default)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    def take_drop(self) -> bool:
+        """Should this stand reply be dropped? Consumes one count."""
+        if self.drop > 0:
+            self.drop -= 1
+            return True
+        return self.drop_rate > 0 and self._rng.random() < self.drop_rate
+
+    def take_corrupt(self) -> bool:
+        if self.corrupt > 0:
+            self.corrupt -= 1
+            return True
+        return self.corrupt_rate > 0 and self._rng.random() < self.corrupt_rate
+
+    def take_probe_corrupt(self) -> bool:
+        if self.probe_corrupt > 0:
+            self.probe_corrupt -= 1
+            return True
+        return self.probe_corrupt_rate > 0 and self._rng.random() < self.probe_corrupt_rate
+
+
+def parse_fault_option(text: str) -> tuple[str | None, str, str]:
+    """``[STAND:]NAME[=VALUE]`` -> (stand or None for all, name, value); e.g. ``sim-1:estop``, ``2:delay_s=0.3``."""
+    stand, _, rest = text.rpartition(":") if ":" in text else (None, "", text)
+    name, _, value = rest.partition("=")
+    if name not in FAULTS:
+        raise ValueError(f"unknown fault {name!r} in {text!r}; faults: {', '.join(FAULTS)}")
+    return (stand or None), name, (value if value != "" else "1")

@@ -1,0 +1,258 @@
+"""One simulated stand with its probe: the state behind every wire protocol the simulator serves.
+
+The servers (Modbus TCP/RTU, ASCII, probe) only translate bytes; what the stand does lives here, in
+sim time (wall time × time_scale). The register map and the command set are the drivers' own
+files, so the two sides read one definition. The probe's true attitude is the stand's readback
+plus a pose error drawn once per move (TX-3S: ±0.05°), so repeated samples at one pose see one
+gravity, and while an axis moves the probe sees it move.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from rig.calibration.frames import gravity_vector
+from rig.calibration.simprobe import SimulatedProbe, perturb_pose
+from rig.sim.faults import AXES, Faults
+from rig.sim.physics import AxisLimits, AxisMotion
+from rig.stand.commandset import CommandSet, load_command_set
+from rig.stand.registermap import RegisterMap, load_register_map
+
+MODEL_ID = 0x3353
+FIRMWARE_X100 = 210
+NOMINAL_PROBE_RATE_HZ = 100.0
+PROBE_CHANNELS = ["ax", "ay", "az", "temperature_c"]
+#: Modbus exception codes
+ILLEGAL_ADDRESS = 2
+ILLEGAL_VALUE = 3
+
+
+class SimClock:
+    """Sim seconds since start: wall seconds × time_scale."""
+
+    def __init__(self, time_scale: float):
+        if time_scale <= 0:
+            raise ValueError(f"time_scale must be positive, not {time_scale}")
+        self.time_scale = time_scale
+        self._t0 = time.monotonic()
+
+    def now_s(self) -> float:
+        return (time.monotonic() - self._t0) * self.time_scale
+
+
+class SimulatedStand:
+    def __init__(self, stand_id: str, seed: int, clock: SimClock, register_map: RegisterMap | None = None,
+                 command_set: CommandSet | None = None, probe: SimulatedProbe | None = None, unit_id: int = 1):
+        self.id = stand_id
+        self.clock = clock
+        self.map = register_map or load_register_map()
+        self.commands = command_set or load_command_set()
+        self.unit_id = unit_id
+        self.probe = probe or SimulatedProbe.random(seed)
+        self.faults = Faults()
+        self.rng = np.random.default_rng([seed, 0x57A9D])
+        self.axes = {
+            "inclination": AxisMotion("inclination", AxisLimits(-90.0, 90.0)),
+            "toolface": AxisMotion("toolface", AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0)),
+            "azimuth": AxisMotion("azimuth", AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0)),
+        }
+        self.targets = {axis: 0.0 for axis in AXES}  # the target registers, written before a move command
+        self.latched_alarms: set[str] = set()
+        self.homed = False
+        self.speed_deg_s = 20.0
+        self.pose_error_deg = self._draw_pose_error(0.0, 0.0)
+        self.moves = 0
+        self.requests = 0
+
+    # ---- motion ------------------------------------------------------------------------------------
+    def _draw_pose_error(self, inclination_deg: float, toolface_deg: float) -> tuple[float, float]:
+        actual_inclination, actual_toolface = perturb_pose(inclination_deg, toolface_deg, self.rng)
+        return float(actual_inclination) - inclination_deg, float(actual_toolface) - toolface_deg
+
+    def _apply_faults(self, now_s: float) -> None:
+        if self.faults.estop:
+            if "estop" not in self.latched_alarms:
+                for axis in self.axes.values():
+                    axis.halt(now_s)
+            self.latched_alarms.add("estop")
+        for name, axis in self.axes.items():
+            axis.stall(now_s, self.faults.stall == name)
+            if axis.stall_alarm(now_s):
+                self.latched_alarms.add(f"stall:{name}")
+        if self.faults.following_error:
+            self.latched_alarms.add(f"following_error:{self.faults.following_error}")
+            for axis in self.axes.values():
+                axis.halt(now_s)
+            self.faults.following_error = ""
+
+    def alarms(self, now_s: float | None = None) -> list[str]:
+        self._apply_faults(self.clock.now_s() if now_s is None else now_s)
+        return sorted(self.latched_alarms)
+
+    def move(self, inclination_deg: float, toolface_deg: float, azimuth_deg: float) -> str | None:
+        """Start a move; returns None, or the reason it was refused (an alarm is latched for limits)."""
+        now = self.clock.now_s()
+        self._apply_faults(now)
+        if "estop" in self.latched_alarms:
+            return "estop"
+        target = {"inclination": inclination_deg, "toolface": toolface_deg, "azimuth": azimuth_deg}
+        outside = [axis for axis, value in target.items()
+                   if not (np.isfinite(value) and self.axes[axis].within_limits(value))]
+        if outside:
+            self.latched_alarms.update(f"limit:{axis}" for axis in outside)
+            return "limit"
+        if self.latched_alarms:
+            return "alarm"
+        for axis, value in target.items():
+            self.axes[axis].command(value, now)
+        self.targets.update(target)
+        self.pose_error_deg = self._draw_pose_error(inclination_deg, toolface_deg)
+        self.moves += 1
+        return None
+
+    def stop(self) -> None:
+        now = self.clock.now_s()
+        for axis in self.axes.values():
+            axis.halt(now)
+
+    def home(self) -> str | None:
+        refused = self.move(0.0, 0.0, 0.0)
+        if refused is None:
+            self.homed = True
+        return refused
+
+    def reset(self) -> None:
+        """Clear latched alarms; an E-stop stays while the button is pressed."""
+        self.latched_alarms = {"estop"} if self.faults.estop else set()
+
+    def readback(self, now_s: float) -> dict[str, float]:
+        return {axis: motion.position_deg(now_s) for axis, motion in self.axes.items()}
+
+    def status(self, now_s: float | None = None) -> dict:
+        now = self.clock.now_s() if now_s is None else now_s
+        alarms = self.alarms(now)
+        moving = any(a.moving(now) for a in self.axes.values())
+        in_position = not alarms and all(a.settled(now) for a in self.axes.values())
+        return {"positions_deg": self.readback(now), "moving": moving, "in_position": in_position,
+                "alarms": alarms, "homed": self.homed}
+
+    # ---- Modbus ------------------------------------------------------------------------------------
+    def register_values(self) -> dict[str, float]:
+        state = self.status()
+        bits = self.map.status_bits
+        flags = {"moving": state["moving"], "in_position": state["in_position"], "homed": state["homed"],
+                 "alarm": bool(state["alarms"])}
+        values = {
+            "status": sum(1 << bits[name] for name, on in flags.items() if on and name in bits),
+            "alarms": self.map.encode_bits(state["alarms"], self.map.alarm_bits),
+            "command": 0,
+            "speed_deg_s": self.speed_deg_s,
+            "temperature_c": 23.5,
+            "model_id": MODEL_ID,
+            "firmware": FIRMWARE_X100,
+        }
+        for axis in AXES:
+            values[f"{axis}_deg"] = state["positions_deg"][axis]
+            values[f"target_{axis}_deg"] = self.targets[axis]
+        return {name: value for name, value in values.items() if name in self.map.fields}
+
+    def modbus_read(self, address: int, count: int) -> list[int] | int:
+        """Registers, or a Modbus exception code for an address outside the map."""
+        words = self.map.to_words(self.register_values())
+        try:
+            return [words[a] for a in range(address, address + count)]
+        except KeyError:
+            return ILLEGAL_ADDRESS
+
+    def modbus_write(self, address: int, values: list[int]) -> int | None:
+        """Write registers; a write to the command register executes it. None or an exception code."""
+        writable = {a: f for f in self.map.fields.values() if f.access == "rw"
+                    for a in range(f.address, f.address + f.count)}
+        if any(a not in writable for a in range(address, address + len(values))):
+            return ILLEGAL_ADDRESS
+        current = self.map.to_words({f: v for f, v in self.register_values().items()
+                                     if self.map.fields[f].access == "rw"})
+        for offset, word in enumerate(values):
+            current[address + offset] = word
+        touched = {writable[a].name for a in range(address, address + len(values))}
+        decoded = self.map.from_words(touched, current)
+        for axis in AXES:
+            if f"target_{axis}_deg" in decoded:
+                self.targets[axis] = decoded[f"target_{axis}_deg"]
+        if "speed_deg_s" in decoded:
+            if not 0.1 <= decoded["speed_deg_s"] <= 60.0:
+                return ILLEGAL_VALUE
+            self.speed_deg_s = decoded["speed_deg_s"]
+            for name, axis in self.axes.items():
+                axis.limits.speed_deg_s = self.speed_deg_s * (1.0 if name == "inclination" else 1.5)
+        if "command" in decoded:
+            return self._execute(int(decoded["command"]))
+        return None
+
+    def _execute(self, code: int) -> int | None:
+        names = {v: k for k, v in self.map.commands.items()}
+        command = names.get(code)
+        if command is None and code != 0:
+            return ILLEGAL_VALUE
+        if command == "move":
+            self.move(self.targets["inclination"], self.targets["toolface"], self.targets["azimuth"])
+        elif command == "stop":
+            self.stop()
+        elif command == "home":
+            self.home()
+        elif command == "reset":
+            self.reset()
+        return None  # a refused move shows as an alarm bit, as on a real stand
+
+    # ---- ASCII -------------------------------------------------------------------------------------
+    def ascii_reply(self, line: str) -> str:
+        matched = self.commands.match_request(line)
+        if matched is None:
+            return self.commands.error.format(code=1, message="unknown command")
+        command, values = matched
+        reply = self.commands.replies[command]
+        if command == "move":
+            refused = self.move(values["inclination_deg"], values["toolface_deg"], values["azimuth_deg"])
+            if refused == "estop":
+                return self.commands.error.format(code=4, message="E-stop active")
+            if refused == "limit":
+                return self.commands.error.format(code=3, message="target outside soft limits")
+            if refused:
+                return self.commands.error.format(code=5, message="alarm active, reset first")
+            return reply.format()
+        if command == "state":
+            state = self.status()
+            positions = state["positions_deg"]
+            return reply.format(inclination_deg=positions["inclination"], toolface_deg=positions["toolface"],
+                                azimuth_deg=positions["azimuth"], moving=int(state["moving"]),
+                                in_position=int(state["in_position"]), alarms=",".join(state["alarms"]) or "-")
+        if command == "stop":
+            self.stop()
+        elif command == "home":
+            self.home()
+        elif command == "reset":
+            self.reset()
+        elif command == "identify":
+            return reply.format(model="TX-3S-SIM", firmware=f"{FIRMWARE_X100 / 100:.2f}")
+        return reply.format()
+
+    # ---- probe -------------------------------------------------------------------------------------
+    def probe_rate_hz(self) -> float:
+        return NOMINAL_PROBE_RATE_HZ * self.clock.time_scale
+
+    def true_attitude_deg(self, now_s: float | None = None) -> tuple[float, float]:
+        """(inclination, toolface) of the probe as mounted: readback plus this pose's error."""
+        positions = self.readback(self.clock.now_s() if now_s is None else now_s)
+        return (positions["inclination"] + self.pose_error_deg[0], positions["toolface"] + self.pose_error_deg[1])
+
+    def probe_readings(self, times_s: list[float]) -> np.ndarray:
+        """Rows (ax, ay, az, temperature_c) at these sim times."""
+        rows = []
+        for t in times_s:
+            inclination, toolface = self.true_attitude_deg(t)
+            gravity = gravity_vector(inclination, toolface, self.probe.truth.g0)
+            accel = self.probe.samples(gravity, 1, self.rng)[0]
+            rows.append([*accel, 25.0 + self.rng.normal(0.0, 0.02)])
+        return np.asarray(rows)

@@ -1,0 +1,138 @@
+"""The Stand interface the sequencer codes against, and the in-position logic every driver shares.
+
+A driver only knows how to command a pose and read the state over its wire; "in position" is the
+same rule for all of them, so it lives here: the stand reports itself idle and in position, every
+axis' readback is within tolerance of the target, and that has held for a dwell time. Alarms are
+raised as StandAlarm the moment they are seen, naming the stand and the axis.
+"""
+
+from __future__ import annotations
+
+import abc
+import time
+from dataclasses import dataclass, field
+
+from rig.transport.errors import DeviceError, DeviceTimeout
+
+AXES = ("inclination", "toolface", "azimuth")
+#: Axes that wrap at 360°: 359.99° is 0.02° from 0.01°.
+WRAPPING_AXES = ("toolface", "azimuth")
+ALARM_PRIORITY = ("estop", "limit", "following_error", "stall")
+
+
+class StandAlarm(DeviceError):
+    """The stand reports an alarm; ``alarm`` is estop, limit, following_error or stall (or the map's name)."""
+
+    def __init__(self, device: str, alarm: str, axis: str | None = None, detail: str = ""):
+        self.alarm = alarm
+        self.axis = axis
+        where = f" on axis {axis}" if axis else ""
+        super().__init__(device, f"alarm {alarm}{where}" + (f": {detail}" if detail else ""))
+
+
+@dataclass
+class StandState:
+    inclination_deg: float
+    toolface_deg: float
+    azimuth_deg: float
+    moving: bool
+    in_position: bool
+    alarms: list[str] = field(default_factory=list)  # e.g. ["estop"], ["limit:inclination"]
+
+    def angle_deg(self, axis: str) -> float:
+        return getattr(self, f"{axis}_deg")
+
+
+def axis_error_deg(axis: str, actual_deg: float, target_deg: float) -> float:
+    diff = actual_deg - target_deg
+    if axis in WRAPPING_AXES:
+        diff = (diff + 180.0) % 360.0 - 180.0
+    return diff
+
+
+def alarm_error(device: str, alarms: list[str]) -> StandAlarm:
+    """The StandAlarm for a list of alarm names: the most serious one first, all of them in the message."""
+    def rank(name: str) -> int:
+        kind = name.split(":", 1)[0]
+        return ALARM_PRIORITY.index(kind) if kind in ALARM_PRIORITY else len(ALARM_PRIORITY)
+    first = sorted(alarms, key=rank)[0]
+    kind, _, axis = first.partition(":")
+    others = f"active alarms: {', '.join(alarms)}" if len(alarms) > 1 else ""
+    return StandAlarm(device, kind, axis or None, others)
+
+
+class Stand(abc.ABC):
+    """A three-axis stand. All calls block for a bounded time; none of them is thread-safe per instance."""
+
+    name: str
+    #: How often wait_in_position reads the state; small, because the overhead per pose counts.
+    poll_interval_s: float = 0.005
+
+    def __init__(self, name: str):
+        self.name = name
+        self.target: tuple[float, float, float] | None = None
+
+    @abc.abstractmethod
+    def _command_move(self, inclination_deg: float, toolface_deg: float, azimuth_deg: float) -> None: ...
+
+    @abc.abstractmethod
+    def read_state(self) -> StandState: ...
+
+    @abc.abstractmethod
+    def stop(self) -> None: ...
+
+    @abc.abstractmethod
+    def _command_home(self) -> None: ...
+
+    @abc.abstractmethod
+    def reset_alarms(self) -> None:
+        """Clear latched alarms (an E-stop only clears once released)."""
+
+    @abc.abstractmethod
+    def close(self) -> None: ...
+
+    def move_to(self, inclination_deg: float, toolface_deg: float, azimuth_deg: float = 0.0) -> None:
+        """Command the pose and return at once; wait_in_position tells when it is there."""
+        self._command_move(float(inclination_deg), float(toolface_deg), float(azimuth_deg))
+        self.target = (float(inclination_deg), float(toolface_deg), float(azimuth_deg))
+
+    def home(self) -> None:
+        """Start homing (to 0, 0, 0); wait_in_position waits for it like for a move."""
+        self._command_home()
+        self.target = (0.0, 0.0, 0.0)
+
+    def wait_in_position(self, timeout_s: float, tolerance_deg: float = 0.01, dwell_s: float = 0.2) -> StandState:
+        """Block until in position for ``dwell_s``; StandAlarm at once on an alarm; DeviceTimeout at ``timeout_s``."""
+        if self.target is None:
+            raise DeviceError(self.name, "wait_in_position called before any move_to or home")
+        deadline = time.monotonic() + timeout_s
+        in_position_since: float | None = None
+        while True:
+            state = self.read_state()
+            if state.alarms:
+                raise alarm_error(self.name, state.alarms)
+            errors = {axis: axis_error_deg(axis, state.angle_deg(axis), target)
+                      for axis, target in zip(AXES, self.target)}
+            now = time.monotonic()
+            if state.in_position and not state.moving and all(abs(e) <= tolerance_deg for e in errors.values()):
+                in_position_since = in_position_since or now
+                if now - in_position_since >= dwell_s:
+                    return state
+            else:
+                in_position_since = None
+            if now >= deadline:
+                raise DeviceTimeout(self.name, self._not_there(state, errors, timeout_s, tolerance_deg))
+            time.sleep(min(self.poll_interval_s, max(0.0, deadline - now)))
+
+    def _not_there(self, state: StandState, errors: dict, timeout_s: float, tolerance_deg: float) -> str:
+        late = [f"{axis} at {state.angle_deg(axis):.3f} deg (target {target:.3f}, off {errors[axis]:+.3f})"
+                for axis, target in zip(AXES, self.target) if abs(errors[axis]) > tolerance_deg]
+        status = "moving" if state.moving else ("reports in position" if state.in_position else "idle, not in position")
+        what = "; ".join(late) if late else f"every axis within {tolerance_deg:g} deg but the stand is {status}"
+        return f"not in position after {timeout_s:g} s: {what}; stand {status}"
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

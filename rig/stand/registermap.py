@@ -1,0 +1,185 @@
+"""A stand's Modbus register map, loaded from TOML: one definition that the driver and the simulator share.
+
+Real stands differ in addresses, data types and word order, so none of that is in code. A map
+names each register field (``status``, ``inclination_deg``, ``target_toolface_deg``, ``command``…),
+gives its 0-based holding-register address, its type (uint16, int16, uint32, int32, float32), a
+scale for integer types (engineering value = raw / scale), and the map's word and byte order. Bits
+of the status and alarm registers and the command codes are named too. docs/protocols.md lists the
+default map (rig/stand/maps/tx3s.toml).
+"""
+
+from __future__ import annotations
+
+import struct
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+MAPS_DIR = Path(__file__).parent / "maps"
+DEFAULT_MAP = "tx3s"
+
+#: type name -> (struct code of the big-endian value, registers)
+TYPES = {"uint16": ("H", 1), "int16": ("h", 1), "uint32": ("I", 2), "int32": ("i", 2), "float32": ("f", 2)}
+REQUIRED_FIELDS = ("status", "alarms", "inclination_deg", "toolface_deg", "azimuth_deg",
+                   "target_inclination_deg", "target_toolface_deg", "target_azimuth_deg", "command")
+REQUIRED_STATUS_BITS = ("moving", "in_position")
+REQUIRED_COMMANDS = ("move", "stop", "home", "reset")
+AXES = ("inclination", "toolface", "azimuth")
+
+
+class RegisterMapError(ValueError):
+    """The map file is wrong; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    address: int
+    type: str
+    scale: float = 1.0
+    access: str = "r"
+    unit: str = ""
+    description: str = ""
+
+    @property
+    def count(self) -> int:
+        return TYPES[self.type][1]
+
+
+@dataclass
+class RegisterMap:
+    name: str
+    unit_id: int
+    word_order: str
+    byte_order: str
+    fields: dict[str, Field]
+    status_bits: dict[str, int]
+    alarm_bits: dict[str, int]
+    commands: dict[str, int]
+    source: str = ""
+    max_read_gap: int = field(default=8)
+
+    # ---- values <-> registers -------------------------------------------------------------------
+    def encode(self, name: str, value: float) -> list[int]:
+        """Registers that carry ``value`` of field ``name``, in the map's word and byte order."""
+        f = self.fields[name]
+        code, count = TYPES[f.type]
+        raw = value if f.type == "float32" else int(round(value * f.scale))
+        try:
+            data = struct.pack(">" + code, raw)
+        except struct.error:
+            raise ValueError(f"{value} does not fit {f.type} register {name} (scale {f.scale:g})") from None
+        words = [int.from_bytes(data[i: i + 2], "big") for i in range(0, 2 * count, 2)]
+        if self.word_order == "little":
+            words.reverse()
+        if self.byte_order == "little":
+            words = [((w & 0xFF) << 8) | (w >> 8) for w in words]
+        return words
+
+    def decode(self, name: str, words: list[int]) -> float:
+        f = self.fields[name]
+        code, count = TYPES[f.type]
+        words = list(words[:count])
+        if self.byte_order == "little":
+            words = [((w & 0xFF) << 8) | (w >> 8) for w in words]
+        if self.word_order == "little":
+            words.reverse()
+        (raw,) = struct.unpack(">" + code, b"".join(w.to_bytes(2, "big") for w in words))
+        return float(raw) if f.type == "float32" else raw / f.scale
+
+    def to_words(self, values: dict[str, float]) -> dict[int, int]:
+        """{address: register} for several fields at once."""
+        words: dict[int, int] = {}
+        for name, value in values.items():
+            f = self.fields[name]
+            for offset, word in enumerate(self.encode(name, value)):
+                words[f.address + offset] = word
+        return words
+
+    def from_words(self, names, words: dict[int, int]) -> dict[str, float]:
+        return {n: self.decode(n, [words[self.fields[n].address + i] for i in range(self.fields[n].count)])
+                for n in names}
+
+    # ---- request planning ------------------------------------------------------------------------
+    def read_blocks(self, names) -> list[tuple[int, int]]:
+        """(start, count) reads that cover these fields; close fields share one request."""
+        spans = sorted((self.fields[n].address, self.fields[n].address + self.fields[n].count) for n in names)
+        blocks: list[list[int]] = []
+        for start, end in spans:
+            if blocks and start - blocks[-1][1] <= self.max_read_gap:
+                blocks[-1][1] = max(blocks[-1][1], end)
+            else:
+                blocks.append([start, end])
+        return [(start, end - start) for start, end in blocks]
+
+    @staticmethod
+    def write_runs(words: dict[int, int]) -> list[tuple[int, list[int]]]:
+        """Contiguous (start, registers) runs: one FC 16 request each."""
+        runs: list[tuple[int, list[int]]] = []
+        for address in sorted(words):
+            if runs and runs[-1][0] + len(runs[-1][1]) == address:
+                runs[-1][1].append(words[address])
+            else:
+                runs.append((address, [words[address]]))
+        return runs
+
+    def decode_bits(self, value: int, bits: dict[str, int]) -> list[str]:
+        return [name for name, bit in sorted(bits.items(), key=lambda kv: kv[1]) if value >> bit & 1]
+
+    def encode_bits(self, names, bits: dict[str, int]) -> int:
+        return sum(1 << bits[n] for n in names if n in bits)
+
+
+def load_register_map(name_or_path: str | Path = DEFAULT_MAP) -> RegisterMap:
+    """A shipped map by name (``tx3s``) or a TOML file by path."""
+    path = Path(name_or_path)
+    if not path.suffix and not path.exists():
+        path = MAPS_DIR / f"{name_or_path}.toml"
+    if not path.is_file():
+        shipped = ", ".join(sorted(p.stem for p in MAPS_DIR.glob("*.toml") if not p.stem.endswith("-ascii")))
+        raise RegisterMapError(f"register map {name_or_path!s} not found (shipped maps: {shipped})")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise RegisterMapError(f"{path}: not valid TOML: {error}") from None
+    return parse_register_map(data, str(path))
+
+
+def parse_register_map(data: dict, source: str = "<dict>") -> RegisterMap:
+    device = data.get("device", {})
+    word_order = device.get("word_order", "big")
+    byte_order = device.get("byte_order", "big")
+    for label, order in (("word_order", word_order), ("byte_order", byte_order)):
+        if order not in ("big", "little"):
+            raise RegisterMapError(f"{source}: device.{label} must be 'big' or 'little', not {order!r}")
+    fields = {}
+    for name, spec in data.get("registers", {}).items():
+        if not isinstance(spec, dict) or "address" not in spec or "type" not in spec:
+            raise RegisterMapError(f"{source}: registers.{name} needs an address and a type")
+        if spec["type"] not in TYPES:
+            raise RegisterMapError(f"{source}: registers.{name}: type {spec['type']!r} is not one of {', '.join(TYPES)}")
+        fields[name] = Field(name, int(spec["address"]), spec["type"], float(spec.get("scale", 1.0)),
+                             spec.get("access", "r"), spec.get("unit", ""), spec.get("description", ""))
+    missing = [n for n in REQUIRED_FIELDS if n not in fields]
+    if missing:
+        raise RegisterMapError(f"{source}: registers {', '.join(missing)} are missing")
+    _check_overlaps(fields, source)
+    status_bits = {k: int(v) for k, v in data.get("status_bits", {}).items()}
+    commands = {k: int(v) for k, v in data.get("commands", {}).items()}
+    for label, names, table in (("status_bits", REQUIRED_STATUS_BITS, status_bits),
+                                ("commands", REQUIRED_COMMANDS, commands)):
+        lacking = [n for n in names if n not in table]
+        if lacking:
+            raise RegisterMapError(f"{source}: {label} {', '.join(lacking)} are missing")
+    return RegisterMap(device.get("name", Path(source).stem), int(device.get("unit", 1)), word_order, byte_order,
+                       fields, status_bits, {k: int(v) for k, v in data.get("alarm_bits", {}).items()},
+                       commands, source)
+
+
+def _check_overlaps(fields: dict[str, Field], source: str) -> None:
+    taken: dict[int, str] = {}
+    for f in fields.values():
+        for address in range(f.address, f.address + f.count):
+            if address in taken:
+                raise RegisterMapError(f"{source}: registers {taken[address]} and {f.name} overlap at {address}")
+            taken[address] = f.name

@@ -1,0 +1,107 @@
+"""A line-oriented serial port (pyserial): real ports, pty paths and ``socket://HOST:PORT`` URLs.
+
+One SerialLine owns one port; its lock serialises whole exchanges (command out, reply or frames
+in), because a reply read by the wrong caller is worse than a wait. pyserial never raises on a
+read timeout, it returns a partial line, so every read here checks for the terminator and turns a
+missing one into DeviceTimeout. A port error closes the port; the next exchange reopens it once,
+and LinkLost says so if that fails too.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import serial
+
+from rig.transport.errors import DeviceTimeout, LinkLost
+
+DEFAULT_TIMEOUT_S = 0.5
+
+
+class SerialLine:
+    """One serial port opened lazily; ``exchange`` and ``read_line`` are the only ways to use it."""
+
+    def __init__(self, url: str, device: str, baud: int = 115200, timeout_s: float = DEFAULT_TIMEOUT_S,
+                 terminator: bytes = b"\r\n"):
+        self.url = url
+        self.device = device
+        self.baud = baud
+        self.timeout_s = timeout_s
+        self.terminator = terminator
+        self.lock = threading.RLock()
+        self._port: serial.SerialBase | None = None
+
+    def _open(self) -> serial.SerialBase:
+        if self._port is not None:
+            return self._port
+        try:
+            port = serial.serial_for_url(self.url, baudrate=self.baud, timeout=self.timeout_s,
+                                         write_timeout=self.timeout_s, do_not_open=True)
+            port.open()
+        except (serial.SerialException, OSError, ValueError) as error:
+            raise LinkLost(self.device, f"cannot open {self.url}: {error}") from None
+        self._port = port
+        return port
+
+    def drop(self) -> None:
+        """Close the port; the next use reopens it."""
+        with self.lock:
+            if self._port is not None:
+                try:
+                    self._port.close()
+                except Exception:
+                    pass
+                self._port = None
+
+    close = drop
+
+    def write_line(self, text: str) -> None:
+        with self.lock:
+            port = self._open()
+            try:
+                port.reset_input_buffer()  # a late reply to an earlier request is not ours
+                port.write(text.encode("ascii") + self.terminator)
+                port.flush()
+            except (serial.SerialException, OSError) as error:
+                self.drop()
+                raise LinkLost(self.device, f"write to {self.url} failed: {error}") from None
+
+    def read_line(self, timeout_s: float | None = None) -> str:
+        """One line without its terminator; DeviceTimeout if none completes within ``timeout_s``."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        with self.lock:
+            port = self._open()
+            deadline = time.monotonic() + timeout_s
+            buffer = b""
+            try:
+                while True:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        break
+                    port.timeout = remaining
+                    chunk = port.read_until(self.terminator)
+                    buffer += chunk
+                    if buffer.endswith(self.terminator):
+                        return buffer[: -len(self.terminator)].decode("ascii", errors="replace")
+            except (serial.SerialException, OSError) as error:
+                self.drop()
+                raise LinkLost(self.device, f"read from {self.url} failed: {error}") from None
+            detail = f" (partial: {buffer[:40]!r})" if buffer else ""
+            raise DeviceTimeout(self.device, f"no reply line within {timeout_s:g} s on {self.url}{detail}")
+
+    def exchange(self, text: str, timeout_s: float | None = None, retries: int = 1) -> str:
+        """Send one command line and return the reply line, retrying a timeout or a lost link."""
+        last: Exception | None = None
+        with self.lock:
+            for _ in range(retries + 1):
+                try:
+                    self.write_line(text)
+                    return self.read_line(timeout_s)
+                except DeviceTimeout as error:
+                    last = error
+                except LinkLost as error:
+                    last = error
+                    self.drop()
+            assert last is not None
+            raise last
