@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rig.stand.base import Stand, StandState
+from rig.stand.base import Stand, StandAlarm, StandState, alarm_error
 from rig.stand.commandset import CommandSet
 from rig.transport.errors import DeviceError, DeviceTimeout
 from rig.transport.serial_line import SerialLine
@@ -30,10 +30,20 @@ class AsciiStand(Stand):
             error = self.commands.error.parse(reply)
             if error is not None:
                 code = error.get("code")
+                if code in self.commands.alarm_codes:
+                    raise self._alarm(self.commands.alarm_codes[code])
                 meaning = self.commands.error_codes.get(code, "")
                 raise DeviceError(self.name, f"{request!r} refused: error {code} {error.get('message', meaning)}".rstrip())
             problem = f"unexpected reply {reply[:60]!r}"
         raise DeviceTimeout(self.name, f"{request!r}: {problem} after {self.retries + 1} tries on {self.line.url}")
+
+    def _alarm(self, kind: str) -> StandAlarm:
+        """The alarm behind a refusal, with its axis when the stand's state names one."""
+        try:
+            alarms = self.read_state().alarms
+        except DeviceError:
+            alarms = []
+        return alarm_error(self.name, alarms) if alarms else StandAlarm(self.name, kind)
 
     def _exchange_once(self, request: str) -> str | None:
         try:

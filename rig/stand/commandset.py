@@ -76,6 +76,7 @@ class CommandSet:
     replies: dict[str, Template]
     error: Template
     error_codes: dict[int, str]
+    alarm_codes: dict[int, str]
     source: str = ""
 
     def match_request(self, line: str) -> tuple[str, dict] | None:
@@ -111,4 +112,5 @@ def load_command_set(name_or_path: str | Path = DEFAULT_COMMAND_SET) -> CommandS
                       {c: Template(s["request"]) for c, s in commands.items()},
                       {c: Template(s["reply"]) for c, s in commands.items()},
                       Template(error.get("reply", "ERR {code:d} {message}")),
-                      {int(k): v for k, v in error.get("codes", {}).items()}, str(path))
+                      {int(k): v for k, v in error.get("codes", {}).items()},
+                      {int(k): v for k, v in error.get("alarms", {}).items()}, str(path))

@@ -1,0 +1,173 @@
+"""Device commands: `rig sim`, `rig stand status|move|stop|home STAND`, `rig probe read|identify PROBE`.
+
+STAND and PROBE are URLs (see rig.stand.open_stand / rig.probe.open_probe) or names from a stands
+config file (TOML: [stands.NAME] url = "...", [probes.NAME] url = "..."), given by --config or the
+RIG_DEVICES environment variable. Device errors become one-line messages that name the device.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import threading
+import tomllib
+from pathlib import Path
+
+from rig.cli.main import CommandError
+from rig.transport.errors import DeviceError
+
+
+def register(subparsers) -> None:
+    sim = subparsers.add_parser("sim", help="run simulated stands with probes over Modbus TCP/RTU, ASCII and serial")
+    sim.add_argument("--stands", type=int, default=1, help="number of stands (default 1)")
+    sim.add_argument("--modbus-port", type=int, default=5020,
+                     help="Modbus TCP port of stand 1; stand k gets PORT+k-1 (default 5020; 0: free ports)")
+    sim.add_argument("--probe-port", type=int, default=None,
+                     help="probe TCP port of stand 1 (default MODBUS_PORT + 10·ceil(N/10))")
+    sim.add_argument("--control-port", type=int, default=0, help="control socket port (default: a free one)")
+    sim.add_argument("--time-scale", type=float, default=1.0, help="sim seconds per wall second (default 1)")
+    sim.add_argument("--seed", type=int, default=1, help="seed of stand 1's probe and pose errors (default 1)")
+    sim.add_argument("--map", default="tx3s", help="register map name or TOML path (default tx3s)")
+    sim.add_argument("--commands", default="tx3s-ascii", help="ASCII command set name or TOML path")
+    sim.add_argument("--fault", action="append", default=[], metavar="[STAND:]NAME[=VALUE]",
+                     help="switch a fault on at start, e.g. sim-1:estop, 2:delay_s=0.3, drop_rate=0.1 (repeatable)")
+    sim.set_defaults(handler=run_sim)
+
+    stand = subparsers.add_parser("stand", help="talk to a stand: status, move, stop, home")
+    stand_actions = stand.add_subparsers(dest="action", metavar="ACTION", required=True)
+    for action, help_text in (("status", "print pose, motion and alarms"), ("move", "move to a pose"),
+                              ("stop", "stop the axes"), ("home", "home the axes"),
+                              ("reset", "clear latched alarms")):
+        sub = stand_actions.add_parser(action, help=help_text)
+        sub.add_argument("stand", metavar="STAND", help="URL (modbus-tcp://HOST:PORT, ...) or configured name")
+        _device_options(sub)
+        if action in ("move", "home"):
+            if action == "move":
+                sub.add_argument("--inclination", type=float, required=True, metavar="DEG")
+                sub.add_argument("--toolface", type=float, required=True, metavar="DEG")
+                sub.add_argument("--azimuth", type=float, default=0.0, metavar="DEG")
+            sub.add_argument("--wait", action="store_true", help="wait until in position")
+            sub.add_argument("--wait-timeout", type=float, default=120.0, metavar="S")
+            sub.add_argument("--tolerance", type=float, default=0.01, metavar="DEG")
+            sub.add_argument("--dwell", type=float, default=0.2, metavar="S")
+        sub.set_defaults(handler=run_stand)
+
+    probe = subparsers.add_parser("probe", help="talk to a probe: identify, read")
+    probe_actions = probe.add_subparsers(dest="action", metavar="ACTION", required=True)
+    for action, help_text in (("read", "sample N readings and print their statistics"),
+                              ("identify", "print serial, firmware and channels")):
+        sub = probe_actions.add_parser(action, help=help_text)
+        sub.add_argument("probe", metavar="PROBE", help="URL (serial:///dev/pts/9, socket://HOST:PORT) or name")
+        _device_options(sub)
+        if action == "read":
+            sub.add_argument("--count", type=int, default=64, help="readings to average (default 64)")
+        sub.set_defaults(handler=run_probe)
+
+
+def _device_options(parser) -> None:
+    parser.add_argument("--config", default=os.environ.get("RIG_DEVICES"), metavar="DEVICES.toml",
+                        help="stands/probes config file (default: $RIG_DEVICES)")
+    parser.add_argument("--timeout", type=float, default=None, metavar="S", help="per-request timeout")
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+
+
+def load_devices_config(path: str | None) -> dict | None:
+    if not path:
+        return None
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise CommandError(f"devices config {path} not found") from None
+    except tomllib.TOMLDecodeError as error:
+        raise CommandError(f"devices config {path} is not valid TOML: {error}") from None
+
+
+def run_stand(args) -> int:
+    from rig.stand import open_stand
+
+    stand = open_stand(args.stand, load_devices_config(args.config), timeout_s=args.timeout)
+    try:
+        if args.action == "move":
+            stand.move_to(args.inclination, args.toolface, args.azimuth)
+        elif args.action == "home":
+            stand.home()
+        elif args.action == "stop":
+            stand.stop()
+        elif args.action == "reset":
+            stand.reset_alarms()
+        if getattr(args, "wait", False):
+            state = stand.wait_in_position(args.wait_timeout, args.tolerance, args.dwell)
+        else:
+            state = stand.read_state()
+    except DeviceError as error:
+        raise CommandError(str(error)) from None
+    finally:
+        stand.close()
+    _print_state(stand.name, state, args.json)
+    return 0
+
+
+def _print_state(name: str, state, as_json: bool) -> None:
+    data = {"stand": name, "inclination_deg": state.inclination_deg, "toolface_deg": state.toolface_deg,
+            "azimuth_deg": state.azimuth_deg, "moving": state.moving, "in_position": state.in_position,
+            "alarms": state.alarms}
+    if as_json:
+        print(json.dumps(data))
+        return
+    motion = "moving" if state.moving else ("in position" if state.in_position else "idle")
+    print(f"{name}: inclination {state.inclination_deg:9.4f} deg  toolface {state.toolface_deg:9.4f} deg  "
+          f"azimuth {state.azimuth_deg:9.4f} deg  {motion}  alarms: {', '.join(state.alarms) or 'none'}")
+
+
+def run_probe(args) -> int:
+    from rig.probe import open_probe
+
+    probe = open_probe(args.probe, load_devices_config(args.config), timeout_s=args.timeout)
+    try:
+        identity = probe.identify()
+        sample = probe.sample(args.count) if args.action == "read" else None
+    except DeviceError as error:
+        raise CommandError(str(error)) from None
+    finally:
+        probe.close()
+    if args.json:
+        data = {"serial": identity.serial, "firmware": identity.firmware, "channels": identity.channels,
+                "sample_rate_hz": identity.sample_rate_hz}
+        if sample is not None:
+            data.update(stats={k: vars(v) for k, v in sample.channels.items()}, rejected=sample.rejected,
+                        stationary=sample.stationary, spread_g=sample.spread_g, drift_g=sample.drift_g)
+        print(json.dumps(data))
+        return 0
+    print(f"probe {identity.serial}  firmware {identity.firmware}  channels {', '.join(identity.channels)}")
+    if sample is not None:
+        for name, stats in sample.channels.items():
+            print(f"  {name:14s} mean {stats.mean:+.6f}  std {stats.std:.6f}  n {stats.count}")
+        rejected = ", ".join(f"{k} {v}" for k, v in sample.rejected.items())
+        verdict = "stationary" if sample.stationary else "NOT stationary"
+        print(f"  {verdict} (spread {sample.spread_g:.6f} g, drift {sample.drift_g:.6f} g); rejected: {rejected}")
+    return 0
+
+
+def run_sim(args) -> int:
+    from rig.sim import SimulatedLine, parse_fault_option
+
+    faults = [parse_fault_option(text) for text in args.fault]
+    line = SimulatedLine(args.stands, args.modbus_port, args.time_scale, args.seed, probe_port=args.probe_port,
+                         control_port=args.control_port, register_map=args.map, command_set=args.commands)
+    for stand, name, value in faults:  # before serving, so the first request already sees them
+        line.set_fault(stand, name, value)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        line.start()
+        print(json.dumps(line.endpoints()), flush=True)
+        while not stop.wait(0.5):
+            pass
+    finally:
+        line.stop()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    print("rig sim: stopped", file=sys.stderr)
+    return 0
