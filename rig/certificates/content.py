@@ -1,0 +1,212 @@
+"""What a certificate says: the body dict, built from a run's facts (schema: docs/certificate-schema.md).
+
+The body holds what ISO/IEC 17025 §7.8.2 and §7.8.4 ask of a calibration certificate where it
+applies (item, stand and traceability, method, dates, operator, conditions, results with units and
+uncertainty, decision rule, authorisation) and enough to recompute it: the raw readings, the
+coefficient file with standard errors, the residuals, the model and sequence with versions and a
+hash, and the software version. It is plain JSON (no NaN: a missing number is null), so the
+signature over its canonical form (signing.py) survives a round trip through any JSON tool.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime, timezone
+
+from rig import __version__
+
+CERTIFICATE_FORMAT = "rig-certificate"
+CERTIFICATE_FORMAT_VERSION = 1
+#: The stand's attitude accuracy when its record does not say (TX-3S: ≤ ±0.05°).
+DEFAULT_STAND_ACCURACY_DEG = 0.05
+COVERAGE_FACTOR = 2.0
+TITLE = "Calibration certificate: triaxial accelerometer of a borehole survey probe"
+UNCERTAINTY_METHOD = (
+    "GUM (JCGM 100): u_c = sqrt(u_v^2 + u_s^2), U = k*u_c with k = 2 (about 95 % coverage). u_v is the RMS "
+    "angle error over the verification poses (type A: probe noise, residual model error and the stand's "
+    "pose error as they appear at poses the fit did not see); u_s = a/sqrt(3) is the stand's attitude "
+    "accuracy ±a taken as a rectangular distribution (type B). Counting the stand's error in both terms "
+    "errs on the safe side."
+)
+DEFAULT_STATEMENTS = [
+    "The results relate only to the item calibrated, as received, under the conditions stated.",
+    "This certificate shall not be reproduced except in full. Its signature covers the JSON form; "
+    "the PDF is a rendering of it.",
+]
+
+
+class CertificateContentError(ValueError):
+    """Facts that cannot make a certificate; the message says which and what to do."""
+
+
+def _plain(value):
+    """numpy values into JSON-ready Python; NaN and infinities become null (JSON has none)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        return _plain(value.tolist())
+    if isinstance(value, bool) or value is None or isinstance(value, (str, int)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if hasattr(value, "item"):
+        return _plain(value.item())
+    return str(value)
+
+
+def expanded_uncertainty_deg(rms_error_deg: float | None, stand_accuracy_deg: float = DEFAULT_STAND_ACCURACY_DEG,
+                             k: float = COVERAGE_FACTOR) -> dict:
+    """Expanded uncertainty of an angle: U = k·sqrt(rms² + (a/√3)²), with its parts (see UNCERTAINTY_METHOD)."""
+    stand_u = stand_accuracy_deg / math.sqrt(3.0)
+    if rms_error_deg is None:
+        return {"expanded_deg": None, "coverage_factor": k, "standard_deg": None,
+                "verification_rms_deg": None, "stand_standard_deg": stand_u,
+                "note": "not evaluated: the run has no verification of this angle"}
+    combined = math.hypot(rms_error_deg, stand_u)
+    return {"expanded_deg": k * combined, "coverage_factor": k, "standard_deg": combined,
+            "verification_rms_deg": rms_error_deg, "stand_standard_deg": stand_u}
+
+
+READING_KEYS = ("pose_index", "attempt", "position", "inclination_deg", "toolface_deg", "azimuth_deg",
+                "stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg", "ax", "ay", "az",
+                "ax_std", "ay_std", "az_std", "bx", "by", "bz", "count", "rejected_count", "temperature_c", "at")
+
+
+def certificate_reading(row: dict, include_raw_samples: bool = True) -> dict:
+    """One pose reading as the certificate lists it (from a pose_readings row or any dict like it)."""
+    reading = {key: row.get(key) for key in READING_KEYS}
+    if include_raw_samples:
+        reading["raw_samples"] = row.get("raw_samples")
+    return reading
+
+
+def _conditions(readings: list[dict], extra: dict | None) -> dict:
+    temperatures = [r["temperature_c"] for r in readings if r.get("temperature_c") is not None]
+    conditions = {
+        "temperature_c": None if not temperatures else {
+            "mean": sum(temperatures) / len(temperatures), "min": min(temperatures), "max": max(temperatures),
+            "readings": len(temperatures), "source": "the probe's temperature sensor at each pose"},
+    }
+    conditions.update(extra or {})
+    return conditions
+
+
+def _residuals(solution: dict) -> dict:
+    diagnostics = solution.get("diagnostics") or {}
+    axes = diagnostics.get("axes") or {}
+    positions = diagnostics.get("positions") or []
+    rows = []
+    if axes:
+        length = len(next(iter(axes.values())).get("residuals", []))
+        for i in range(length):
+            rows.append({"pose_index": i, "position": positions[i] if i < len(positions) else None,
+                         **{axis: axes[axis]["residuals"][i] for axis in ("x", "y", "z") if axis in axes}})
+    return {
+        "unit": diagnostics.get("residual_unit", solution.get("unit")),
+        "definition": "measured − model(true) of the fit, per axis, at each calibration pose",
+        "rms": {axis: axes[axis].get("rms_residual") for axis in axes},
+        "poses": rows,
+        "outliers": diagnostics.get("outliers", []),
+    }
+
+
+def _day(timestamp: str | None) -> str | None:
+    return None if not timestamp else str(timestamp)[:10]
+
+
+def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list[dict],
+          verification: dict | None, authorised_by: str | dict, issued_at: str | None = None,
+          probe_model: str | None = None, laboratory: dict | None = None, supersedes: dict | None = None,
+          result: str | None = None, conditions: dict | None = None, include_raw_samples: bool = True,
+          statements: list[str] | None = None) -> dict:
+    """The certificate body (unsigned) for one finished run.
+
+    run: a run_state() dict (id, probe_serial, sequence_name, sequence_sha256, model, operator,
+    created_at, software_version, options); stand: a stands row; solution: Solution.to_dict();
+    readings: the committed pose readings; verification: the runner's verification dict (or None,
+    then ``result`` must be given); supersedes: {"id", "number", "reason"} for a reissue.
+    """
+    if not number:
+        raise CertificateContentError("a certificate needs its number; take it from next_certificate_number")
+    if not solution or solution.get("format") != "rig-coefficients":
+        raise CertificateContentError("solution must be Solution.to_dict() (format 'rig-coefficients')")
+    if not readings:
+        raise CertificateContentError("a certificate needs the run's readings; the run has none committed")
+    if verification is not None:
+        verified = verification.get("result")
+        if result is not None and result != verified:
+            raise CertificateContentError(f"result {result!r} contradicts the verification's {verified!r}")
+        result = verified
+    if result not in ("pass", "fail"):
+        raise CertificateContentError("the result must be 'pass' or 'fail' (give the verification, or result=)")
+    if supersedes is not None and not (supersedes.get("id") and supersedes.get("reason")):
+        raise CertificateContentError("a reissue must name the certificate it supersedes (id, number) and why")
+    issued_at = issued_at or datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    authoriser = {"name": authorised_by} if isinstance(authorised_by, str) else dict(authorised_by)
+    authoriser.setdefault("at", issued_at)
+    stand_accuracy = stand.get("reference_uncertainty_deg") or DEFAULT_STAND_ACCURACY_DEG
+    times = [r.get("at") for r in readings if r.get("at")]
+    decision_rule = (verification or {}).get("decision_rule") or {
+        "text": "no verification poses were measured: the result is the runner's decision (see result_basis)"}
+    body = {
+        "format": CERTIFICATE_FORMAT,
+        "format_version": CERTIFICATE_FORMAT_VERSION,
+        "title": TITLE,
+        "number": number,
+        "probe_serial": run["probe_serial"],
+        "result": result,
+        "issued_at": issued_at,
+        "calibration_date": _day(max(times) if times else run.get("created_at")),
+        "laboratory": laboratory or {"name": "rig calibration laboratory"},
+        "item": {"probe_serial": run["probe_serial"], "model": probe_model,
+                 "description": "triaxial MEMS accelerometer of a measurement-while-drilling survey probe"},
+        "stand": {
+            "id": stand["id"], "name": stand.get("name"), "model": stand.get("model"),
+            "reference_certificate": stand.get("reference_certificate"),
+            "reference_due_date": stand.get("reference_due_date"),
+            "attitude_accuracy_deg": stand_accuracy,
+            "traceability": stand.get("traceability") or (
+                "the stand's attitude is traceable through its own calibration certificate "
+                f"{stand.get('reference_certificate') or '(not recorded)'}"),
+        },
+        "method": {
+            "procedure": ("the probe is rolled through the sequence's poses on the stand; at each pose the mean of "
+                          "the accelerometer samples is recorded; the error model's coefficients are fitted by "
+                          "least squares (YAN 2017, eq. 5); the corrected angles are then verified at poses "
+                          "the fit did not use"),
+            "model": solution.get("model"), "model_version": solution.get("model_version"),
+            "model_description": solution.get("model_description"),
+            "sequence_name": run.get("sequence_name"), "sequence_sha256": run.get("sequence_sha256"),
+            "verification_sequence": (verification or {}).get("sequence"),
+            "software": "rig", "software_version": run.get("software_version") or __version__,
+            "certificate_software_version": __version__,
+            "reference": "YAN Bin, Coal Geology & Exploration 45(4) 144-148, 2017",
+        },
+        "run": {"id": run.get("id", run.get("run_id")), "created_at": run.get("created_at"),
+                "first_reading_at": min(times) if times else None, "last_reading_at": max(times) if times else None,
+                "options": run.get("options") or {}},
+        "operator": run.get("operator"),
+        "authorised_by": authoriser,
+        "conditions": _conditions(readings, conditions),
+        "units": {"angles": "deg", "acceleration": solution.get("unit", "g"), "g0": solution.get("g0"),
+                  "temperature": "degC"},
+        "coefficients": solution,
+        "residuals": _residuals(solution),
+        "readings": [certificate_reading(r, include_raw_samples) for r in readings],
+        "verification": verification,
+        "uncertainty": {
+            "inclination": expanded_uncertainty_deg(
+                ((verification or {}).get("inclination_error_deg") or {}).get("rms"), stand_accuracy),
+            "toolface": expanded_uncertainty_deg(
+                ((verification or {}).get("toolface_error_deg") or {}).get("rms"), stand_accuracy),
+            "method": UNCERTAINTY_METHOD,
+        },
+        "decision_rule": decision_rule,
+        "result_basis": "the decision rule applied to the verification errors" if verification else
+                        "no verification: the runner's result",
+        "supersedes": supersedes,
+        "statements": statements or DEFAULT_STATEMENTS,
+    }
+    return _plain(body)

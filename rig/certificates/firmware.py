@@ -1,0 +1,102 @@
+"""The coefficient file the probe's firmware loads: fixed-order text lines with a CRC32 (docs/formats.md).
+
+Why this shape: a probe's microcontroller parses it with fgets/strtod in a few lines of C, always
+finds the 24 coefficients of eq. 5 in the same order, and can tell a truncated or corrupted upload
+by its CRC. A linear model (linear12, linear6) is written as eq. 5 with its missing terms 0, which
+is the same map, so the firmware needs one loader.
+
+    RIGCOEF 1
+    SERIAL SIM00001
+    CERTIFICATE RIG-2026-000001
+    MODEL yan2017 1
+    G0 1
+    UNIT g
+    K11 1.0123456789012345
+    ... (24 lines: k11 k12 k13 b1 k14 k15 k16 k17, then axis 2, then axis 3)
+    CRC32 89ABCDEF
+
+Values are written with 17 significant digits (repr of a double), so the file round-trips exactly.
+The CRC32 (zlib, IEEE 802.3) covers every byte before the CRC32 line, LF line endings, ASCII only.
+"""
+
+from __future__ import annotations
+
+import re
+import zlib
+
+FIRMWARE_FORMAT = "RIGCOEF"
+FIRMWARE_FORMAT_VERSION = 1
+#: Eq. 5's coefficients in the order the firmware reads them: per axis k_j1 k_j2 k_j3 b_j k_j4..k_j7.
+ORDER = [name for j in (1, 2, 3) for name in (f"k{j}1", f"k{j}2", f"k{j}3", f"b{j}", f"k{j}4", f"k{j}5", f"k{j}6",
+                                              f"k{j}7")]
+_TOKEN = re.compile(r"^[A-Za-z0-9._:/+-]{1,64}$")
+
+
+class FirmwareFileError(ValueError):
+    """A coefficient file the firmware would refuse; the message says why."""
+
+
+def _token(value, what: str) -> str:
+    text = str(value if value is not None else "-")
+    if not _TOKEN.match(text):
+        raise FirmwareFileError(f"{what} {text!r} cannot go into the firmware file: use letters, digits and ._:/+- "
+                                "only, at most 64 characters")
+    return text
+
+
+def coefficient_file(solution: dict, serial: str, certificate_number: str | None = None) -> str:
+    """The firmware text for a coefficient dict (Solution.to_dict()); serial and number identify it."""
+    values = {name: entry["value"] for name, entry in solution["coefficients"].items()}
+    unknown = set(values) - set(ORDER)
+    if unknown:
+        raise FirmwareFileError(f"coefficients {', '.join(sorted(unknown))} are not part of eq. 5's 24")
+    lines = [
+        f"{FIRMWARE_FORMAT} {FIRMWARE_FORMAT_VERSION}",
+        f"SERIAL {_token(serial, 'serial')}",
+        f"CERTIFICATE {_token(certificate_number, 'certificate number')}",
+        f"MODEL {_token(solution['model'], 'model')} {int(solution.get('model_version') or 1)}",
+        f"G0 {float(solution.get('g0', 1.0))!r}",
+        f"UNIT {_token(solution.get('unit', 'g'), 'unit')}",
+    ]
+    lines += [f"{name.upper()} {float(values.get(name, 0.0))!r}" for name in ORDER]
+    text = "\n".join(lines) + "\n"
+    return text + f"CRC32 {zlib.crc32(text.encode('ascii')):08X}\n"
+
+
+def certificate_coefficient_file(certificate: dict) -> str:
+    """The firmware file of a certificate: its coefficients, its probe serial and its number."""
+    return coefficient_file(certificate["coefficients"], certificate["probe_serial"], certificate["number"])
+
+
+def parse_coefficient_file(text: str) -> dict:
+    """Read a firmware file back: {"serial", "certificate", "model", "model_version", "g0", "unit",
+    "coefficients": {name: value}}; raises FirmwareFileError on any defect (CRC, order, count)."""
+    if "\r" in text:
+        raise FirmwareFileError("the file has CR line endings; the format uses LF only")
+    body, separator, crc_line = text.rstrip("\n").rpartition("\n")
+    if not separator or not crc_line.startswith("CRC32 "):
+        raise FirmwareFileError("the last line must be 'CRC32 XXXXXXXX'; the file is truncated or not a coefficient file")
+    expected = f"{zlib.crc32((body + chr(10)).encode('ascii')):08X}"
+    if crc_line.split(" ", 1)[1].strip().upper() != expected:
+        raise FirmwareFileError(f"CRC32 mismatch (file says {crc_line[6:]}, content gives {expected}): the file is corrupt")
+    lines = body.split("\n")
+    header = [line.split(" ") for line in lines[:6]]
+    keys = [fields[0] for fields in header]
+    if keys != [FIRMWARE_FORMAT, "SERIAL", "CERTIFICATE", "MODEL", "G0", "UNIT"]:
+        raise FirmwareFileError(f"unexpected header {keys}; is this a {FIRMWARE_FORMAT} file?")
+    if header[0][1] != str(FIRMWARE_FORMAT_VERSION):
+        raise FirmwareFileError(f"format version {header[0][1]} is not supported (this reads {FIRMWARE_FORMAT_VERSION})")
+    coefficient_lines = lines[6:]
+    names = [line.split(" ")[0] for line in coefficient_lines]
+    if names != [name.upper() for name in ORDER]:
+        raise FirmwareFileError("the coefficient lines are not the 24 of eq. 5 in the fixed order (docs/formats.md)")
+    return {
+        "format_version": int(header[0][1]),
+        "serial": header[1][1],
+        "certificate": None if header[2][1] == "-" else header[2][1],
+        "model": header[3][1],
+        "model_version": int(header[3][2]),
+        "g0": float(header[4][1]),
+        "unit": header[5][1],
+        "coefficients": {name: float(line.split(" ")[1]) for name, line in zip(ORDER, coefficient_lines)},
+    }
