@@ -220,3 +220,36 @@ def test_standalone_verification_without_rig_or_database(tmp_path, issued):
                          capture_output=True, text=True, timeout=60)
     assert run.returncode == 1 and run.stdout.startswith("INVALID")
     assert signing.main([str(tmp_path / "missing.json")]) == 1
+
+
+def test_concurrent_issues_get_distinct_numbers(tmp_path, monkeypatch):
+    import threading
+
+    monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
+    path = tmp_path / "numbers.db"
+    setup = store.open_db(path)
+    runs = []
+    for seed in range(4):
+        facts = record_simulated_run(setup, seed=20 + seed, serial=f"N{seed}")
+        runs.append((facts["run"]["id"], facts["verification"]))
+    setup.close()
+    barrier = threading.Barrier(len(runs))
+    numbers, errors = [], []
+
+    def issuer(run_id, verification):
+        conn = store.open_db(path)
+        try:
+            barrier.wait()
+            numbers.append(issue_certificate(conn, run_id, verification, "qa-lead")["number"])
+        except Exception as error:
+            errors.append(repr(error))
+        finally:
+            conn.close()
+
+    threads = [threading.Thread(target=issuer, args=run) for run in runs]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(30)
+    assert errors == []
+    assert sorted(n[-6:] for n in numbers) == ["000001", "000002", "000003", "000004"]

@@ -14,6 +14,7 @@ import math
 from datetime import datetime, timezone
 
 from rig import __version__
+from rig.store._json import plain
 
 CERTIFICATE_FORMAT = "rig-certificate"
 CERTIFICATE_FORMAT_VERSION = 1
@@ -37,23 +38,6 @@ DEFAULT_STATEMENTS = [
 
 class CertificateContentError(ValueError):
     """Facts that cannot make a certificate; the message says which and what to do."""
-
-
-def _plain(value):
-    """numpy values into JSON-ready Python; NaN and infinities become null (JSON has none)."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-        return _plain(value.tolist())
-    if isinstance(value, bool) or value is None or isinstance(value, (str, int)):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if hasattr(value, "item"):
-        return _plain(value.item())
-    return str(value)
 
 
 def expanded_uncertainty_deg(rms_error_deg: float | None, stand_accuracy_deg: float = DEFAULT_STAND_ACCURACY_DEG,
@@ -209,4 +193,4 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
         "supersedes": supersedes,
         "statements": statements or DEFAULT_STATEMENTS,
     }
-    return _plain(body)
+    return plain(body, non_finite="null")

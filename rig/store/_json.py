@@ -7,24 +7,30 @@ import math
 from typing import Any
 
 
-def plain(value: Any) -> Any:
-    """numpy scalars/arrays and tuples into JSON-ready Python; NaN/inf refused with a clear error."""
+def plain(value: Any, non_finite: str = "refuse") -> Any:
+    """numpy scalars/arrays and tuples into JSON-ready Python.
+
+    NaN and infinities (JSON has none) are refused with a clear error, or become null when
+    non_finite="null" (a certificate says "no value" rather than failing to issue).
+    """
     if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
+        return {str(k): plain(v, non_finite) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
+        return [plain(v, non_finite) for v in value]
     if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-        return plain(value.tolist())
+        return plain(value.tolist(), non_finite)
     if isinstance(value, bool) or value is None or isinstance(value, str):
         return value
     if isinstance(value, int):
         return int(value)
     if isinstance(value, float):
         if not math.isfinite(value):
+            if non_finite == "null":
+                return None
             raise ValueError("a value is NaN or infinite; store null (None) for a missing number instead")
         return float(value)
     if hasattr(value, "item"):
-        return plain(value.item())
+        return plain(value.item(), non_finite)
     raise TypeError(f"cannot store a {type(value).__name__} as JSON; convert it to numbers, text, lists or dicts")
 
 
