@@ -20,7 +20,7 @@ from rig.stand.modbus_stand import ModbusStand
 from rig.stand.registermap import load_register_map
 from rig.transport.config import resolve_device
 from rig.transport.errors import DeviceError, DeviceTimeout, LinkLost
-from rig.transport.modbus import ModbusEndpoint, modbus_link
+from rig.transport.modbus import DEFAULT_RETRIES, DEFAULT_TIMEOUT_S, ModbusEndpoint, modbus_link
 from rig.transport.serial_line import SerialLine
 
 __all__ = ["Stand", "StandState", "StandAlarm", "DeviceError", "DeviceTimeout", "LinkLost", "ModbusStand",
@@ -35,8 +35,10 @@ def open_stand(url_or_name: str, config: dict | None = None, *, name: str | None
     stand_name, url, configured = resolve_device(url_or_name, config, "stands")
     parts = urlsplit(url)
     query = {**configured, **dict(parse_qsl(parts.query)), **options}
-    timeout_s = float(timeout_s if timeout_s is not None else query.get("timeout", 0.5))
-    retries = int(retries if retries is not None else query.get("retries", 2))
+    if timeout_s is None and "timeout" in query:
+        timeout_s = float(query["timeout"])
+    if retries is None and "retries" in query:
+        retries = int(query["retries"])
     stand_name = name or query.get("name") or stand_name
     scheme = parts.scheme
     if scheme == "modbus-tcp":
@@ -57,9 +59,9 @@ def open_stand(url_or_name: str, config: dict | None = None, *, name: str | None
         port_url = parts.path if scheme == "ascii" else f"socket://{parts.netloc}"
         if not port_url:
             raise ValueError(f"{url}: ascii needs a device path, e.g. ascii:///dev/ttyS0")
-        line = SerialLine(port_url, stand_name, int(query.get("baud", command_set.baud)), timeout_s,
-                          command_set.terminator)
-        return AsciiStand(stand_name, line, command_set, retries)
+        line = SerialLine(port_url, stand_name, int(query.get("baud", command_set.baud)),
+                          DEFAULT_TIMEOUT_S if timeout_s is None else timeout_s, command_set.terminator)
+        return AsciiStand(stand_name, line, command_set, DEFAULT_RETRIES if retries is None else retries)
     raise ValueError(f"{url}: unknown stand URL scheme {scheme!r}; use one of {', '.join(SCHEMES)}")
 
 

@@ -52,6 +52,14 @@ class ModbusLink:
         self.requests = 0
         self.failures = 0
 
+    def configure(self, timeout_s: float | None = None, retries: int | None = None) -> None:
+        with self.lock:
+            if timeout_s is not None and timeout_s != self.timeout_s:
+                self.timeout_s = timeout_s
+                self._drop()  # the pymodbus client takes its timeout when made
+            if retries is not None:
+                self.retries = retries
+
     def _make_client(self):
         if self.endpoint.kind == "tcp":
             return ModbusTcpClient(self.endpoint.address, port=self.endpoint.port, timeout=self.timeout_s,
@@ -142,14 +150,18 @@ _links: dict[ModbusEndpoint, ModbusLink] = {}
 _links_lock = threading.Lock()  # guards the registry only, never held during I/O
 
 
-def modbus_link(endpoint: ModbusEndpoint, timeout_s: float = DEFAULT_TIMEOUT_S,
-                retries: int = DEFAULT_RETRIES) -> ModbusLink:
-    """The one link for this port: stands with different unit ids on one RS-485 line share it."""
+def modbus_link(endpoint: ModbusEndpoint, timeout_s: float | None = None, retries: int | None = None) -> ModbusLink:
+    """The one link for this port: stands with different unit ids on one RS-485 line share it.
+
+    A timeout or retry count given here applies to the link from now on (one line, one policy).
+    """
     with _links_lock:
         link = _links.get(endpoint)
         if link is None:
-            link = _links[endpoint] = ModbusLink(endpoint, timeout_s, retries)
-        return link
+            link = _links[endpoint] = ModbusLink(endpoint)
+    if timeout_s is not None or retries is not None:
+        link.configure(timeout_s, retries)
+    return link
 
 
 def release_link(link: ModbusLink) -> None:
