@@ -11,11 +11,12 @@ is the same map, so the firmware needs one loader.
     MODEL yan2017 1
     G0 1
     UNIT g
-    K11 1.0123456789012345
+    K11 0.9754957408106589
     ... (24 lines: k11 k12 k13 b1 k14 k15 k16 k17, then axis 2, then axis 3)
     CRC32 89ABCDEF
 
-Values are written with 17 significant digits (repr of a double), so the file round-trips exactly.
+Values are the shortest decimal that reads back as the same IEEE double (Python repr, at most 17
+significant digits; strtod reads it exactly), so the file round-trips bit for bit.
 The CRC32 (zlib, IEEE 802.3) covers every byte before the CRC32 line, LF line endings, ASCII only.
 """
 
