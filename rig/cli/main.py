@@ -15,6 +15,7 @@ from rig import __version__
 #: The modules that add sub-commands, in the order `rig --help` lists them.
 COMMAND_MODULES = [
     "rig.cli.calibration_commands",
+    "rig.cli.run_commands",
     "rig.cli.device_commands",
 ]
 

@@ -1,0 +1,359 @@
+"""Run commands: rig calibrate, rig runs list|show|resume|abort, rig certificates list|show|export|verify.
+
+STAND and PROBE are URLs (modbus-tcp://HOST:PORT, modbus-rtu:///dev/ttyUSB0?unit=1, ascii:///dev/ttyS0,
+serial:///dev/pts/9, socket://HOST:PORT) or, for STAND, a name from the stations file (--stations or
+$RIG_STATIONS), which also names the probe's line. Exit status of calibrate and resume: 0 completed
+and passed, 3 completed and failed its decision rule, 1 failed or aborted (the reason is printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from contextlib import closing
+from pathlib import Path
+
+from rig import store
+from rig.cli.main import CommandError
+from rig.runner import RunEngine, RunOptions
+from rig.runner.events import Subscription
+from rig.stations import Station, bindings, load_stations, register_stations
+
+EXIT_PASS, EXIT_ERROR, EXIT_RESULT_FAIL = 0, 1, 3
+
+
+def _db_parent() -> argparse.ArgumentParser:
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("--db", default=None, help="database file (default: $RIG_DB, else calibrations.db at the repo root)")
+    return parent
+
+
+def register(subparsers) -> None:
+    db = _db_parent()
+    calibrate = subparsers.add_parser("calibrate", parents=[db], help="calibrate a probe on a stand, with live progress")
+    calibrate.add_argument("--stand", required=True, help="stand URL or name from the stations file")
+    calibrate.add_argument("--probe", default=None, help="probe URL (default: the station's probe)")
+    calibrate.add_argument("--serial", required=True, help="the probe's serial (from its label or a scanner)")
+    calibrate.add_argument("--sequence", default="yan2017-36")
+    calibrate.add_argument("--operator", default=os.environ.get("USER", ""), help="who runs it (default: $USER)")
+    calibrate.add_argument("--stations", default=os.environ.get("RIG_STATIONS"), help="stations file (TOML)")
+    calibrate.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                           help="a run option (repeatable), e.g. samples_per_pose=32, verification=verify-fig4a, "
+                                "qualification=true; see docs/runner.md")
+    calibrate.add_argument("--quiet", action="store_true", help="no progress bar; print only the result")
+    calibrate.set_defaults(handler=run_calibrate)
+
+    runs = subparsers.add_parser("runs", help="list, show, resume or abort runs")
+    runs_sub = runs.add_subparsers(dest="runs_command", metavar="ACTION", required=True)
+    listing = runs_sub.add_parser("list", parents=[db], help="runs, newest first")
+    listing.add_argument("--stand")
+    listing.add_argument("--serial")
+    listing.add_argument("--state")
+    listing.add_argument("--limit", type=int, default=50)
+    listing.add_argument("--json", action="store_true")
+    listing.set_defaults(handler=run_runs_list)
+    show = runs_sub.add_parser("show", parents=[db], help="one run: state, journal, readings")
+    show.add_argument("run_id", type=int)
+    show.add_argument("--json", action="store_true")
+    show.set_defaults(handler=run_runs_show)
+    resume = runs_sub.add_parser("resume", parents=[db], help="continue a run at its first pose without a reading")
+    resume.add_argument("run_id", type=int)
+    resume.add_argument("--quiet", action="store_true")
+    resume.set_defaults(handler=run_runs_resume)
+    abort = runs_sub.add_parser("abort", parents=[db], help="abort a run that no process executes (stops its stand)")
+    abort.add_argument("run_id", type=int)
+    abort.add_argument("--operator", default=os.environ.get("USER", ""))
+    abort.set_defaults(handler=run_runs_abort)
+
+    certs = subparsers.add_parser("certificates", help="list, show, export or verify certificates")
+    certs_sub = certs.add_subparsers(dest="certificates_command", metavar="ACTION", required=True)
+    clist = certs_sub.add_parser("list", parents=[db], help="certificates, newest first")
+    clist.add_argument("--serial")
+    clist.add_argument("--stand")
+    clist.add_argument("--result", choices=["pass", "fail"])
+    clist.add_argument("--from", dest="date_from", metavar="YYYY-MM-DD")
+    clist.add_argument("--to", dest="date_to", metavar="YYYY-MM-DD")
+    clist.add_argument("--json", action="store_true")
+    clist.set_defaults(handler=run_certificates_list)
+    cshow = certs_sub.add_parser("show", parents=[db], help="one certificate (by id or number)")
+    cshow.add_argument("id")
+    cshow.add_argument("--json", action="store_true")
+    cshow.set_defaults(handler=run_certificates_show)
+    export = certs_sub.add_parser("export", parents=[db], help="write a certificate as JSON, PDF or firmware coefficients")
+    export.add_argument("id")
+    export.add_argument("--format", required=True, choices=["json", "pdf", "coefficients"])
+    export.add_argument("-o", "--output", required=True)
+    export.set_defaults(handler=run_certificates_export)
+    verify = certs_sub.add_parser("verify", help="check a JSON certificate's signature offline")
+    verify.add_argument("file")
+    verify.add_argument("--trust", action="append", default=[], metavar="KEY.pub.pem",
+                        help="accept only these public keys (default: any key, and say which signed it)")
+    verify.set_defaults(handler=run_certificates_verify)
+
+
+# ----- calibrate / resume ---------------------------------------------------------------------------
+def _parse_options(pairs: list[str]) -> dict:
+    options: dict = {}
+    for pair in pairs:
+        name, sep, text = pair.partition("=")
+        if not sep:
+            raise CommandError(f"--option {pair!r} must be NAME=VALUE")
+        options[name.strip()] = _option_value(text.strip())
+    RunOptions.from_dict(options)  # refuse unknown names and bad values before anything moves
+    return options
+
+
+def _option_value(text: str):
+    lowered = text.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _station_for(args) -> Station:
+    if "://" not in args.stand:
+        if not args.stations:
+            raise CommandError(f"{args.stand!r} is not a URL; give a stand URL, or --stations FILE that names it")
+        stations = {s.id: s for s in load_stations(args.stations)}
+        if args.stand not in stations:
+            raise CommandError(f"no stand {args.stand!r} in {args.stations}; it has {', '.join(stations)}")
+        station = stations[args.stand]
+        if args.probe:
+            station.probe_url = args.probe
+        return station
+    if not args.probe:
+        raise CommandError("with a stand URL, give the probe's line too: --probe serial:///dev/... or socket://HOST:PORT")
+    return Station(args.stand, args.stand, args.probe, {"name": args.stand})
+
+
+def run_calibrate(args) -> int:
+    options = _parse_options(args.option)
+    station = _station_for(args)
+    with closing(store.open_db(args.db)) as db:
+        known = {row["id"]: row for row in store.list_stands(db)}
+        if station.id not in known or "://" not in args.stand:
+            register_stations(db, [station])
+        elif known[station.id].get("probe_url") != station.probe_url:
+            store.upsert_stand(db, station.id, probe_url=station.probe_url)
+    engine = RunEngine(args.db, bindings([station]))
+    run_id = engine.start_run(station.id, args.serial, args.sequence, args.operator, options)
+    print(f"run {run_id}: {args.sequence} on {station.id}, probe {args.serial}, operator {args.operator}")
+    return _follow(engine, run_id, args.db, quiet=args.quiet)
+
+
+def run_runs_resume(args) -> int:
+    with closing(store.open_db(args.db)) as db:
+        run = store.run_state(db, args.run_id)
+        if run["state"] in store.TERMINAL_STATES:
+            raise CommandError(f"run {args.run_id} is already {run['state']}: nothing to resume")
+        stand = store.get_stand(db, run["stand_id"])
+    if not stand.get("url") or not stand.get("probe_url"):
+        raise CommandError(f"stand {run['stand_id']} has no URL or probe URL on record; it cannot be reached")
+    station = Station(stand["id"], stand["url"], stand["probe_url"])
+    engine = RunEngine(args.db, bindings([station]))
+    engine.resume(args.run_id)
+    print(f"run {args.run_id}: resumed at pose {run['poses_done'] + 1 if run.get('poses_done') is not None else '?'}")
+    return _follow(engine, args.run_id, args.db, quiet=args.quiet)
+
+
+def _follow(engine: RunEngine, run_id: int, db_path, quiet: bool) -> int:
+    """Show progress until the run's thread ends; Ctrl-C aborts the run, SIGTERM leaves it resumable."""
+    progress = _Progress(sys.stdout, quiet)
+    stopping = threading.Event()
+
+    def on_sigterm(signum, frame):  # the run stays unfinished: `rig runs resume` takes it up again
+        stopping.set()
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    subscription: Subscription = engine.subscribe(run_id)
+    try:
+        while run_id in engine.active_runs():
+            event = subscription.get(timeout_s=0.2)
+            if event is not None:
+                progress.show(event)
+            if stopping.is_set():
+                engine.shutdown()
+                print(f"\nrun {run_id} left unfinished; continue it with: rig runs resume {run_id}")
+                return EXIT_ERROR
+        while (event := subscription.get(timeout_s=0)) is not None:
+            progress.show(event)
+    except KeyboardInterrupt:
+        engine.abort(run_id, by="operator (Ctrl-C)")
+        engine.wait(run_id, timeout_s=30)
+    finally:
+        subscription.close()
+        signal.signal(signal.SIGTERM, previous)
+    progress.end()
+    with closing(store.open_db(db_path)) as db:
+        state = store.run_state(db, run_id)
+        certificates = store.find_certificates(db, run_id=run_id)
+    if state["state"] == "completed":
+        number = certificates[0]["number"] if certificates else "(none)"
+        result = certificates[0]["result"] if certificates else "fail"
+        print(f"run {run_id} completed: {result.upper()}; certificate {number}")
+        return EXIT_PASS if result == "pass" else EXIT_RESULT_FAIL
+    print(f"run {run_id} {state['state']}: {state.get('reason') or ''}".rstrip(": "))
+    return EXIT_ERROR
+
+
+class _Progress:
+    """One line per step when not a terminal; a redrawn bar (pose k of n, pose, ETA) on a terminal."""
+
+    def __init__(self, stream, quiet: bool):
+        self.stream = stream
+        self.quiet = quiet
+        self.tty = stream.isatty()
+        self.last_width = 0
+
+    def show(self, event: dict) -> None:
+        if self.quiet:
+            return
+        if event["type"] == "state":
+            self._line(f"state: {event['state']}" + (f" ({event['reason']})" if event.get("reason") else ""))
+        elif event["type"] == "retry":
+            self._line(f"still no answer: {event['reason']}")
+        elif event["type"] == "pose":
+            total = event["poses_total"]
+            done = event["pose_index"] + (1 if event["stage"] == "committed" else 0)
+            width = 24
+            filled = int(width * done / total) if total else 0
+            eta = event.get("eta_s")
+            eta_text = "ETA --" if eta is None else f"ETA {int(eta // 60)}m{int(eta % 60):02d}s"
+            text = (f"[{'#' * filled}{'.' * (width - filled)}] pose {event['pose_index'] + 1}/{total} "
+                    f"{event['phase']} position {event['position']} θ {event['inclination_deg']:+.1f}° "
+                    f"φ {event['toolface_deg']:.1f}° {event['stage']:<11} {eta_text}")
+            if self.tty:
+                self.stream.write("\r" + text.ljust(self.last_width))
+                self.stream.flush()
+                self.last_width = len(text)
+            elif event["stage"] == "committed":
+                self.stream.write(text + "\n")
+                self.stream.flush()
+
+    def _line(self, text: str) -> None:
+        if self.tty and self.last_width:
+            self.stream.write("\n")
+            self.last_width = 0
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def end(self) -> None:
+        if self.tty and self.last_width:
+            self.stream.write("\n")
+
+
+def run_runs_abort(args) -> int:
+    with closing(store.open_db(args.db)) as db:
+        run = store.run_state(db, args.run_id)
+        stand = store.get_stand(db, run["stand_id"])
+    station = Station(stand["id"], stand.get("url") or "", stand.get("probe_url") or "")
+    engine = RunEngine(args.db, bindings([station]) if station.stand_url else {})
+    print(f"run {args.run_id}: {engine.abort(args.run_id, by=args.operator)}")
+    return 0
+
+
+# ----- runs list / show --------------------------------------------------------------------------------
+def run_runs_list(args) -> int:
+    with closing(store.open_db(args.db)) as db:
+        runs = store.list_runs(db, stand_id=args.stand, probe_serial=args.serial, state=args.state, limit=args.limit)
+    if args.json:
+        print(json.dumps(runs, indent=2, default=str))
+        return 0
+    print(f"{'id':>5}  {'state':<10} {'stand':<28} {'probe':<14} {'sequence':<18} {'poses':>7}  created")
+    for run in runs:
+        poses = f"{run.get('poses_done', 0)}/{run.get('poses_total') or '?'}"
+        print(f"{run['id']:>5}  {run['state']:<10} {run['stand_id'][:28]:<28} {run['probe_serial'][:14]:<14} "
+              f"{run['sequence_name'][:18]:<18} {poses:>7}  {run['created_at'][:19]}")
+    return 0
+
+
+def run_runs_show(args) -> int:
+    with closing(store.open_db(args.db)) as db:
+        run = store.run_state(db, args.run_id)
+        events = store.run_events(db, args.run_id)
+        readings = store.committed_readings(db, args.run_id)
+    if args.json:
+        for reading in readings:
+            reading.pop("raw_samples", None)
+        print(json.dumps({"run": run, "events": events, "readings": readings}, indent=2, default=str))
+        return 0
+    print(f"run {run['id']}: {run['state']}" + (f" ({run['reason']})" if run.get("reason") else ""))
+    for key in ("stand_id", "probe_serial", "sequence_name", "model", "operator", "created_at", "poses_done",
+                "poses_total"):
+        print(f"  {key:<14} {run.get(key)}")
+    print("journal:")
+    for event in events:
+        if event["kind"] == "pose":
+            continue
+        what = event["state"] or event["detail"].get("note") or ""
+        print(f"  {event['at'][:19]}  {event['kind']:<6} {what}" + (f" — {event['reason']}" if event.get("reason") else ""))
+    print(f"readings: {len(readings)} poses committed")
+    return 0
+
+
+# ----- certificates --------------------------------------------------------------------------------
+def run_certificates_list(args) -> int:
+    with closing(store.open_db(args.db)) as db:
+        found = store.find_certificates(db, serial=args.serial, date_from=args.date_from, date_to=args.date_to,
+                                        stand_id=args.stand, result=args.result)
+    if args.json:
+        print(json.dumps(found, indent=2, default=str))
+        return 0
+    print(f"{'id':>5}  {'number':<16} {'probe':<14} {'stand':<24} {'result':<6} {'status':<10} issued")
+    for cert in found:
+        print(f"{cert['id']:>5}  {cert['number']:<16} {cert['probe_serial'][:14]:<14} {str(cert.get('stand_id'))[:24]:<24} "
+              f"{cert['result']:<6} {cert.get('status', ''):<10} {cert['issued_at'][:19]}")
+    return 0
+
+
+def run_certificates_show(args) -> int:
+    with closing(store.open_db(args.db)) as db:
+        record = store.get_certificate(db, args.id)
+    cert = record["certificate"]
+    if args.json:
+        print(json.dumps(record, indent=2, ensure_ascii=False))
+        return 0
+    verification = cert.get("verification") or {}
+    print(f"certificate {cert['number']} ({record.get('status', 'valid')}): probe {cert['probe_serial']}, "
+          f"result {cert['result'].upper()}")
+    print(f"  issued {cert['issued_at'][:19]} by {cert.get('authorised_by', {}).get('name')}; operator {cert.get('operator')}")
+    print(f"  stand {cert['stand']['id']}; method {cert['method']['model']} on {cert['method']['sequence_name']}")
+    for angle in ("inclination", "toolface"):
+        stats = verification.get(f"{angle}_error_deg") or {}
+        if stats.get("max_abs") is not None:
+            print(f"  {angle:<12} max |error| {stats['max_abs']:.4f}°, rms {stats['rms']:.4f}°")
+    return 0
+
+
+def run_certificates_export(args) -> int:
+    from rig.certificates import firmware, pdf, render
+
+    with closing(store.open_db(args.db)) as db:
+        cert = store.get_certificate(db, args.id)["certificate"]
+    output = Path(args.output)
+    if args.format == "json":
+        output.write_text(render.to_json(cert), encoding="utf-8")
+    elif args.format == "pdf":
+        pdf.render_pdf(cert, output)
+    else:
+        output.write_text(firmware.certificate_coefficient_file(cert), encoding="utf-8")
+    print(f"wrote {args.format} of certificate {cert['number']} to {output}")
+    return 0
+
+
+def run_certificates_verify(args) -> int:
+    from rig.certificates.signing import verify_file
+
+    ok, reason = verify_file(args.file, args.trust or None)
+    print(("valid: " if ok else "INVALID: ") + reason)
+    return 0 if ok else EXIT_ERROR

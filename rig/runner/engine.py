@@ -1,0 +1,496 @@
+"""The sequencer: runs a plan on a stand with a probe, one thread a run, the journal as the truth.
+
+Bluesky's RunEngine is the model: a plan is data (rig.runner.plan), and the engine owns pause,
+resume, abort and cleanup. Every step appends to the journal in the database; where a run is, and
+what it still has to do, is read back from there, never kept only in memory. So a run killed at
+pose 23 resumes at pose 23 (`next_pose_index`), in this process or the next.
+
+States: queued → running ⇄ paused / suspended → completed | failed | aborted.
+- suspended: a device stopped answering (DeviceTimeout, LinkLost) or the database refused a write
+  (disk full, read-only); the run asks again with a growing interval, or at once when an operator
+  resumes it, and goes on where it stopped.
+- failed: something a retry cannot fix (an alarm such as E-stop, a probe that never settles, the
+  wrong probe, data that cannot determine the model), with the reason.
+- aborted: an operator said so. Whatever ends a run, the stand is commanded to stop.
+"""
+
+from __future__ import annotations
+
+import logging
+import sqlite3
+import threading
+import time
+from contextlib import closing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from rig.probe.base import Probe, ProbeNotSettled
+from rig.runner.events import EventBus, Subscription
+from rig.runner.finish import finish_run, fit_calibration
+from rig.runner.lock import RunLock, RunLocked
+from rig.runner.options import RunOptions
+from rig.runner.plan import PlannedPose, RunPlan
+from rig.stand.base import Stand
+from rig.store import (
+    ACTIVE_STATES,
+    TERMINAL_STATES,
+    all_readings,
+    append_event,
+    create_run,
+    get_stand,
+    next_pose_index,
+    open_db,
+    record_reading,
+    run_state,
+    unfinished_runs,
+)
+from rig.store.errors import RunFinished
+from rig.transport.errors import DeviceError, DeviceTimeout, LinkLost
+
+log = logging.getLogger(__name__)
+
+#: Errors after which the run waits and tries again, instead of failing.
+TRANSIENT_ERRORS = (DeviceTimeout, LinkLost, sqlite3.OperationalError)
+
+
+class Aborted(Exception):
+    """An operator aborted the run."""
+
+
+class InvalidTransition(ValueError):
+    """The operator's command does not apply to the run's state (pause a completed run, say)."""
+
+
+@dataclass
+class StandBinding:
+    """How to reach one stand and the probe mounted on it: two factories, called per connection."""
+
+    stand_id: str
+    open_stand: Callable[[], Stand]
+    open_probe: Callable[[], Probe]
+
+
+class _Control:
+    """The operator's requests to one run's thread, and the wake-up that makes them prompt."""
+
+    def __init__(self):
+        self.pause = False
+        self.abort = False
+        self.abort_by = ""
+        self.shutdown = False  # the engine stops: leave the run unfinished, to resume on restart
+        self.wake = threading.Event()
+
+    def wait(self, timeout_s: float) -> None:
+        self.wake.wait(timeout_s)
+        self.wake.clear()
+
+    def raise_if_aborted(self) -> None:
+        if self.abort:
+            raise Aborted(f"aborted by {self.abort_by or 'an operator'}")
+        if self.shutdown:
+            raise _Shutdown()
+
+
+class RunEngine:
+    def __init__(self, db_path: str | Path | None, stands: dict[str, StandBinding], bus: EventBus | None = None):
+        self.db_path = db_path
+        self.stands = stands
+        self.bus = bus or EventBus()
+        self._lock = threading.Lock()
+        self._threads: dict[int, threading.Thread] = {}
+        self._controls: dict[int, _Control] = {}
+
+    # ----- operator commands -------------------------------------------------------------------
+    def start_run(self, stand_id: str, probe_serial: str, sequence: str = "yan2017-36", operator: str = "",
+                  options: dict | None = None) -> int:
+        """Create the run (queued, holding the stand) and start it in its own thread; returns its id.
+
+        Raises StandBusy, StandCalibrationOverdue, NotFound (stand), SequenceError, or ValueError for
+        a bad serial, operator or option, before anything moves.
+        """
+        if stand_id not in self.stands:
+            raise ValueError(f"stand {stand_id!r} is not configured here; known stands: {', '.join(self.stands)}")
+        serial = str(probe_serial or "").strip()
+        if not serial or len(serial) > 64 or not serial.isprintable():
+            raise ValueError("the probe serial is empty, too long or has control characters; scan or type it again")
+        run_options = RunOptions.from_dict(options)
+        plan = RunPlan.make(sequence, run_options)
+        with closing(open_db(self.db_path)) as db:
+            run_id = create_run(db, stand_id, serial, plan.calibration.name, plan.calibration.sha256,
+                                run_options.model, operator, run_options.to_dict(),
+                                poses_total=len(plan.poses), probe_model=run_options.probe_model or None)
+        self.bus.publish({"type": "state", "run_id": run_id, "stand_id": stand_id, "state": "queued"})
+        self._spawn(run_id)
+        return run_id
+
+    def resume(self, run_id: int) -> str:
+        """Resume a paused run, retry a suspended one now, or take up a run a crash left unfinished."""
+        state = self._state(run_id)
+        if state in TERMINAL_STATES:
+            raise InvalidTransition(f"run {run_id} is {state}; it cannot be resumed")
+        with self._lock:
+            control = self._controls.get(run_id)
+            alive = run_id in self._threads and self._threads[run_id].is_alive()
+        if alive and control:
+            control.pause = False
+            control.wake.set()
+            return "running" if state == "paused" else state
+        self._spawn(run_id)
+        return "running"
+
+    def pause(self, run_id: int) -> str:
+        state = self._state(run_id)
+        if state not in ("queued", "running", "suspended"):
+            raise InvalidTransition(f"run {run_id} is {state}; only a queued, running or suspended run can be paused")
+        control = self._control(run_id)
+        control.pause = True
+        control.wake.set()
+        return "pausing"
+
+    def abort(self, run_id: int, by: str = "") -> str:
+        state = self._state(run_id)
+        if state in TERMINAL_STATES:
+            raise InvalidTransition(f"run {run_id} is already {state}")
+        with self._lock:
+            alive = run_id in self._threads and self._threads[run_id].is_alive()
+        if not alive:  # a crashed run nobody executes: end it here, and stop its stand
+            with closing(open_db(self.db_path)) as db:
+                run = run_state(db, run_id)
+                self._stop_stand(db, run_id, run["stand_id"])
+                append_event(db, run_id, "state", "aborted", reason=f"aborted by {by or 'an operator'}")
+            self.bus.publish({"type": "state", "run_id": run_id, "state": "aborted"})
+            return "aborted"
+        control = self._control(run_id)
+        control.abort = True
+        control.abort_by = by
+        control.wake.set()
+        return "aborting"
+
+    def resume_unfinished(self) -> list[int]:
+        """At start-up: take up every run a crash left queued, running, paused or suspended."""
+        with closing(open_db(self.db_path)) as db:
+            ids = [run_id for run_id in unfinished_runs(db) if run_state(db, run_id)["stand_id"] in self.stands]
+        resumed = []
+        for run_id in ids:
+            try:
+                self._spawn(run_id)
+                resumed.append(run_id)
+            except RunLocked as error:
+                log.warning("%s", error)
+        return resumed
+
+    def subscribe(self, run_id: int | None = None) -> Subscription:
+        return self.bus.subscribe(run_id)
+
+    def wait(self, run_id: int, timeout_s: float | None = None) -> str:
+        """Block until the run's thread ends (or the timeout); returns the run's state."""
+        with self._lock:
+            thread = self._threads.get(run_id)
+        if thread is not None:
+            thread.join(timeout_s)
+        return self._state(run_id)
+
+    def active_runs(self) -> list[int]:
+        with self._lock:
+            return [run_id for run_id, thread in self._threads.items() if thread.is_alive()]
+
+    def shutdown(self, timeout_s: float = 10.0) -> None:
+        """Stop the threads without ending their runs: they stay unfinished and resume on restart."""
+        with self._lock:
+            controls = list(self._controls.values())
+            threads = list(self._threads.values())
+        for control in controls:
+            control.shutdown = True
+            control.wake.set()
+        deadline = time.monotonic() + timeout_s
+        for thread in threads:
+            thread.join(max(0.0, deadline - time.monotonic()))
+
+    # ----- internals -----------------------------------------------------------------------------
+    def _state(self, run_id: int) -> str:
+        with closing(open_db(self.db_path)) as db:
+            return run_state(db, run_id)["state"]
+
+    def _control(self, run_id: int) -> _Control:
+        with self._lock:
+            return self._controls.setdefault(run_id, _Control())
+
+    def _spawn(self, run_id: int) -> None:
+        with self._lock:
+            existing = self._threads.get(run_id)
+            if existing is not None and existing.is_alive():
+                return
+            lock = RunLock(self.db_path, run_id)
+            lock.acquire()  # raises RunLocked when another process executes this run
+            control = self._controls.setdefault(run_id, _Control())
+            control.pause = False
+            thread = threading.Thread(target=self._execute, args=(run_id, control, lock), daemon=True,
+                                      name=f"run-{run_id}")
+            self._threads[run_id] = thread
+        thread.start()
+
+    def _publish_state(self, db, run_id: int, state: str, reason: str | None = None, detail: dict | None = None):
+        append_event(db, run_id, "state", state, detail=detail or {}, reason=reason)
+        self.bus.publish({"type": "state", "run_id": run_id, "state": state, "reason": reason, **(detail or {})})
+
+    def _execute(self, run_id: int, control: _Control, lock: RunLock) -> None:
+        try:
+            with closing(open_db(self.db_path)) as db:
+                _RunExecution(self, db, run_id, control).run()
+        except Exception:  # the run's own handler failed to record an outcome: keep a trace
+            log.exception("run %s: the executor stopped unexpectedly", run_id)
+        finally:
+            lock.release()
+
+    def _stop_stand(self, db, run_id: int, stand_id: str, stand: Stand | None = None) -> None:
+        """Command the stand to stop: on the run's own connection, or on a new one if that is gone."""
+        binding = self.stands.get(stand_id)
+        try:
+            if stand is not None:
+                stand.stop()
+                return
+            if binding is not None:
+                fresh = binding.open_stand()
+                try:
+                    fresh.stop()
+                finally:
+                    fresh.close()
+        except Exception as error:  # noqa: BLE001 - cleanup must not hide the run's outcome
+            try:
+                append_event(db, run_id, "note", detail={"note": f"stop command to stand {stand_id} failed: {error}"})
+            except Exception:  # noqa: BLE001
+                log.exception("run %s: could not note the failed stop", run_id)
+
+
+class _RunExecution:
+    """One thread's execution of one run; every decision reads the journal first."""
+
+    def __init__(self, engine: RunEngine, db, run_id: int, control: _Control):
+        self.engine = engine
+        self.db = db
+        self.run_id = run_id
+        self.control = control
+        self.stand: Stand | None = None
+        self.probe: Probe | None = None
+        self.pose_seconds: list[float] = []
+
+    def run(self) -> None:
+        run = run_state(self.db, self.run_id)
+        if run["state"] in TERMINAL_STATES:
+            return
+        self.stand_id = run["stand_id"]
+        self.probe_serial = run["probe_serial"]
+        outcome = "failed"
+        try:
+            self.options = RunOptions.from_dict(run["options"])
+            self.plan = RunPlan.make(run["sequence_name"], self.options, run["sequence_sha256"])
+            self.binding = self.engine.stands[self.stand_id]
+            self._checkpoint()
+            self._set_state("running", detail={"resumed": run["state"] != "queued",
+                                                "next_pose_index": next_pose_index(self.db, self.run_id)})
+            self._with_retries(self._measure_and_finish)
+            outcome = "completed"
+        except Aborted as error:
+            outcome = "aborted"
+            self._end("aborted", str(error))
+        except _Shutdown:
+            outcome = "shutdown"  # the engine stops; the run stays unfinished and resumes on restart
+        except RunFinished:
+            outcome = "finished elsewhere"
+        except Exception as error:  # noqa: BLE001 - every other error fails the run with its reason
+            self._end("failed", _reason(error))
+        finally:
+            if outcome not in ("completed", "shutdown"):
+                self.engine._stop_stand(self.db, self.run_id, self.stand_id, self.stand)
+            self._close_devices()
+
+    # --- the steps -------------------------------------------------------------------------------
+    def _measure_and_finish(self) -> None:
+        self._open_devices()
+        count = self.plan.calibration_count
+        self._measure_from(next_pose_index(self.db, self.run_id), count)
+        solution = fit_calibration(self.db, self.run_id, self.plan, self.options)
+        if self.options.remeasure_outliers and solution.diagnostics["outliers"]:
+            attempts = _attempts(self.db, self.run_id)
+            again = sorted({o["pose_index"] for o in solution.diagnostics["outliers"]
+                            if attempts.get(o["pose_index"], 1) == 1})
+            for index in again:
+                append_event(self.db, self.run_id, "note", pose_index=index,
+                             detail={"note": f"position {self.plan.poses[index].pose.position} flagged as an outlier: "
+                                             "measured again"})
+                self._measure(self.plan.poses[index], attempt=2)
+        self._measure_from(next_pose_index(self.db, self.run_id), len(self.plan.poses))
+        self._checkpoint()
+        result = finish_run(self.db, self.run_id, self.plan, self.options)
+        self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": "completed", **result})
+
+    def _measure_from(self, start: int, stop: int) -> None:
+        for index in range(start, stop):
+            self._checkpoint()
+            self._measure(self.plan.poses[index], attempt=1)
+
+    def _measure(self, planned: PlannedPose, attempt: int) -> None:
+        pose = planned.pose
+        options = self.options
+        started = time.monotonic()
+        self._publish_pose(planned, "moving")
+        self.stand.move_to(pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
+        state = self.stand.wait_in_position(options.move_timeout_s, options.position_tolerance_deg,
+                                            options.scaled(options.dwell_s))
+        stand_angles = {"stand_inclination_deg": state.inclination_deg, "stand_toolface_deg": state.toolface_deg,
+                        "stand_azimuth_deg": state.azimuth_deg}
+        self._publish_pose(planned, "in_position", **stand_angles)
+        sample = None
+        for settle_attempt in range(1, options.settle_attempts + 1):
+            self._checkpoint(pausable=False)
+            sample = self.probe.sample(options.samples_per_pose)
+            if sample.stationary:
+                break
+            self._publish_pose(planned, "settling", spread_g=sample.spread_g, drift_g=sample.drift_g)
+            self.control.wait(options.scaled(options.settle_wait_s))
+        else:
+            raise ProbeNotSettled(
+                self.probe.name,
+                f"never settled at position {pose.position} ({pose.inclination_deg:g}°, {pose.toolface_deg:g}°): "
+                f"{options.settle_attempts} samples, last spread {sample.spread_g * 1e6:.0f} µg and drift "
+                f"{sample.drift_g * 1e6:.0f} µg; check that the probe is clamped and the stand is not vibrating",
+            )
+        reading = _reading(planned, attempt, sample, stand_angles, settle_attempt)
+        record_reading(self.db, self.run_id, planned.index, attempt, reading)
+        self.pose_seconds.append(time.monotonic() - started)
+        self._publish_pose(planned, "committed", attempt=attempt, **stand_angles,
+                           **{k: reading[k] for k in ("ax", "ay", "az", "ax_std", "ay_std", "az_std")})
+
+    # --- control, devices, retries ---------------------------------------------------------------
+    def _checkpoint(self, pausable: bool = True) -> None:
+        """Between steps: honour an abort at once, and a pause (the stand holds still meanwhile)."""
+        self.control.raise_if_aborted()
+        if pausable and self.control.pause:
+            self._set_state("paused", reason="paused by an operator")
+            while self.control.pause:
+                self.control.wait(1.0)
+                self.control.raise_if_aborted()
+            self._set_state("running", reason="resumed by an operator")
+
+    def _with_retries(self, step: Callable[[], None]) -> None:
+        """Run ``step``; on a transient fault suspend, wait for the devices (or the database), go on."""
+        while True:
+            try:
+                return step()
+            except TRANSIENT_ERRORS as error:
+                self._close_devices()
+                self._suspend(_reason(error))
+
+    def _suspend(self, reason: str) -> None:
+        self._try_set_state("suspended", reason)
+        delay = self.options.retry_interval_s
+        while True:
+            self.control.wait(self.options.scaled(delay))
+            self.control.raise_if_aborted()
+            try:
+                self._open_devices()
+                self.stand.read_state()
+                self._set_state("running", reason="the devices and the database answer again")
+                return
+            except TRANSIENT_ERRORS as error:
+                self._close_devices()
+                self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error)})
+                delay = min(delay * 2, self.options.retry_interval_max_s)
+
+    def _try_set_state(self, state: str, reason: str) -> None:
+        try:
+            self._set_state(state, reason=reason)
+        except sqlite3.OperationalError as error:  # the database itself is the fault: say so live
+            self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": state,
+                                     "reason": f"{reason} (not journaled: {error})"})
+
+    def _open_devices(self) -> None:
+        if self.stand is None:
+            self.stand = self.binding.open_stand()
+        if self.probe is None:
+            self.probe = self.binding.open_probe()
+            identity = self.probe.identify()
+            if identity.serial != self.probe_serial:
+                raise WrongProbe(
+                    self.probe.name,
+                    f"the probe on stand {self.stand_id} reports serial {identity.serial}, not {self.probe_serial}: "
+                    "mount the right probe, or start a run with the serial on its label",
+                )
+
+    def _close_devices(self) -> None:
+        for device in (self.stand, self.probe):
+            if device is not None:
+                try:
+                    device.close()
+                except Exception:  # noqa: BLE001 - closing a dead link must not mask the reason
+                    pass
+        self.stand = self.probe = None
+
+    def _set_state(self, state: str, reason: str | None = None, detail: dict | None = None) -> None:
+        self.engine._publish_state(self.db, self.run_id, state, reason, detail)
+
+    def _end(self, state: str, reason: str) -> None:
+        try:
+            self._set_state(state, reason=reason)
+        except RunFinished:
+            pass
+
+    def _publish_pose(self, planned: PlannedPose, stage: str, **extra) -> None:
+        done = planned.index
+        remaining = len(self.plan.poses) - done
+        average = sum(self.pose_seconds) / len(self.pose_seconds) if self.pose_seconds else None
+        self.engine.bus.publish({
+            "type": "pose", "run_id": self.run_id, "stand_id": self.stand_id, "stage": stage,
+            "pose_index": planned.index, "position": planned.pose.position, "phase": planned.phase,
+            "inclination_deg": planned.pose.inclination_deg, "toolface_deg": planned.pose.toolface_deg,
+            "azimuth_deg": planned.pose.azimuth_deg, "poses_total": len(self.plan.poses),
+            "eta_s": None if average is None else average * remaining, **extra,
+        })
+
+
+class WrongProbe(DeviceError):
+    """The probe on the stand is not the one the run is for."""
+
+
+class _Shutdown(Exception):
+    pass
+
+
+def _attempts(db, run_id: int) -> dict[int, int]:
+    attempts: dict[int, int] = {}
+    for row in all_readings(db, run_id):
+        attempts[row["pose_index"]] = max(attempts.get(row["pose_index"], 0), row["attempt"])
+    return attempts
+
+
+def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, settle_attempts: int) -> dict:
+    channels = sample.channels
+    reading = {
+        "position": planned.pose.position,
+        "inclination_deg": planned.pose.inclination_deg,
+        "toolface_deg": planned.pose.toolface_deg,
+        "azimuth_deg": planned.pose.azimuth_deg,
+        **stand_angles,
+        "ax": channels["ax"].mean, "ay": channels["ay"].mean, "az": channels["az"].mean,
+        "ax_std": channels["ax"].std, "ay_std": channels["ay"].std, "az_std": channels["az"].std,
+        "count": channels["ax"].count,
+        "rejected_count": sum(sample.rejected.values()),
+        "raw_samples": sample.raw,
+        "phase": planned.phase,
+        "rejected": dict(sample.rejected),
+        "settle_attempts": settle_attempts,
+        "spread_g": sample.spread_g,
+        "drift_g": sample.drift_g,
+    }
+    for name in ("bx", "by", "bz", "temperature_c"):
+        if name in channels:
+            reading[name] = channels[name].mean
+    return reading
+
+
+def _reason(error: BaseException) -> str:
+    text = str(error) or error.__class__.__name__
+    if isinstance(error, sqlite3.OperationalError):
+        return f"the database refused a write ({text}); free disk space or fix its permissions"
+    return text

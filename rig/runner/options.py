@@ -1,0 +1,64 @@
+"""What a run may be told: every knob of the sequencer, with units in the names and stated defaults.
+
+Options are stored with the run (runs.options, JSON), so a resumed run behaves exactly as it
+started, and the certificate can state them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from rig.calibration.models import DEFAULT_MODEL, get_model
+from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    model: str = DEFAULT_MODEL
+    verification: str = "verify-production"  # a verification sequence, or "" for none
+    qualification: bool = False  # True: verify over the Fig. 4 sweeps (verify-fig4a + verify-fig4b)
+    samples_per_pose: int = 64
+    g0: float = 1.0
+    max_inclination_error_deg: float = 0.2  # the decision rule, per product
+    max_toolface_error_deg: float = 0.2
+    outlier_threshold: float = DEFAULT_OUTLIER_THRESHOLD
+    remeasure_outliers: bool = True
+    move_timeout_s: float = 120.0
+    position_tolerance_deg: float = 0.01
+    dwell_s: float = 0.2
+    settle_attempts: int = 10  # samples taken before a pose fails as "never settled"
+    settle_wait_s: float = 0.5  # pause between two settle attempts
+    retry_interval_s: float = 1.0  # while suspended: first wait before asking the devices again
+    retry_interval_max_s: float = 10.0
+    time_scale: float = 1.0  # divides the runner's own waits (settle, retry): for simulated stands
+    probe_model: str = ""
+
+    def __post_init__(self):
+        get_model(self.model)
+        if self.samples_per_pose < 2:
+            raise ValueError("samples_per_pose must be at least 2 (the spread needs two samples)")
+        for name in ("move_timeout_s", "time_scale", "g0", "max_inclination_error_deg", "max_toolface_error_deg"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"option {name} must be positive, not {getattr(self, name)!r}")
+        if self.settle_attempts < 1:
+            raise ValueError("settle_attempts must be at least 1")
+
+    @classmethod
+    def from_dict(cls, data: dict | None) -> "RunOptions":
+        data = dict(data or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown run option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        return cls(**data)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def verification_sequences(self) -> list[str]:
+        if self.qualification:
+            return ["verify-fig4a", "verify-fig4b"]
+        return [self.verification] if self.verification else []
+
+    def scaled(self, seconds: float) -> float:
+        return seconds / self.time_scale

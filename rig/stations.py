@@ -1,0 +1,114 @@
+"""Stations: a stand, the port of the probe mounted on it, and the stand's own calibration record.
+
+An integrator describes the line in a TOML file (docs/stations.md), with no code:
+
+    [stands.line-1]
+    url = "modbus-tcp://192.0.2.10:502?unit=1"   # or modbus-rtu:///dev/ttyUSB0?baud=19200, ascii:///dev/ttyS0
+    map = "tx3s"                                 # register map (or commands = "tx3s-ascii" for ASCII stands)
+    probe = "serial:///dev/ttyUSB1"              # the probe's line on this stand
+    name = "Stand 1"
+    reference_certificate = "NIM-2026-0042"      # the stand's own calibration
+    reference_due_date = "2027-06-30"
+    reference_uncertainty_deg = 0.05
+    traceability = "NIM angle standard via certificate NIM-2026-0042"
+
+The simulator gives the same records for its stands (simulated_stations), so the runner, the CLI
+and the server treat a simulated line and a real one alike.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from datetime import date, timedelta
+from pathlib import Path
+
+from rig.probe import open_probe
+from rig.runner.engine import StandBinding
+from rig.stand import open_stand
+from rig.store import upsert_stand
+
+RECORD_KEYS = ("name", "model", "reference_certificate", "reference_due_date", "reference_uncertainty_deg",
+               "traceability")
+
+
+class StationsError(ValueError):
+    """A stations file that cannot be used; the message names the file, the stand and the fix."""
+
+
+@dataclass
+class Station:
+    id: str
+    stand_url: str
+    probe_url: str
+    record: dict = field(default_factory=dict)  # columns of the stands table
+    options: dict = field(default_factory=dict)  # driver options (map, unit, commands, timeout...)
+
+    def binding(self) -> StandBinding:
+        config = {"stands": {self.id: {"url": self.stand_url, **self.options}}}
+        return StandBinding(self.id, lambda: open_stand(self.id, config), lambda: open_probe(self.probe_url))
+
+
+def load_stations(path: str | Path) -> list[Station]:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise StationsError(f"{path}: no such stations file") from None
+    except tomllib.TOMLDecodeError as error:
+        raise StationsError(f"{path}: not valid TOML: {error}") from None
+    entries = data.get("stands")
+    if not isinstance(entries, dict) or not entries:
+        raise StationsError(f"{path}: has no [stands.NAME] tables; see docs/stations.md")
+    stations = []
+    for stand_id, entry in entries.items():
+        if not isinstance(entry, dict) or not entry.get("url") or not entry.get("probe"):
+            raise StationsError(f"{path}: stand {stand_id} needs both 'url' (the stand) and 'probe' (its probe's line)")
+        due = entry.get("reference_due_date")
+        if due is not None:
+            try:
+                date.fromisoformat(str(due))
+            except ValueError:
+                raise StationsError(f"{path}: stand {stand_id}: reference_due_date {due!r} is not YYYY-MM-DD") from None
+        record = {key: (str(entry[key]) if key == "reference_due_date" else entry[key])
+                  for key in RECORD_KEYS if key in entry}
+        options = {k: v for k, v in entry.items() if k not in RECORD_KEYS and k not in ("url", "probe")}
+        stations.append(Station(stand_id, entry["url"], entry["probe"], record, options))
+    return stations
+
+
+def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tcp",),
+                       probe_link: str = "probe") -> list[Station]:
+    """Stations for the stands of a SimulatedLine (its endpoints()), cycling through ``protocols``.
+
+    protocols: "modbus_tcp", "modbus_rtu" or "ascii"; probe_link: "probe" (pty) or "probe_tcp".
+    """
+    stations = []
+    due = (date.today() + timedelta(days=365)).isoformat()
+    for k, stand in enumerate(endpoints["stands"]):
+        protocol = protocols[k % len(protocols)]
+        if protocol == "modbus_tcp":
+            url = f"modbus-tcp://{stand['modbus_tcp']}"
+        elif protocol == "modbus_rtu":
+            url = f"modbus-rtu://{stand['modbus_rtu']}?unit={stand.get('unit', 1)}"
+        elif protocol == "ascii":
+            url = f"ascii://{stand['ascii']}"
+        else:
+            raise ValueError(f"unknown simulated protocol {protocol!r}; use modbus_tcp, modbus_rtu or ascii")
+        probe = f"socket://{stand['probe_tcp']}" if probe_link == "probe_tcp" else f"serial://{stand['probe']}"
+        record = {"name": f"Simulated stand {k + 1} ({protocol.replace('_', ' ')})", "model": "TX-3S (simulated)",
+                  "reference_certificate": f"SIM-REF-{stand['id']}", "reference_due_date": due,
+                  "reference_uncertainty_deg": 0.05,
+                  "traceability": "simulated stand: no traceability; for trials and tests only"}
+        stations.append(Station(stand["id"], url, probe, record, {}))
+    return stations
+
+
+def register_stations(db, stations: list[Station]) -> None:
+    """Keep each station's stand record in the database (the certificate quotes it)."""
+    for station in stations:
+        upsert_stand(db, station.id, url=station.stand_url, probe_url=station.probe_url, **station.record)
+
+
+def bindings(stations: list[Station]) -> dict[str, StandBinding]:
+    return {station.id: station.binding() for station in stations}
