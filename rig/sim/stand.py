@@ -44,12 +44,12 @@ class SimClock:
 
 class SimulatedStand:
     def __init__(self, stand_id: str, seed: int, clock: SimClock, register_map: RegisterMap | None = None,
-                 command_set: CommandSet | None = None, probe: SimulatedProbe | None = None, unit_id: int = 1):
+                 command_set: CommandSet | None = None, probe: SimulatedProbe | None = None, unit_id: int | None = None):
         self.id = stand_id
         self.clock = clock
         self.map = register_map or load_register_map()
         self.commands = command_set or load_command_set()
-        self.unit_id = unit_id
+        self.unit_id = self.map.unit_id if unit_id is None else unit_id  # the map's unit, as a real stand
         self.probe = probe or SimulatedProbe.random(seed)
         self.faults = Faults()
         self.rng = np.random.default_rng([seed, 0x57A9D])

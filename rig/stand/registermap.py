@@ -57,7 +57,9 @@ class RegisterMap:
     alarm_bits: dict[str, int]
     commands: dict[str, int]
     source: str = ""
-    max_read_gap: int = field(default=8)
+    #: Fields at most this many registers apart share one read (0: only adjacent ones; a device may refuse
+    #: reads that span unmapped addresses, as the simulator does).
+    max_read_gap: int = field(default=0)
 
     # ---- values <-> registers -------------------------------------------------------------------
     def encode(self, name: str, value: float) -> list[int]:
@@ -173,7 +175,7 @@ def parse_register_map(data: dict, source: str = "<dict>") -> RegisterMap:
             raise RegisterMapError(f"{source}: {label} {', '.join(lacking)} are missing")
     return RegisterMap(device.get("name", Path(source).stem), int(device.get("unit", 1)), word_order, byte_order,
                        fields, status_bits, {k: int(v) for k, v in data.get("alarm_bits", {}).items()},
-                       commands, source)
+                       commands, source, int(device.get("max_read_gap", 0)))
 
 
 def _check_overlaps(fields: dict[str, Field], source: str) -> None:
