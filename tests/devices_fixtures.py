@@ -1,6 +1,6 @@
 """Shared fixtures of the device tests: one simulated line per module, faults cleared around each test.
 
-Import the fixtures into a test module with ``from devices_fixtures import sim_line, sim, ...``.
+Import the fixtures into a test module with ``from tests.devices_fixtures import sim_line, sim, ...``.
 A high time scale keeps motion and sampling fast; every wait in the tests has a timeout.
 """
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from devices_fixtures import endpoint, sim, sim_line  # noqa: F401
+from tests.devices_fixtures import endpoint, sim, sim_line  # noqa: F401
 
 from rig.cli.main import main
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from devices_fixtures import endpoint, sim, sim_line  # noqa: F401
+from tests.devices_fixtures import endpoint, sim, sim_line  # noqa: F401
 from hypothesis import given
 from hypothesis import strategies as st
 

@@ -10,7 +10,7 @@ import sys
 import time
 
 import pytest
-from devices_fixtures import endpoint, needs_mbpoll, sim, sim_line  # noqa: F401
+from tests.devices_fixtures import endpoint, needs_mbpoll, sim, sim_line  # noqa: F401
 
 from rig.sim import SimulatedLine, parse_fault_option, send
 from rig.sim.physics import IN_POSITION_WINDOW_DEG, AxisLimits, AxisMotion

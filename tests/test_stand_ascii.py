@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from devices_fixtures import endpoint, sim, sim_line  # noqa: F401
+from tests.devices_fixtures import endpoint, sim, sim_line  # noqa: F401
 
 from rig.stand import DeviceTimeout, StandAlarm, open_stand
 from rig.stand.commandset import Template, load_command_set

@@ -6,7 +6,7 @@ import threading
 import time
 
 import pytest
-from devices_fixtures import TIME_SCALE, endpoint, sim, sim_line  # noqa: F401
+from tests.devices_fixtures import TIME_SCALE, endpoint, sim, sim_line  # noqa: F401
 
 from rig.sim import SimulatedLine
 from rig.stand import DeviceTimeout, LinkLost, StandAlarm, open_stand
