@@ -1,7 +1,7 @@
 """The `rig` command: one sub-command module per group of operations, each with register(subparsers).
 
 Every command exits non-zero with one clear message on bad input (no traceback): commands raise
-`CommandError`, or any of the domain errors listed in EXPECTED_ERRORS, and main() prints them.
+`CommandError`, or any of the domain errors of expected_errors(), and main() prints them.
 """
 
 from __future__ import annotations
@@ -24,6 +24,15 @@ class CommandError(Exception):
     """A user-facing failure: the message says what is wrong and what to do."""
 
 
+def expected_errors() -> tuple[type[BaseException], ...]:
+    """Errors that are the user's to fix: printed as one line, never as a traceback."""
+    from rig.runner.lock import RunLocked
+    from rig.store.errors import StoreError
+    from rig.transport.errors import DeviceError
+
+    return (CommandError, ValueError, OSError, StoreError, DeviceError, RunLocked)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rig", description="Calibration-stand automation for survey probes.")
     parser.add_argument("--version", action="version", version=f"rig {__version__}")
@@ -44,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("rig: interrupted", file=sys.stderr)
         return 130
-    except (CommandError, ValueError, OSError) as error:
+    except expected_errors() as error:
         print(f"rig {args.command}: error: {error}", file=sys.stderr)
         return 1
 

@@ -1,0 +1,83 @@
+"""Shared helpers of the sequencer tests: `rig sim` as a process, `rig` commands, database peeks."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+TIME_SCALE = 50.0
+
+
+def rig_command(*args: str) -> list[str]:
+    return [sys.executable, "-m", "rig.cli.main", *args]
+
+
+def rig(*args: str, timeout_s: float = 120, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(rig_command(*args), capture_output=True, text=True, timeout=timeout_s,
+                          env={**os.environ, **(env or {})})
+
+
+@contextlib.contextmanager
+def sim_process(stands: int = 1, seed: int = 1, time_scale: float = TIME_SCALE, extra: tuple[str, ...] = ()):
+    """`rig sim` in its own process; yields its endpoints (the JSON line it prints)."""
+    process = subprocess.Popen(
+        rig_command("sim", "--stands", str(stands), "--modbus-port", "0", "--time-scale", str(time_scale),
+                    "--seed", str(seed), *extra),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        line = ""
+        while time.monotonic() < deadline and not line:
+            line = process.stdout.readline()
+            if process.poll() is not None and not line:
+                raise RuntimeError(f"rig sim exited: {process.stderr.read()}")
+        endpoints = json.loads(line)
+        yield endpoints
+    finally:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(5)
+
+
+def stand_url(endpoints: dict, protocol: str = "modbus_tcp", k: int = 0) -> str:
+    stand = endpoints["stands"][k]
+    return {"modbus_tcp": f"modbus-tcp://{stand['modbus_tcp']}", "ascii": f"ascii://{stand['ascii']}",
+            "modbus_rtu": f"modbus-rtu://{stand['modbus_rtu']}"}[protocol]
+
+
+def probe_url(endpoints: dict, k: int = 0, link: str = "probe") -> str:
+    stand = endpoints["stands"][k]
+    return f"socket://{stand['probe_tcp']}" if link == "probe_tcp" else f"serial://{stand['probe']}"
+
+
+def calibrate_args(endpoints: dict, db: Path, protocol: str = "modbus_tcp", k: int = 0, *extra: str) -> list[str]:
+    serial = endpoints["stands"][k]["probe_serial"]
+    return ["calibrate", "--db", str(db), "--stand", stand_url(endpoints, protocol, k), "--probe",
+            probe_url(endpoints, k), "--serial", serial, "--operator", "tester",
+            "--option", f"time_scale={TIME_SCALE}", *extra]
+
+
+def committed_poses(db: Path) -> int:
+    """How many readings are committed, read as another process would (read-only, WAL)."""
+    if not db.exists():
+        return 0
+    with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)) as conn:
+        try:
+            return conn.execute("SELECT count(*) FROM pose_readings").fetchone()[0]
+        except sqlite3.OperationalError:
+            return 0
+
+
+def integrity(db: Path) -> str:
+    with contextlib.closing(sqlite3.connect(db)) as conn:
+        return conn.execute("PRAGMA integrity_check").fetchone()[0]
