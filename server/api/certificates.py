@@ -1,0 +1,156 @@
+"""Certificates: search, JSON, PDF, coefficient file, verify; reissue and revoke with a reason (qa).
+
+A certificate never changes: a reissue is a new certificate naming the one it supersedes, a
+revocation is a row. The PDF and the firmware file are renderings of the signed JSON, made on
+request by rig.certificates.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
+from fastapi.responses import JSONResponse, PlainTextResponse, Response
+
+from rig.certificates import signing
+from rig.certificates.firmware import certificate_coefficient_file
+from rig.certificates.issue import reissue_certificate, trusted_keys_for
+from rig.certificates.pdf import render_pdf
+from rig.certificates.render import to_json
+from rig.store import find_certificates, get_certificate, revoke_certificate
+from server.auth import Principal, record, require
+from server.db import request_db
+from server.errors import declared
+from server.models import CertificateDetail, CertificateSummary, Reason, Reissued, Revoked, Verification
+from server.permissions import CERTIFY, EXPORT, READ
+
+router = APIRouter(tags=["certificates"])
+
+CERTIFICATE_ID = "a certificate's id, or its number (RIG-2026-000001)"
+
+
+def fetch(db, certificate_id: str) -> dict:
+    """get_certificate, with ids too large for SQLite answered as 404 rather than an overflow."""
+    if certificate_id.isdigit() and int(certificate_id) >= 2**63:
+        raise HTTPException(404, f"no certificate {certificate_id!r}; GET /api/certificates searches them")
+    return get_certificate(db, certificate_id)
+
+
+def _iso_date(value: str | None, name: str) -> str | None:
+    if value is None or value == "":
+        return None
+    try:
+        return dt.date.fromisoformat(value).isoformat()
+    except ValueError:
+        raise HTTPException(422, f"{name} {value!r} is not a date; write it as YYYY-MM-DD") from None
+
+
+@router.get("/certificates", response_model=list[CertificateSummary], responses=declared(401, 403, 422),
+            summary="Search certificates by probe serial, issue date, stand, result and status (newest first)")
+def search(request: Request,
+           serial: str | None = Query(None, max_length=64, description="the probe's serial"),
+           date_from: str | None = Query(None, description="issued on or after (YYYY-MM-DD)"),
+           date_to: str | None = Query(None, description="issued on or before (YYYY-MM-DD)"),
+           stand_id: str | None = Query(None, max_length=100),
+           result: str | None = Query(None, pattern="^(pass|fail)$"),
+           status: str | None = Query(None, pattern="^(valid|superseded|revoked)$"),
+           run_id: int | None = Query(None, ge=1, le=2**62),
+           limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, ge=0, le=2**62),
+           principal: Principal = Depends(require(READ))) -> list[dict]:
+    with request_db(request) as db:
+        return find_certificates(db, serial or None, _iso_date(date_from, "date_from"), _iso_date(date_to, "date_to"),
+                                 stand_id or None, result, status=status, run_id=run_id, limit=limit, offset=offset)
+
+
+@router.get("/certificates/{certificate_id}", response_model=CertificateDetail, responses=declared(401, 403, 404),
+            summary="A certificate as JSON: its status and the signed document")
+def certificate(certificate_id: str, request: Request, principal: Principal = Depends(require(READ))) -> dict:
+    with request_db(request) as db:
+        return fetch(db, certificate_id)
+
+
+def _document(request: Request, certificate_id: str) -> dict:
+    with request_db(request) as db:
+        return fetch(db, certificate_id)["certificate"]
+
+
+_PDF = {200: {"content": {"application/pdf": {}}, "description": "the certificate as an A4 PDF"}}
+_TEXT = {200: {"content": {"text/plain": {}}, "description": "the firmware coefficient file (RIGCOEF 1)"}}
+_JSON_FILE = {200: {"content": {"application/json": {}}, "description": "the signed certificate as a file"}}
+
+
+@router.get("/certificates/{certificate_id}/pdf", response_class=Response,
+            responses={**_PDF, **declared(401, 403, 404)}, summary="The certificate as PDF")
+def pdf(certificate_id: str, request: Request, download: bool = False,
+        principal: Principal = Depends(require(READ))) -> Response:
+    document = _document(request, certificate_id)
+    disposition = "attachment" if download else "inline"
+    return Response(render_pdf(document), media_type="application/pdf",
+                    headers={"Content-Disposition": f'{disposition}; filename="{document["number"]}.pdf"'})
+
+
+@router.get("/certificates/{certificate_id}/coefficients", response_class=PlainTextResponse,
+            responses={**_TEXT, **declared(401, 403, 404, 422)},
+            summary="The coefficient file for the probe's firmware (qa, admin)")
+def coefficients(certificate_id: str, request: Request, principal: Principal = Depends(require(EXPORT))) -> Response:
+    document = _document(request, certificate_id)
+    text = certificate_coefficient_file(document)
+    with request_db(request) as db:
+        record(db, principal, "certificate.export_coefficients", document["number"])
+    return PlainTextResponse(text, headers={
+        "Content-Disposition": f'attachment; filename="{document["probe_serial"]}-{document["number"]}.coef"'})
+
+
+@router.get("/certificates/{certificate_id}/export", response_class=JSONResponse,
+            responses={**_JSON_FILE, **declared(401, 403, 404)},
+            summary="The signed certificate as a JSON file, checkable offline (qa, admin)")
+def export(certificate_id: str, request: Request, principal: Principal = Depends(require(EXPORT))) -> Response:
+    document = _document(request, certificate_id)
+    with request_db(request) as db:
+        record(db, principal, "certificate.export_json", document["number"])
+    return Response(to_json(document), media_type="application/json",
+                    headers={"Content-Disposition": f'attachment; filename="{document["number"]}.json"'})
+
+
+@router.get("/certificates/{certificate_id}/verify", response_model=Verification, responses=declared(401, 403, 404),
+            summary="Check the certificate's signature against this installation's key")
+def verify(certificate_id: str, request: Request, principal: Principal = Depends(require(READ))) -> dict:
+    with request_db(request) as db:
+        row = fetch(db, certificate_id)
+        intact, _ = signing.verify(row["certificate"])
+        trusted, reason = signing.verify(row["certificate"], trusted_keys_for(db))
+    return {"id": row["id"], "number": row["number"], "valid_signature": intact, "trusted_key": trusted,
+            "reason": reason, "status": row["status"]}
+
+
+@router.post("/certificates/{certificate_id}/reissue", response_model=Reissued, status_code=201,
+             responses=declared(401, 403, 404, 409, 422),
+             summary="Issue a new certificate superseding this one, with the reason (qa, admin)")
+def reissue(certificate_id: str, body: Reason, request: Request,
+            principal: Principal = Depends(require(CERTIFY))) -> dict:
+    with request_db(request) as db:
+        old = fetch(db, certificate_id)
+        if old["status"] != "valid":
+            raise HTTPException(409, f"certificate {old['number']} is {old['status']}; only a valid certificate "
+                                     "can be reissued (reissue the newest of its chain)")
+        try:
+            issued = reissue_certificate(db, old["id"], body.reason, principal.name)
+        except ValueError as error:
+            raise HTTPException(422, str(error)) from None
+        record(db, principal, "certificate.reissue", old["number"], new_number=issued["number"],
+               new_id=issued["id"], reason=body.reason)
+    return {"id": issued["id"], "number": issued["number"], "supersedes": old["id"]}
+
+
+@router.post("/certificates/{certificate_id}/revoke", response_model=Revoked, responses=declared(401, 403, 404, 409, 422),
+             summary="Revoke the certificate, with the reason (qa, admin); it stays on record")
+def revoke(certificate_id: str, body: Reason, request: Request,
+           principal: Principal = Depends(require(CERTIFY))) -> dict:
+    with request_db(request) as db:
+        old = fetch(db, certificate_id)
+        try:
+            revocation_id = revoke_certificate(db, old["id"], principal.name, body.reason)
+        except ValueError as error:
+            raise HTTPException(422, str(error)) from None
+        record(db, principal, "certificate.revoke", old["number"], reason=body.reason)
+    return {"id": old["id"], "revocation_id": revocation_id, "status": "revoked"}

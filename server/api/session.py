@@ -1,0 +1,66 @@
+"""Signing in and out for people in the browser: POST/GET/DELETE /api/session.
+
+A successful sign-in sets an HttpOnly, SameSite=Strict cookie holding a fresh session token (stored
+only as its hash). Failed attempts are rate-limited per client address and per user name, and every
+attempt, failed or not, goes to the audit log.
+"""
+
+from __future__ import annotations
+
+import math
+
+from fastapi import APIRouter, Depends, HTTPException, Request, Response
+
+from rig.store import create_token, revoke_token, verify_password
+from server.auth import SESSION_COOKIE, SESSION_LABEL, Principal, current_principal, record
+from server.db import request_db
+from server.errors import declared
+from server.models import Me, SignIn
+
+router = APIRouter(tags=["session"])
+
+
+def _me(principal: Principal) -> Me:
+    return Me(name=principal.name, role=principal.role, via=principal.via, permissions=sorted(principal.permissions))
+
+
+@router.post("/session", response_model=Me, responses=declared(401, 422, 429),
+             summary="Sign in with name and password; sets the session cookie")
+def sign_in(body: SignIn, request: Request, response: Response) -> Me:
+    runtime = request.app.state.runtime
+    limiter = request.app.state.login_limiter
+    address = f"addr:{request.client.host if request.client else '?'}"
+    name_key = f"user:{body.name}"
+    wait_s = limiter.retry_after_s(address, name_key)
+    if wait_s > 0:
+        raise HTTPException(429, f"too many failed sign-ins; try again in {math.ceil(wait_s)} s",
+                            headers={"Retry-After": str(math.ceil(wait_s))})
+    with request_db(request) as db:
+        user = verify_password(db, body.name, body.password)
+        if user is None:
+            limiter.failed(address, name_key)
+            record(db, None, "session.sign_in_failed", body.name, address=address[5:])
+            raise HTTPException(401, "the name or password is wrong (or the user is disabled)")
+        limiter.succeeded(name_key)
+        token = create_token(db, user["name"], SESSION_LABEL)
+        principal = Principal(user["name"], user["role"], "session", 0)
+        record(db, principal, "session.sign_in", user["name"], address=address[5:])
+    response.set_cookie(SESSION_COOKIE, token, max_age=runtime.settings.session_max_age_s, httponly=True,
+                        samesite="strict", secure=runtime.settings.secure_cookies, path="/")
+    return _me(principal)
+
+
+@router.get("/session", response_model=Me, responses=declared(401), summary="Who am I")
+def whoami(principal: Principal = Depends(current_principal)) -> Me:
+    return _me(principal)
+
+
+@router.delete("/session", status_code=204, responses=declared(401), summary="Sign out (ends the session)")
+def sign_out(request: Request, response: Response, principal: Principal = Depends(current_principal)) -> Response:
+    with request_db(request) as db:
+        if principal.via == "session":
+            revoke_token(db, token_id=principal.token_id)
+        record(db, principal, "session.sign_out", principal.name)
+    response = Response(status_code=204)
+    response.delete_cookie(SESSION_COOKIE, path="/", httponly=True, samesite="strict")
+    return response

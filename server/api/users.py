@@ -1,0 +1,82 @@
+"""Users, their bearer tokens, and the audit log: /api/users, /api/tokens, /api/audit.
+
+Passwords and tokens are returned once, when made; the store keeps only their hashes.
+"""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
+
+from rig.store import (StoreError, add_user, audit_entries, create_token, get_user, list_tokens, list_users,
+                       revoke_token, set_disabled)
+from server.auth import Principal, record, require
+from server.db import request_db
+from server.errors import declared
+from server.models import AuditEntry, NewToken, NewUser, TokenCreated, TokenInfo, User, UserCreated, UserUpdate
+from server.permissions import ADMIN, AUDIT
+
+router = APIRouter(tags=["users"])
+
+
+@router.get("/users", response_model=list[User], responses=declared(401, 403), summary="List users (admin)")
+def users(request: Request, principal: Principal = Depends(require(ADMIN))) -> list[dict]:
+    with request_db(request) as db:
+        return list_users(db)
+
+
+@router.post("/users", response_model=UserCreated, status_code=201, responses=declared(401, 403, 409, 422),
+             summary="Add a user (admin); a generated password is returned once")
+def add(body: NewUser, request: Request, principal: Principal = Depends(require(ADMIN))) -> dict:
+    with request_db(request) as db:
+        try:
+            password = add_user(db, body.name, body.role, body.password)
+        except StoreError as error:
+            raise HTTPException(409, str(error)) from None
+        record(db, principal, "user.add", body.name, role=body.role, password_generated=body.password is None)
+        return {**get_user(db, body.name), "password": password}
+
+
+@router.patch("/users/{name}", response_model=User, responses=declared(401, 403, 404, 409, 422),
+              summary="Disable or enable a user (admin)")
+def update(name: str, body: UserUpdate, request: Request, principal: Principal = Depends(require(ADMIN))) -> dict:
+    if name == principal.name and body.disabled:
+        raise HTTPException(409, "you cannot disable yourself; ask another admin")
+    with request_db(request) as db:
+        set_disabled(db, name, body.disabled)
+        record(db, principal, "user.disable" if body.disabled else "user.enable", name)
+        return get_user(db, name)
+
+
+@router.get("/users/{name}/tokens", response_model=list[TokenInfo], responses=declared(401, 403, 404),
+            summary="A user's tokens, without their secrets (admin)")
+def tokens(name: str, request: Request, principal: Principal = Depends(require(ADMIN))) -> list[dict]:
+    with request_db(request) as db:
+        get_user(db, name)
+        return list_tokens(db, name)
+
+
+@router.post("/users/{name}/tokens", response_model=TokenCreated, status_code=201,
+             responses=declared(401, 403, 404, 422), summary="Make a bearer token for a user (admin); shown once")
+def new_token(name: str, body: NewToken, request: Request, principal: Principal = Depends(require(ADMIN))) -> dict:
+    with request_db(request) as db:
+        token = create_token(db, name, body.label)
+        info = list_tokens(db, name)[-1]
+        record(db, principal, "token.create", name, token_id=info["id"], label=body.label)
+        return {**info, "token": token}
+
+
+@router.delete("/tokens/{token_id}", status_code=204, responses=declared(401, 403, 404),
+               summary="Revoke a token by its id (admin)")
+def revoke(token_id: int, request: Request, principal: Principal = Depends(require(ADMIN))) -> None:
+    with request_db(request) as db:
+        if not revoke_token(db, token_id=token_id):
+            raise HTTPException(404, f"no live token {token_id}; GET /api/users/NAME/tokens lists them")
+        record(db, principal, "token.revoke", token_id)
+
+
+@router.get("/audit", response_model=list[AuditEntry], responses=declared(401, 403, 422),
+            summary="The audit log, newest first (qa, admin)")
+def audit_log(request: Request, user: str | None = None, action: str | None = None, target: str | None = None,
+              limit: int = Query(100, ge=1, le=1000), principal: Principal = Depends(require(AUDIT))) -> list[dict]:
+    with request_db(request) as db:
+        return audit_entries(db, user=user, action=action, target=target, limit=limit)

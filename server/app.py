@@ -1,0 +1,58 @@
+"""The FastAPI application: /api (REST + SSE), /openapi.json and /docs, and the browser UI at /.
+
+`create_app(settings)` builds an app whose lifespan starts the runtime (stations, run engine,
+resumed runs) and stops it; `rig serve` runs it on uvicorn. The UI is plain files in
+server/static/ (HTML, ES modules, CSS): no build step.
+"""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+
+from rig import __version__
+from server.api import router
+from server.config import ServerSettings
+from server.errors import install_error_handlers
+from server.rate_limit import LoginRateLimiter
+from server.runtime import Runtime
+
+STATIC_DIR = Path(__file__).parent / "static"
+
+DESCRIPTION = """Calibration-stand automation for borehole survey probes.
+
+Sign in as a person with `POST /api/session` (sets an HttpOnly cookie), or as a machine with
+`Authorization: Bearer TOKEN` (`rig tokens create --user NAME`). Roles: operator (runs), qa
+(certificates: reissue, revoke, export), admin (stands, users). Errors are `{"detail": "..."}`.
+"""
+
+
+def create_app(settings: ServerSettings | None = None, runtime: Runtime | None = None) -> FastAPI:
+    settings = settings or ServerSettings()
+    runtime = runtime or Runtime(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        if runtime.engine is None:
+            runtime.start()
+        try:
+            yield
+        finally:
+            runtime.stop()
+
+    app = FastAPI(title="rig", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app.state.runtime = runtime
+    app.state.login_limiter = LoginRateLimiter(settings.login_max_failures, settings.login_window_s)
+    install_error_handlers(app)
+    app.include_router(router)
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
+    @app.get("/", include_in_schema=False)
+    def index() -> FileResponse:
+        return FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
+
+    return app

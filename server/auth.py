@@ -1,0 +1,96 @@
+"""Who is asking: a bearer token (machines) or a session cookie (people in the browser).
+
+Both are rig.store tokens, kept only as their sha256: a sign-in makes a token labelled
+"browser session" and puts it in an HttpOnly, SameSite=Strict cookie; signing out revokes it. So a
+session can be ended server-side, and the database never holds a usable secret. A session older
+than the server's session_max_age_s is refused even if its cookie survives.
+
+`require(permission)` is the dependency every endpoint declares: no credentials -> 401, a role
+without the permission -> 403. Nothing under /api is anonymous except health and signing in.
+"""
+
+from __future__ import annotations
+
+from contextlib import closing
+from dataclasses import dataclass
+from datetime import datetime, timezone
+
+from fastapi import Depends, HTTPException, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from rig.store import audit, list_tokens, open_db, user_for_token
+from server.permissions import permissions_of
+
+SESSION_COOKIE = "rig_session"
+SESSION_LABEL = "browser session"
+
+_bearer = HTTPBearer(auto_error=False, description="a token from `rig tokens create --user NAME`")
+
+
+@dataclass(frozen=True)
+class Principal:
+    name: str
+    role: str
+    via: str  # "token" or "session"
+    token_id: int
+
+    @property
+    def permissions(self) -> frozenset[str]:
+        return permissions_of(self.role)
+
+
+def _age_s(created_at: str) -> float:
+    created = datetime.strptime(created_at, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc)
+    return (datetime.now(timezone.utc) - created).total_seconds()
+
+
+def _principal_for(db, token: str, via: str, max_session_age_s: float) -> Principal | None:
+    user = user_for_token(db, token)
+    if user is None:
+        return None
+    if via == "session":
+        rows = [t for t in list_tokens(db, user["name"]) if t["id"] == user["token_id"]]
+        if not rows or rows[0]["label"] != SESSION_LABEL or _age_s(rows[0]["created_at"]) > max_session_age_s:
+            return None
+    return Principal(user["name"], user["role"], via, user["token_id"])
+
+
+def current_principal(request: Request,
+                      credentials: HTTPAuthorizationCredentials | None = Depends(_bearer)) -> Principal:
+    """The caller, from the bearer token if one is sent, else the session cookie; 401 if neither is valid."""
+    runtime = request.app.state.runtime
+    if credentials is not None:
+        token, via = credentials.credentials, "token"
+    else:
+        token, via = request.cookies.get(SESSION_COOKIE), "session"
+    if not token:
+        raise HTTPException(401, "not signed in: sign in, or send `Authorization: Bearer TOKEN` "
+                                 "(make one with `rig tokens create --user NAME`)",
+                            headers={"WWW-Authenticate": "Bearer"})
+    with closing(open_db(runtime.db_path)) as db:
+        principal = _principal_for(db, token, via, runtime.settings.session_max_age_s)
+    if principal is None:
+        what = "token is unknown or revoked" if via == "token" else "session has ended"
+        raise HTTPException(401, f"the {what}, or its user is disabled: sign in again or ask an admin for a token",
+                            headers={"WWW-Authenticate": "Bearer"})
+    return principal
+
+
+def require(permission: str):
+    """A dependency: the caller, if their role has ``permission``; else 401 or 403."""
+    def check(principal: Principal = Depends(current_principal)) -> Principal:
+        if permission not in principal.permissions:
+            from server.permissions import roles_with
+            raise HTTPException(403, f"user {principal.name!r} has role {principal.role!r}, which may not do this; "
+                                     f"it needs one of the roles: {', '.join(roles_with(permission))}")
+        return principal
+    check.__name__ = f"require_{permission}"
+    return check
+
+
+def record(db, principal: Principal | None, action: str, target=None, **detail) -> None:
+    """Write one audit entry: who (and by which credential), what, to what, and when (the store adds it)."""
+    who = principal.name if principal else None
+    if principal:
+        detail.setdefault("via", principal.via)
+    audit(db, who, action, target, detail)

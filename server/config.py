@@ -1,0 +1,30 @@
+"""What one `rig serve` process is configured with: where the data is and where the stands are."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class ServerSettings:
+    """Settings of one server process (the CLI fills them from its options).
+
+    simulate: number of simulated stands started in this process (0: take stands from stations_file).
+    time_scale: simulated seconds per wall second; also passed to each run, so the runner's own waits
+    shrink with the simulator's clock.
+    """
+
+    db_path: Path | None = None
+    simulate: int = 0
+    time_scale: float = 1.0
+    stations_file: Path | None = None
+    seed: int = 1
+    #: Failed sign-ins allowed per client address (and per user name) in login_window_s.
+    login_max_failures: int = 5
+    login_window_s: float = 60.0
+    #: A browser session's lifetime; the cookie and its server-side token expire together.
+    session_max_age_s: int = 12 * 3600
+    #: Set the cookie's Secure flag (behind HTTPS); off for http://127.0.0.1 on the line PC.
+    secure_cookies: bool = False
+    resume_unfinished: bool = True

@@ -1,0 +1,97 @@
+"""The Server-Sent Events of one run: the journal replayed, then followed live, until the run ends.
+
+Two kinds of event reach a browser:
+- journal events ("state", "reading", "note"), each with `id:` = its journal row id. They are read
+  from the database, never from memory, so a browser that connects late, or reconnects with
+  Last-Event-ID, gets exactly the rows it has not seen, in order.
+- live events ("progress": moving, in position, settling, with stand angles and ETA; "retry"),
+  without an id: they are the runner's live view and are not replayed.
+
+Why the journal is re-read on each live state or reading event (and once a second when quiet):
+the runner publishes only after it has committed the row, so the read finds it; and a run that
+another process executes (or whose live events were dropped) is still followed, one second behind.
+When the journal shows a terminal state the stream sends "end" and closes.
+"""
+
+from __future__ import annotations
+
+from contextlib import closing
+from typing import AsyncIterator
+
+from anyio import to_thread
+from fastapi.sse import ServerSentEvent
+
+from rig.store import TERMINAL_STATES, all_readings, open_db, run_events
+
+QUIET_POLL_S = 1.0
+#: Live pose stages shown as progress; a committed pose arrives from the journal as a "reading".
+READING_FIELDS = ("stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg", "ax_std", "ay_std", "az_std",
+                  "count", "temperature_c")
+
+
+class _Journal:
+    """Reads a run's journal rows after a given id, in a worker thread (one connection per read)."""
+
+    def __init__(self, db_path, run_id: int, after_id: int):
+        self.db_path = db_path
+        self.run_id = run_id
+        self.last_id = after_id
+        self.finished: dict | None = None
+        self._readings: dict[int, dict] = {}
+
+    def read_new(self) -> list[ServerSentEvent]:
+        with closing(open_db(self.db_path)) as db:
+            rows = run_events(db, self.run_id, self.last_id)
+            if any(row["kind"] == "pose" and row["detail"].get("reading_id") not in self._readings for row in rows):
+                self._readings = {reading["id"]: reading for reading in all_readings(db, self.run_id)}
+        events = [self._event(row) for row in rows]
+        if rows:
+            self.last_id = rows[-1]["id"]
+        return events
+
+    def _event(self, row: dict) -> ServerSentEvent:
+        detail = row["detail"]
+        data = {"run_id": self.run_id, "journal_id": row["id"], "at": row["at"]}
+        if row["kind"] == "state":
+            data.update(state=row["state"], reason=row["reason"], detail=detail)
+            if row["state"] in TERMINAL_STATES:
+                self.finished = {"state": row["state"], "reason": row["reason"], **detail}
+            return ServerSentEvent(event="state", id=str(row["id"]), data=data)
+        if row["kind"] == "pose":
+            reading = self._readings.get(detail.get("reading_id"), {})
+            data.update(pose_index=row["pose_index"], **detail,
+                        **{key: reading.get(key) for key in READING_FIELDS})
+            return ServerSentEvent(event="reading", id=str(row["id"]), data=data)
+        data.update(kind=row["kind"], pose_index=row["pose_index"], reason=row["reason"], detail=detail)
+        return ServerSentEvent(event="note", id=str(row["id"]), data=data)
+
+
+def _live_event(event: dict) -> ServerSentEvent | None:
+    if event.get("type") == "pose":
+        return ServerSentEvent(event="progress", data={k: v for k, v in event.items() if k != "type"})
+    if event.get("type") == "retry":
+        return ServerSentEvent(event="retry", data={k: v for k, v in event.items() if k != "type"})
+    return None
+
+
+async def run_event_stream(runtime, run_id: int, after_id: int = 0) -> AsyncIterator[ServerSentEvent]:
+    """The run's events from journal row after_id on, then live ones, until the run ends."""
+    subscription = runtime.engine.subscribe(run_id)  # before the replay, so nothing falls between the two
+    journal = _Journal(runtime.db_path, run_id, after_id)
+    try:
+        yield ServerSentEvent(comment="journal replay", retry=2000)
+        for item in await to_thread.run_sync(journal.read_new):
+            yield item
+        while journal.finished is None:
+            live = await to_thread.run_sync(subscription.get, QUIET_POLL_S)
+            progress = _live_event(live) if live else None
+            if progress is not None and not (live.get("stage") == "committed"):
+                yield progress
+                continue
+            for item in await to_thread.run_sync(journal.read_new):
+                yield item
+            if progress is not None:
+                yield progress  # a committed pose's ETA, after its reading
+        yield ServerSentEvent(event="end", id=str(journal.last_id), data={"run_id": run_id, **journal.finished})
+    finally:
+        subscription.close()
