@@ -17,6 +17,7 @@ COMMAND_MODULES = [
     "rig.cli.calibration_commands",
     "rig.cli.run_commands",
     "rig.cli.device_commands",
+    "rig.cli.serve_commands",
 ]
 
 
