@@ -1,0 +1,132 @@
+"""The RunEngine in-process against an in-process simulated line (still over loopback TCP and ptys).
+
+Pause and resume, one run per stand, runs in parallel, and the rule that a run completes (and
+says PASS) only with its certificate committed.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import closing
+
+import pytest
+
+from rig import store
+from rig.runner import InvalidTransition, RunEngine
+from rig.sim import SimulatedLine
+from rig.stations import bindings, register_stations, simulated_stations
+from rig.store.errors import StandBusy
+
+pytestmark = pytest.mark.timeout(120)
+TIME_SCALE = 50.0
+FAST = {"time_scale": TIME_SCALE}
+
+
+@pytest.fixture(scope="module")
+def line():
+    with SimulatedLine(stands=2, time_scale=TIME_SCALE, seed=21) as simulated:
+        yield simulated
+
+
+@pytest.fixture
+def engine(line, tmp_path, monkeypatch):
+    monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
+    db_path = tmp_path / "engine.db"
+    stations = simulated_stations(line.endpoints(), protocols=("modbus_tcp", "ascii"))
+    with closing(store.open_db(db_path)) as db:
+        register_stations(db, stations)
+    engine = RunEngine(db_path, bindings(stations))
+    yield engine
+    engine.shutdown(5)
+
+
+def serial(line, k=0):
+    return line.stands[k].probe.serial
+
+
+def state_of(engine, run_id):
+    with closing(store.open_db(engine.db_path)) as db:
+        return store.run_state(db, run_id)
+
+
+def wait_for(predicate, timeout_s, what):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_pause_holds_and_resume_completes(engine, line):
+    run_id = engine.start_run("sim-1", serial(line), operator="op", options=FAST)
+    wait_for(lambda: state_of(engine, run_id)["poses_done"] >= 3, 30, "3 poses")
+    assert engine.pause(run_id) == "pausing"
+    wait_for(lambda: state_of(engine, run_id)["state"] == "paused", 30, "paused")
+    held = state_of(engine, run_id)["poses_done"]
+    time.sleep(0.4)
+    assert state_of(engine, run_id)["poses_done"] == held
+    with pytest.raises(InvalidTransition):
+        engine.pause(run_id)
+    assert engine.resume(run_id) == "running"
+    assert engine.wait(run_id, 60) == "completed"
+    with pytest.raises(InvalidTransition):
+        engine.resume(run_id)
+
+
+def test_one_run_per_stand_and_two_stands_in_parallel(engine, line):
+    first = engine.start_run("sim-1", serial(line, 0), operator="op", options=FAST)
+    with pytest.raises(StandBusy):
+        engine.start_run("sim-1", serial(line, 0), operator="op", options=FAST)
+    second = engine.start_run("sim-2", serial(line, 1), operator="op", options=FAST)
+    assert engine.wait(first, 60) == "completed"
+    assert engine.wait(second, 60) == "completed"
+    with closing(store.open_db(engine.db_path)) as db:
+        assert {c["run_id"] for c in store.find_certificates(db)} == {first, second}
+    # the stand is free again
+    third = engine.start_run("sim-1", serial(line, 0), operator="op", options=FAST)
+    engine.abort(third, by="op")
+    assert engine.wait(third, 30) == "aborted"
+
+
+def test_no_completed_state_without_a_committed_certificate(engine, line, tmp_path, monkeypatch):
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("the key folder cannot be made here")
+    monkeypatch.setenv("RIG_KEY_DIR", str(blocker / "keys"))
+    run_id = engine.start_run("sim-1", serial(line), operator="op", options=FAST)
+    assert engine.wait(run_id, 60) == "failed"
+    with closing(store.open_db(engine.db_path)) as db:
+        states = [e["state"] for e in store.run_events(db, run_id, kind="state")]
+        assert "completed" not in states
+        assert store.find_certificates(db, run_id=run_id) == []
+        assert store.committed_readings(db, run_id)  # the readings are kept: nothing is lost
+
+
+def test_bad_start_requests_are_refused_before_anything_moves(engine, line):
+    with pytest.raises(ValueError, match="not configured"):
+        engine.start_run("sim-9", serial(line), operator="op")
+    with pytest.raises(ValueError, match="serial"):
+        engine.start_run("sim-1", "  ", operator="op")
+    with pytest.raises(ValueError, match="unknown run option"):
+        engine.start_run("sim-1", serial(line), operator="op", options={"speed": 3})
+    with pytest.raises(ValueError, match="no sequence named"):
+        engine.start_run("sim-1", serial(line), "nope", operator="op")
+    with pytest.raises(ValueError, match="verification sequence"):
+        engine.start_run("sim-1", serial(line), "verify-fig4a", operator="op")
+    with pytest.raises(ValueError, match="operator"):
+        engine.start_run("sim-1", serial(line), operator="")
+    with closing(store.open_db(engine.db_path)) as db:
+        assert store.list_runs(db) == []
+
+
+def test_qualification_run_verifies_over_both_fig4_sweeps(engine, line):
+    run_id = engine.start_run("sim-2", serial(line, 1), operator="op",
+                              options={**FAST, "qualification": True, "samples_per_pose": 16})
+    assert engine.wait(run_id, 120) == "completed"
+    with closing(store.open_db(engine.db_path)) as db:
+        cert = store.certificate_document(db, store.find_certificates(db, run_id=run_id)[0]["id"])
+    verification = cert["verification"]
+    assert verification["sequence"] == "verify-fig4a + verify-fig4b"
+    assert [s["sequence"] for s in verification["sweeps"]] == ["verify-fig4a", "verify-fig4b"]
+    assert verification["poses"] == 76 + 180
+    assert verification["inclination_error_deg"]["max_abs"] < 0.2
