@@ -235,7 +235,7 @@ def test_ctrl_c_aborts_and_stops_the_stand(sim, tmp_path):
     assert state == "aborted" and "Ctrl-C" in reason
     status = send(sim["control"], {"cmd": "state", "stand": "sim-2"})
     assert status["state"]["moving"] is False
-    assert status.get("stops", 1) >= 1
+    assert status["stops"] >= 1
 
 
 def test_overdue_stand_cannot_start(sim, tmp_path):

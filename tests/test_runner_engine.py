@@ -130,3 +130,37 @@ def test_qualification_run_verifies_over_both_fig4_sweeps(engine, line):
     assert [s["sequence"] for s in verification["sweeps"]] == ["verify-fig4a", "verify-fig4b"]
     assert verification["poses"] == 76 + 180
     assert verification["inclination_error_deg"]["max_abs"] < 0.2
+
+
+def test_a_slipped_pose_is_flagged_and_measured_again_once(engine, line):
+    stand = line.stands[0]
+    run_id = engine.start_run("sim-1", serial(line), operator="op", options=FAST)
+    try:
+        wait_for(lambda: state_of(engine, run_id)["poses_done"] >= 10, 30, "10 poses")
+        stand.faults.set("slip", 1)
+        assert engine.wait(run_id, 60) == "completed"
+    finally:
+        stand.faults.clear()
+    with closing(store.open_db(engine.db_path)) as db:
+        again = [r for r in store.all_readings(db, run_id) if r["attempt"] == 2]
+        notes = [e for e in store.run_events(db, run_id, kind="note") if "outlier" in e["detail"].get("note", "")]
+        cert = store.certificate_document(db, store.find_certificates(db, run_id=run_id)[0]["id"])
+    assert len(again) == 1 and 10 <= again[0]["pose_index"] < 36
+    assert [n["pose_index"] for n in notes] == [again[0]["pose_index"]]
+    used = {r["pose_index"]: r["attempt"] for r in cert["readings"]}
+    assert used[again[0]["pose_index"]] == 2  # the certificate holds the re-measured reading
+    assert cert["coefficients"]["diagnostics"]["outliers"] == []
+    assert cert["result"] == "pass"
+
+
+def test_a_probe_that_never_settles_fails_its_pose_with_the_reason(engine, line):
+    stand = line.stands[1]
+    stand.faults.set("vibration_g", 0.01)
+    try:
+        run_id = engine.start_run("sim-2", serial(line, 1), operator="op", options={**FAST, "settle_attempts": 3})
+        assert engine.wait(run_id, 60) == "failed"
+    finally:
+        stand.faults.clear()
+    reason = state_of(engine, run_id)["reason"]
+    assert "never settled at position 1" in reason and "3 samples" in reason and "clamped" in reason
+    assert stand.stops >= 1  # cleanup commanded the stand to stop

@@ -31,7 +31,7 @@ from rig.runner.finish import finish_run, fit_calibration
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan
-from rig.stand.base import Stand
+from rig.stand.base import Stand, WaitCancelled
 from rig.store import (
     ACTIVE_STATES,
     TERMINAL_STATES,
@@ -336,8 +336,13 @@ class _RunExecution:
         started = time.monotonic()
         self._publish_pose(planned, "moving")
         self.stand.move_to(pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
-        state = self.stand.wait_in_position(options.move_timeout_s, options.position_tolerance_deg,
-                                            options.scaled(options.dwell_s))
+        try:
+            state = self.stand.wait_in_position(options.move_timeout_s, options.position_tolerance_deg,
+                                                options.scaled(options.dwell_s),
+                                                cancel=lambda: self.control.abort or self.control.shutdown)
+        except WaitCancelled:
+            self.control.raise_if_aborted()
+            raise
         stand_angles = {"stand_inclination_deg": state.inclination_deg, "stand_toolface_deg": state.toolface_deg,
                         "stand_azimuth_deg": state.azimuth_deg}
         self._publish_pose(planned, "in_position", **stand_angles)

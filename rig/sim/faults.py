@@ -26,7 +26,12 @@ FAULTS = {
     "probe_corrupt": "int: corrupt the next N probe frames (alternately a bad checksum and a truncated frame)",
     "probe_corrupt_rate": "float: corrupt each probe frame with this probability",
     "probe_delay_s": "float: answer every probe command this many wall seconds late",
+    "slip": "int: the probe slips in its clamp on the next N moves: those poses land SLIP_DEG off in toolface",
+    "vibration_g": "float: the stand vibrates: a 7 Hz swing of this amplitude on every probe axis (never settles)",
 }
+
+#: How far a slipped probe sits off its pose, degrees of toolface (a fit flags it as an outlier).
+SLIP_DEG = 0.5
 
 
 @dataclass
@@ -43,6 +48,8 @@ class Faults:
     probe_corrupt: int = 0
     probe_corrupt_rate: float = 0.0
     probe_delay_s: float = 0.0
+    slip: int = 0
+    vibration_g: float = 0.0
 
     def __post_init__(self):
         self._rng = random.Random(0xFA17)
@@ -84,6 +91,12 @@ class Faults:
             self.corrupt -= 1
             return True
         return self.corrupt_rate > 0 and self._rng.random() < self.corrupt_rate
+
+    def take_slip(self) -> bool:
+        if self.slip > 0:
+            self.slip -= 1
+            return True
+        return False
 
     def take_probe_corrupt(self) -> bool:
         if self.probe_corrupt > 0:

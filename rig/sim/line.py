@@ -195,7 +195,7 @@ class SimulatedLine:
         if command == "state":
             stand = self.stand(request.get("stand"))
             return {"state": stand.status(), "targets": stand.targets, "pose_error_deg": stand.pose_error_deg,
-                    "requests": stand.requests, "moves": stand.moves}
+                    "requests": stand.requests, "moves": stand.moves, "stops": stand.stops}
         if command == "truth":
             stand = self.stand(request.get("stand"))
             return {"serial": stand.probe.serial, "truth": stand.probe.truth.to_dict()}

@@ -15,7 +15,7 @@ import numpy as np
 
 from rig.calibration.frames import gravity_vector
 from rig.calibration.simprobe import SimulatedProbe, perturb_pose
-from rig.sim.faults import AXES, Faults
+from rig.sim.faults import AXES, SLIP_DEG, Faults
 from rig.sim.physics import AxisLimits, AxisMotion
 from rig.stand.commandset import CommandSet, load_command_set
 from rig.stand.registermap import RegisterMap, load_register_map
@@ -23,6 +23,8 @@ from rig.stand.registermap import RegisterMap, load_register_map
 MODEL_ID = 0x3353
 FIRMWARE_X100 = 210
 NOMINAL_PROBE_RATE_HZ = 100.0
+#: Frequency of the `vibration_g` fault's swing, in sim time.
+VIBRATION_HZ = 7.0
 PROBE_CHANNELS = ["ax", "ay", "az", "temperature_c"]
 #: Modbus exception codes
 ILLEGAL_ADDRESS = 2
@@ -64,6 +66,7 @@ class SimulatedStand:
         self.speed_deg_s = 20.0
         self.pose_error_deg = self._draw_pose_error(0.0, 0.0)
         self.moves = 0
+        self.stops = 0  # stop commands received: tests check that cleanup commanded one
         self.requests = 0
 
     # ---- motion ------------------------------------------------------------------------------------
@@ -109,10 +112,13 @@ class SimulatedStand:
             self.axes[axis].command(value, now)
         self.targets.update(target)
         self.pose_error_deg = self._draw_pose_error(inclination_deg, toolface_deg)
+        if self.faults.take_slip():
+            self.pose_error_deg = (self.pose_error_deg[0], self.pose_error_deg[1] + SLIP_DEG)
         self.moves += 1
         return None
 
     def stop(self) -> None:
+        self.stops += 1
         now = self.clock.now_s()
         for axis in self.axes.values():
             axis.halt(now)
@@ -254,5 +260,7 @@ class SimulatedStand:
             inclination, toolface = self.true_attitude_deg(t)
             gravity = gravity_vector(inclination, toolface, self.probe.truth.g0)
             accel = self.probe.samples(gravity, 1, self.rng)[0]
+            if self.faults.vibration_g:
+                accel = accel + self.faults.vibration_g * np.sin(2 * np.pi * VIBRATION_HZ * t)
             rows.append([*accel, 25.0 + self.rng.normal(0.0, 0.02)])
         return np.asarray(rows)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import abc
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 from rig.transport.errors import DeviceError, DeviceTimeout
 
@@ -18,6 +19,10 @@ AXES = ("inclination", "toolface", "azimuth")
 #: Axes that wrap at 360°: 359.99° is 0.02° from 0.01°.
 WRAPPING_AXES = ("toolface", "azimuth")
 ALARM_PRIORITY = ("estop", "limit", "following_error", "stall")
+
+
+class WaitCancelled(DeviceError):
+    """wait_in_position ended because its caller cancelled it (an abort), not because of the stand."""
 
 
 class StandAlarm(DeviceError):
@@ -101,13 +106,20 @@ class Stand(abc.ABC):
         self._command_home()
         self.target = (0.0, 0.0, 0.0)
 
-    def wait_in_position(self, timeout_s: float, tolerance_deg: float = 0.01, dwell_s: float = 0.2) -> StandState:
-        """Block until in position for ``dwell_s``; StandAlarm at once on an alarm; DeviceTimeout at ``timeout_s``."""
+    def wait_in_position(self, timeout_s: float, tolerance_deg: float = 0.01, dwell_s: float = 0.2,
+                         cancel: Callable[[], bool] | None = None) -> StandState:
+        """Block until in position for ``dwell_s``; StandAlarm at once on an alarm; DeviceTimeout at ``timeout_s``.
+
+        ``cancel`` is asked at every poll: when it returns True the wait ends with WaitCancelled, so an
+        operator's abort does not wait for a long move to finish.
+        """
         if self.target is None:
             raise DeviceError(self.name, "wait_in_position called before any move_to or home")
         deadline = time.monotonic() + timeout_s
         in_position_since: float | None = None
         while True:
+            if cancel is not None and cancel():
+                raise WaitCancelled(self.name, "the wait for the stand was cancelled")
             state = self.read_state()
             if state.alarms:
                 raise alarm_error(self.name, state.alarms)
