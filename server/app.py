@@ -46,7 +46,10 @@ def create_app(settings: ServerSettings | None = None, runtime: Runtime | None =
 
     app = FastAPI(title="rig", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.runtime = runtime
-    app.state.login_limiter = LoginRateLimiter(settings.login_max_failures, settings.login_window_s)
+    app.state.login_limits = {
+        "name": LoginRateLimiter(settings.login_max_failures_per_name, settings.login_window_s),
+        "address": LoginRateLimiter(settings.login_max_failures_per_address, settings.login_window_s),
+    }
     install_error_handlers(app)
     app.include_router(router)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")

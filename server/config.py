@@ -20,8 +20,9 @@ class ServerSettings:
     time_scale: float = 1.0
     stations_file: Path | None = None
     seed: int = 1
-    #: Failed sign-ins allowed per client address (and per user name) in login_window_s.
-    login_max_failures: int = 5
+    #: Failed sign-ins allowed per user name, and per client address, in login_window_s.
+    login_max_failures_per_name: int = 5
+    login_max_failures_per_address: int = 20
     login_window_s: float = 60.0
     #: A browser session's lifetime; the cookie and its server-side token expire together.
     session_max_age_s: int = 12 * 3600

@@ -1,8 +1,9 @@
-"""A sliding-window limit on failed sign-ins, per client address and per user name.
+"""A sliding-window limit on failed sign-ins; the server keeps one per user name and one per address.
 
-Why both keys: per address stops one machine guessing many names; per name stops many machines
-guessing one password. Only failures count, and a success clears the name's record, so a person
-who mistypes once is not locked out. In memory: a restart forgets, which is fine for a line PC.
+Why both: per name stops many machines guessing one password; per address (with a higher limit,
+as a line's browsers may share one address) stops one machine guessing many names. Only failures
+count, and a success clears the name's record, so a person who mistypes once is not locked out.
+In memory: a restart forgets, which is fine for a line PC.
 """
 
 from __future__ import annotations
@@ -26,19 +27,17 @@ class LoginRateLimiter:
             times.popleft()
         return times
 
-    def retry_after_s(self, *keys: str) -> float:
+    def retry_after_s(self, key: str) -> float:
         """0 if a sign-in may be tried now; else the seconds to wait."""
         now = self._clock()
         with self._lock:
-            waits = [self.window_s - (now - times[0]) for key in keys
-                     if len(times := self._recent(key, now)) >= self.max_failures]
-        return max(waits, default=0.0)
+            times = self._recent(key, now)
+            return self.window_s - (now - times[0]) if len(times) >= self.max_failures else 0.0
 
-    def failed(self, *keys: str) -> None:
+    def failed(self, key: str) -> None:
         now = self._clock()
         with self._lock:
-            for key in keys:
-                self._recent(key, now).append(now)
+            self._recent(key, now).append(now)
 
     def succeeded(self, key: str) -> None:
         with self._lock:

@@ -28,23 +28,23 @@ def _me(principal: Principal) -> Me:
              summary="Sign in with name and password; sets the session cookie")
 def sign_in(body: SignIn, request: Request, response: Response) -> Me:
     runtime = request.app.state.runtime
-    limiter = request.app.state.login_limiter
-    address = f"addr:{request.client.host if request.client else '?'}"
-    name_key = f"user:{body.name}"
-    wait_s = limiter.retry_after_s(address, name_key)
+    limits = request.app.state.login_limits
+    address = request.client.host if request.client else "?"
+    wait_s = max(limits["name"].retry_after_s(body.name), limits["address"].retry_after_s(address))
     if wait_s > 0:
         raise HTTPException(429, f"too many failed sign-ins; try again in {math.ceil(wait_s)} s",
                             headers={"Retry-After": str(math.ceil(wait_s))})
     with request_db(request) as db:
         user = verify_password(db, body.name, body.password)
         if user is None:
-            limiter.failed(address, name_key)
-            record(db, None, "session.sign_in_failed", body.name, address=address[5:])
+            limits["name"].failed(body.name)
+            limits["address"].failed(address)
+            record(db, None, "session.sign_in_failed", body.name, address=address)
             raise HTTPException(401, "the name or password is wrong (or the user is disabled)")
-        limiter.succeeded(name_key)
+        limits["name"].succeeded(body.name)
         token = create_token(db, user["name"], SESSION_LABEL)
         principal = Principal(user["name"], user["role"], "session", 0)
-        record(db, principal, "session.sign_in", user["name"], address=address[5:])
+        record(db, principal, "session.sign_in", user["name"], address=address)
     response.set_cookie(SESSION_COOKIE, token, max_age=runtime.settings.session_max_age_s, httponly=True,
                         samesite="strict", secure=runtime.settings.secure_cookies, path="/")
     return _me(principal)

@@ -1,0 +1,117 @@
+// English and Simplified Chinese. The browser's language is the default; the switch is remembered.
+
+const STRINGS = {
+  en: {
+    "app.title": "Probe calibration",
+    "nav.operator": "Operator", "nav.qa": "Certificates", "nav.signOut": "Sign out",
+    "signin.title": "Sign in", "signin.name": "User name", "signin.password": "Password",
+    "signin.submit": "Sign in", "signin.hint": "The first admin's password was printed by rig serve.",
+    "stands.title": "Stands", "stand.idle": "Idle", "stand.probe": "Probe on stand", "stand.due": "Stand calibration due",
+    "stand.overdue": "Calibration overdue", "stand.unreachable": "Not reachable", "stand.watch": "Watch run",
+    "stand.select": "Use this stand", "stand.angles": "Stand θ / φ",
+    "start.title": "Start a calibration", "start.stand": "Stand", "start.serial": "Probe serial",
+    "start.serialHint": "Scan the barcode on the probe, or type it and press Enter",
+    "start.sequence": "Sequence", "start.operator": "Operator", "start.submit": "Start",
+    "start.scanned": "Scanned", "start.useHint": "Use",
+    "state.queued": "Queued", "state.running": "Running", "state.paused": "Paused", "state.suspended": "Suspended",
+    "state.aborted": "Aborted", "state.failed": "Failed", "state.completed": "Completed", "state.idle": "Idle",
+    "run.title": "Run", "run.poses": "Poses", "run.eta": "Time left", "run.pause": "Pause", "run.resume": "Resume",
+    "run.abort": "Abort", "run.abortConfirm": "Abort this run? The stand stops and the run cannot be continued.",
+    "run.back": "All stands", "run.current": "Current pose", "run.stage.moving": "Moving",
+    "run.stage.in_position": "In position", "run.stage.settling": "Settling", "run.stage.committed": "Measured",
+    "run.commanded": "Commanded θ / φ", "run.stand": "Stand θ / φ", "run.reading": "Reading ax / ay / az (g)",
+    "run.legend.done": "done", "run.legend.current": "current", "run.legend.todo": "to come",
+    "run.phase.calibration": "Calibration", "run.phase.verification": "Verification",
+    "run.pass": "PASS", "run.fail": "FAIL", "run.certificate": "Certificate", "run.openCertificate": "Open certificate",
+    "run.reason": "Reason", "run.maxError": "Max. error", "run.probe": "Probe", "run.operator": "Operator",
+    "plot.inclination": "a) Inclination error", "plot.toolface": "b) Toolface error",
+    "plot.xInclination": "stand inclination (°)", "plot.xToolface": "stand toolface (°)", "plot.error": "error (°)",
+    "plot.limit": "limit", "plot.none": "No verification points on this certificate.",
+    "qa.title": "Certificates", "qa.serial": "Probe serial", "qa.from": "Issued from", "qa.to": "to",
+    "qa.stand": "Stand", "qa.result": "Result", "qa.status": "Status", "qa.any": "Any", "qa.search": "Search",
+    "qa.number": "Number", "qa.issued": "Issued", "qa.none": "No certificates match.",
+    "qa.pdf": "PDF", "qa.coefficients": "Coefficient file", "qa.json": "JSON", "qa.reissue": "Reissue",
+    "qa.revoke": "Revoke", "qa.reissueTitle": "Reissue certificate", "qa.revokeTitle": "Revoke certificate",
+    "qa.signature": "Signature", "qa.verified": "Valid, by this installation's key", "qa.notVerified": "NOT valid",
+    "qa.history": "History of this probe", "qa.back": "Back to search", "qa.uncertainty": "Expanded uncertainty (k=2)",
+    "qa.supersedes": "Supersedes", "qa.supersededBy": "Superseded by", "qa.revokedBecause": "Revoked",
+    "qa.inclination": "Inclination", "qa.toolface": "Toolface", "qa.rms": "RMS", "qa.max": "max",
+    "result.pass": "Pass", "result.fail": "Fail",
+    "status.valid": "Valid", "status.superseded": "Superseded", "status.revoked": "Revoked",
+    "dialog.reason": "Reason (goes into the record)", "dialog.cancel": "Cancel", "dialog.confirm": "Confirm",
+    "msg.started": "Run started", "msg.reissued": "Reissued as", "msg.revoked": "Certificate revoked",
+    "msg.connectionLost": "Connection lost; reconnecting…",
+  },
+  zh: {
+    "app.title": "探管标定",
+    "nav.operator": "操作员", "nav.qa": "证书", "nav.signOut": "退出登录",
+    "signin.title": "登录", "signin.name": "用户名", "signin.password": "密码",
+    "signin.submit": "登录", "signin.hint": "首个管理员的密码已由 rig serve 打印。",
+    "stands.title": "标定台", "stand.idle": "空闲", "stand.probe": "台上探管", "stand.due": "标定台校准到期",
+    "stand.overdue": "标定台校准已过期", "stand.unreachable": "无法连接", "stand.watch": "查看运行",
+    "stand.select": "使用此标定台", "stand.angles": "标定台 θ / φ",
+    "start.title": "开始标定", "start.stand": "标定台", "start.serial": "探管序列号",
+    "start.serialHint": "扫描探管上的条码，或输入后按回车",
+    "start.sequence": "标定序列", "start.operator": "操作员", "start.submit": "开始",
+    "start.scanned": "已扫描", "start.useHint": "使用",
+    "state.queued": "排队中", "state.running": "运行中", "state.paused": "已暂停", "state.suspended": "已挂起",
+    "state.aborted": "已中止", "state.failed": "失败", "state.completed": "已完成", "state.idle": "空闲",
+    "run.title": "运行", "run.poses": "位置", "run.eta": "剩余时间", "run.pause": "暂停", "run.resume": "继续",
+    "run.abort": "中止", "run.abortConfirm": "中止此次运行？标定台将停止，运行无法继续。",
+    "run.back": "全部标定台", "run.current": "当前位置", "run.stage.moving": "转动中",
+    "run.stage.in_position": "已到位", "run.stage.settling": "等待稳定", "run.stage.committed": "已测量",
+    "run.commanded": "指令 θ / φ", "run.stand": "标定台 θ / φ", "run.reading": "读数 ax / ay / az (g)",
+    "run.legend.done": "已完成", "run.legend.current": "当前", "run.legend.todo": "待测",
+    "run.phase.calibration": "标定", "run.phase.verification": "验证",
+    "run.pass": "合格", "run.fail": "不合格", "run.certificate": "证书", "run.openCertificate": "打开证书",
+    "run.reason": "原因", "run.maxError": "最大误差", "run.probe": "探管", "run.operator": "操作员",
+    "plot.inclination": "a) 倾角误差", "plot.toolface": "b) 工具面向角误差",
+    "plot.xInclination": "标定台倾角 (°)", "plot.xToolface": "标定台工具面向角 (°)", "plot.error": "误差 (°)",
+    "plot.limit": "限值", "plot.none": "此证书没有验证点。",
+    "qa.title": "证书", "qa.serial": "探管序列号", "qa.from": "签发日期从", "qa.to": "至",
+    "qa.stand": "标定台", "qa.result": "结果", "qa.status": "状态", "qa.any": "全部", "qa.search": "搜索",
+    "qa.number": "编号", "qa.issued": "签发时间", "qa.none": "没有符合条件的证书。",
+    "qa.pdf": "PDF", "qa.coefficients": "系数文件", "qa.json": "JSON", "qa.reissue": "重新签发",
+    "qa.revoke": "撤销", "qa.reissueTitle": "重新签发证书", "qa.revokeTitle": "撤销证书",
+    "qa.signature": "签名", "qa.verified": "有效，由本系统密钥签名", "qa.notVerified": "无效",
+    "qa.history": "此探管的历史", "qa.back": "返回搜索", "qa.uncertainty": "扩展不确定度 (k=2)",
+    "qa.supersedes": "取代", "qa.supersededBy": "已被取代", "qa.revokedBecause": "已撤销",
+    "qa.inclination": "倾角", "qa.toolface": "工具面向角", "qa.rms": "均方根", "qa.max": "最大",
+    "result.pass": "合格", "result.fail": "不合格",
+    "status.valid": "有效", "status.superseded": "已取代", "status.revoked": "已撤销",
+    "dialog.reason": "原因（将记入记录）", "dialog.cancel": "取消", "dialog.confirm": "确认",
+    "msg.started": "运行已开始", "msg.reissued": "已重新签发为", "msg.revoked": "证书已撤销",
+    "msg.connectionLost": "连接中断，正在重新连接…",
+  },
+};
+
+const STORAGE_KEY = "rig.lang";
+let current = localStorage.getItem(STORAGE_KEY)
+  || ((navigator.language || "en").toLowerCase().startsWith("zh") ? "zh" : "en");
+const listeners = new Set();
+
+export function lang() { return current; }
+
+export function t(key) {
+  return (STRINGS[current] && STRINGS[current][key]) || STRINGS.en[key] || key;
+}
+
+export function setLang(code) {
+  if (!STRINGS[code]) return;
+  current = code;
+  localStorage.setItem(STORAGE_KEY, code);
+  applyStatic();
+  for (const listener of listeners) listener(code);
+}
+
+export function onLangChange(listener) { listeners.add(listener); }
+
+/** Translate every element with data-i18n (the static parts of index.html). */
+export function applyStatic(root = document) {
+  document.documentElement.lang = current === "zh" ? "zh-CN" : "en";
+  for (const el of root.querySelectorAll("[data-i18n]")) el.textContent = t(el.dataset.i18n);
+  for (const button of document.querySelectorAll("[data-lang]")) {
+    button.classList.toggle("active", button.dataset.lang === current);
+    button.setAttribute("aria-pressed", String(button.dataset.lang === current));
+  }
+}
