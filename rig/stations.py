@@ -22,6 +22,7 @@ import tomllib
 from dataclasses import dataclass, field
 from datetime import date, timedelta
 from pathlib import Path
+from urllib.parse import parse_qsl, urlencode
 
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
@@ -43,6 +44,13 @@ class Station:
     probe_url: str
     record: dict = field(default_factory=dict)  # columns of the stands table
     options: dict = field(default_factory=dict)  # driver options (map, unit, commands, timeout...)
+
+    def url_with_options(self) -> str:
+        """The stand URL with its driver options as query parameters: enough, alone, to reconnect."""
+        base, _, query_text = self.stand_url.partition("?")  # urlunsplit would drop the empty host of ascii:///dev/x
+        query = dict(parse_qsl(query_text))
+        query.update({key: str(value) for key, value in self.options.items() if key not in query})
+        return f"{base}?{urlencode(query)}" if query else base
 
     def binding(self) -> StandBinding:
         config = {"stands": {self.id: {"url": self.stand_url, **self.options}}}
@@ -107,7 +115,7 @@ def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tc
 def register_stations(db, stations: list[Station]) -> None:
     """Keep each station's stand record in the database (the certificate quotes it)."""
     for station in stations:
-        upsert_stand(db, station.id, url=station.stand_url, probe_url=station.probe_url, **station.record)
+        upsert_stand(db, station.id, url=station.url_with_options(), probe_url=station.probe_url, **station.record)
 
 
 def bindings(stations: list[Station]) -> dict[str, StandBinding]:
