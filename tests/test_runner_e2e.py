@@ -257,3 +257,26 @@ def test_wrong_probe_serial_fails_clearly(sim, tmp_path):
     result = rig(*args, env={"RIG_KEY_DIR": str(tmp_path / "keys")})
     assert result.returncode == 1
     assert "NOT-THIS-ONE" in result.stdout and sim["stands"][0]["probe_serial"] in result.stdout
+
+
+def test_runs_abort_refuses_a_run_another_process_executes_and_ends_a_crashed_one(sim, tmp_path):
+    db = tmp_path / "abort2.db"
+    env = {**os.environ, "RIG_KEY_DIR": str(tmp_path / "keys")}
+    process = subprocess.Popen(rig_command(*calibrate_args(sim, db, "modbus_tcp", 1)), env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        wait_for(lambda: committed_poses(db) >= 2, 60, "2 poses")
+        refused = rig("runs", "abort", "1", "--db", str(db))
+        assert refused.returncode == 1 and "another process" in refused.stderr
+        process.send_signal(signal.SIGKILL)
+        process.wait(10)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    stops_before = send(sim["control"], {"cmd": "state", "stand": "sim-2"})["stops"]
+    ended = rig("runs", "abort", "1", "--db", str(db), "--operator", "qa-lead")
+    assert ended.returncode == 0 and "aborted" in ended.stdout, ended.stderr
+    assert journal_states(db)[-1] == ("aborted", "aborted by qa-lead")
+    assert send(sim["control"], {"cmd": "state", "stand": "sim-2"})["stops"] > stops_before
+    again = rig("runs", "resume", "1", "--db", str(db))
+    assert again.returncode == 1 and "already aborted" in again.stderr

@@ -155,10 +155,15 @@ class RunEngine:
         with self._lock:
             alive = run_id in self._threads and self._threads[run_id].is_alive()
         if not alive:  # a crashed run nobody executes: end it here, and stop its stand
-            with closing(open_db(self.db_path)) as db:
-                run = run_state(db, run_id)
-                self._stop_stand(db, run_id, run["stand_id"])
-                append_event(db, run_id, "state", "aborted", reason=f"aborted by {by or 'an operator'}")
+            lock = RunLock(self.db_path, run_id)
+            lock.acquire()  # RunLocked if another process executes it: abort it there instead
+            try:
+                with closing(open_db(self.db_path)) as db:
+                    run = run_state(db, run_id)
+                    self._stop_stand(db, run_id, run["stand_id"])
+                    append_event(db, run_id, "state", "aborted", reason=f"aborted by {by or 'an operator'}")
+            finally:
+                lock.release()
             self.bus.publish({"type": "state", "run_id": run_id, "state": "aborted"})
             return "aborted"
         control = self._control(run_id)
