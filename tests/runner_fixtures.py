@@ -67,6 +67,31 @@ def calibrate_args(endpoints: dict, db: Path, protocol: str = "modbus_tcp", k: i
             "--option", f"time_scale={TIME_SCALE}", *extra]
 
 
+@contextlib.contextmanager
+def calibrating(endpoints: dict, db: Path, protocol: str = "modbus_tcp", k: int = 0):
+    """`rig calibrate` running in its own process (signing key beside the database); killed if left running."""
+    env = {**os.environ, "RIG_KEY_DIR": str(db.parent / "keys")}
+    process = subprocess.Popen(rig_command(*calibrate_args(endpoints, db, protocol, k)), env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield process
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10)
+
+
+def wait_for(predicate, timeout_s: float, what: str):
+    """Poll ``predicate`` until it is true (returned), or fail after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
 def committed_poses(db: Path) -> int:
     """How many readings are committed, read as another process would (read-only, WAL)."""
     if not db.exists():

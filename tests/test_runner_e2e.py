@@ -10,10 +10,8 @@ Ctrl-C aborts and stops the stand; a certificate altered by one character fails 
 from __future__ import annotations
 
 import json
-import os
 import random
 import signal
-import subprocess
 import time
 from contextlib import closing
 
@@ -22,7 +20,8 @@ import pytest
 
 from rig import store
 from rig.sim import send
-from tests.runner_fixtures import (calibrate_args, committed_poses, integrity, rig, rig_command, sim_process)
+from tests.runner_fixtures import (calibrate_args, calibrating, committed_poses, integrity, rig, sim_process,
+                                   wait_for)
 
 pytestmark = pytest.mark.timeout(240)
 POSES = 36 + 18
@@ -105,30 +104,14 @@ def test_certificate_export_verify_and_one_altered_character(reference_run, tmp_
     assert runs[0]["state"] == "completed"
 
 
-def wait_for(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-
-
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_kill_9_at_a_random_pose_then_resume(sim, reference_run, tmp_path, seed):
     db = tmp_path / "crash.db"
-    env = {**os.environ, "RIG_KEY_DIR": str(tmp_path / "keys")}
     kill_at = random.Random(seed).randint(2, POSES - 2)
-    process = subprocess.Popen(rig_command(*calibrate_args(sim, db, "modbus_tcp", 2)), env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
+    with calibrating(sim, db, "modbus_tcp", 2) as process:
         wait_for(lambda: committed_poses(db) >= kill_at or process.poll() is not None, 60, f"{kill_at} poses")
         process.send_signal(signal.SIGKILL)
         process.wait(10)
-    finally:
-        if process.poll() is None:
-            process.kill()
     assert integrity(db) == "ok"
     killed_with = committed_poses(db)
     assert killed_with < POSES
@@ -154,11 +137,10 @@ def test_kill_9_at_a_random_pose_then_resume(sim, reference_run, tmp_path, seed)
 def test_same_probe_resumed_run_agrees_with_uninterrupted_run(sim, reference_run, tmp_path):
     """Interrupt a run on stand 1 and resume it: its coefficients agree with the reference run's."""
     db = tmp_path / "again.db"
-    env = {**os.environ, "RIG_KEY_DIR": str(tmp_path / "keys")}
-    process = subprocess.Popen(rig_command(*calibrate_args(sim, db)), env=env, stdout=subprocess.DEVNULL)
-    wait_for(lambda: committed_poses(db) >= 20, 60, "20 poses")
-    process.send_signal(signal.SIGKILL)
-    process.wait(10)
+    with calibrating(sim, db) as process:
+        wait_for(lambda: committed_poses(db) >= 20, 60, "20 poses")
+        process.send_signal(signal.SIGKILL)
+        process.wait(10)
     assert rig("runs", "resume", "1", "--db", str(db), env={"RIG_KEY_DIR": str(tmp_path / "keys")}).returncode == 0
     interrupted = coefficients(certificate_of(db))
     uninterrupted = coefficients(certificate_of(reference_run[0]))
@@ -169,22 +151,18 @@ def test_same_probe_resumed_run_agrees_with_uninterrupted_run(sim, reference_run
 
 def test_dropped_probe_link_suspends_then_resumes(sim, tmp_path):
     db = tmp_path / "drop.db"
-    env = {**os.environ, "RIG_KEY_DIR": str(tmp_path / "keys")}
-    process = subprocess.Popen(rig_command(*calibrate_args(sim, db, "modbus_tcp", 1)), env=env,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for(lambda: committed_poses(db) >= 5, 60, "5 poses")
-        send(sim["control"], {"cmd": "fault", "stand": "sim-2", "fault": "probe_disconnect", "value": True})
-        wait_for(lambda: any(s == "suspended" for s, _ in journal_states(db)), 30, "suspension")
-        held = committed_poses(db)
-        time.sleep(0.5)
-        assert committed_poses(db) == held  # nothing measured while the probe is gone
-        send(sim["control"], {"cmd": "fault", "stand": "sim-2", "fault": "probe_disconnect", "value": False})
-        out, err = process.communicate(timeout=120)
-    finally:
-        send(sim["control"], {"cmd": "clear", "stand": "sim-2"})
-        if process.poll() is None:
-            process.kill()
+    with calibrating(sim, db, "modbus_tcp", 1) as process:
+        try:
+            wait_for(lambda: committed_poses(db) >= 5, 60, "5 poses")
+            send(sim["control"], {"cmd": "fault", "stand": "sim-2", "fault": "probe_disconnect", "value": True})
+            wait_for(lambda: any(s == "suspended" for s, _ in journal_states(db)), 30, "suspension")
+            held = committed_poses(db)
+            time.sleep(0.5)
+            assert committed_poses(db) == held  # nothing measured while the probe is gone
+            send(sim["control"], {"cmd": "fault", "stand": "sim-2", "fault": "probe_disconnect", "value": False})
+            out, err = process.communicate(timeout=120)
+        finally:
+            send(sim["control"], {"cmd": "clear", "stand": "sim-2"})
     assert process.returncode == 0, out + err
     states = [s for s, _ in journal_states(db)]
     assert states[-1] == "completed"
@@ -197,19 +175,13 @@ def test_dropped_probe_link_suspends_then_resumes(sim, tmp_path):
 
 def test_estop_fails_the_run_with_its_reason(sim, tmp_path):
     db = tmp_path / "estop.db"
-    env = {**os.environ, "RIG_KEY_DIR": str(tmp_path / "keys")}
-    process = subprocess.Popen(rig_command(*calibrate_args(sim, db, "modbus_tcp", 1)), env=env,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for(lambda: committed_poses(db) >= 4, 60, "4 poses")
-        send(sim["control"], {"cmd": "fault", "stand": "sim-2", "fault": "estop", "value": True})
-        out, err = process.communicate(timeout=60)
-    finally:
-        send(sim["control"], {"cmd": "clear", "stand": "sim-2"})
-        send(sim["control"], {"cmd": "fault", "stand": "sim-2", "fault": "estop", "value": False})
-        send(sim["control"], {"cmd": "clear", "stand": "sim-2"})
-        if process.poll() is None:
-            process.kill()
+    with calibrating(sim, db, "modbus_tcp", 1) as process:
+        try:
+            wait_for(lambda: committed_poses(db) >= 4, 60, "4 poses")
+            send(sim["control"], {"cmd": "fault", "stand": "sim-2", "fault": "estop", "value": True})
+            out, err = process.communicate(timeout=60)
+        finally:
+            send(sim["control"], {"cmd": "clear", "stand": "sim-2"})  # releases the E-stop and resets the alarm
     assert process.returncode == 1
     state, reason = journal_states(db)[-1]
     assert state == "failed" and "estop" in reason
@@ -220,16 +192,10 @@ def test_estop_fails_the_run_with_its_reason(sim, tmp_path):
 
 def test_ctrl_c_aborts_and_stops_the_stand(sim, tmp_path):
     db = tmp_path / "abort.db"
-    env = {**os.environ, "RIG_KEY_DIR": str(tmp_path / "keys")}
-    process = subprocess.Popen(rig_command(*calibrate_args(sim, db, "modbus_tcp", 1)), env=env,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with calibrating(sim, db, "modbus_tcp", 1) as process:
         wait_for(lambda: committed_poses(db) >= 3, 60, "3 poses")
         process.send_signal(signal.SIGINT)
-        out, err = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            process.kill()
+        process.communicate(timeout=60)
     assert process.returncode == 1
     state, reason = journal_states(db)[-1]
     assert state == "aborted" and "Ctrl-C" in reason
@@ -261,18 +227,12 @@ def test_wrong_probe_serial_fails_clearly(sim, tmp_path):
 
 def test_runs_abort_refuses_a_run_another_process_executes_and_ends_a_crashed_one(sim, tmp_path):
     db = tmp_path / "abort2.db"
-    env = {**os.environ, "RIG_KEY_DIR": str(tmp_path / "keys")}
-    process = subprocess.Popen(rig_command(*calibrate_args(sim, db, "modbus_tcp", 1)), env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
+    with calibrating(sim, db, "modbus_tcp", 1) as process:
         wait_for(lambda: committed_poses(db) >= 2, 60, "2 poses")
         refused = rig("runs", "abort", "1", "--db", str(db))
         assert refused.returncode == 1 and "another process" in refused.stderr
         process.send_signal(signal.SIGKILL)
         process.wait(10)
-    finally:
-        if process.poll() is None:
-            process.kill()
     stops_before = send(sim["control"], {"cmd": "state", "stand": "sim-2"})["stops"]
     ended = rig("runs", "abort", "1", "--db", str(db), "--operator", "qa-lead")
     assert ended.returncode == 0 and "aborted" in ended.stdout, ended.stderr

@@ -14,7 +14,6 @@ import os
 import signal
 import sys
 import threading
-import time
 from contextlib import closing
 from pathlib import Path
 
