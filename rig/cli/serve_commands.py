@@ -180,6 +180,8 @@ def run_serve(args) -> int:
     if first_admin:
         print(f"rig serve: first admin created (shown once): user {first_admin[0]}  password {first_admin[1]}",
               flush=True)
+    else:
+        print("rig serve: sign in with your user (add one: rig users add NAME --role operator|qa|admin)", flush=True)
     print(f"rig serve: open http://{shown_host}:{port}/  (API docs: http://{shown_host}:{port}/docs)", flush=True)
     config = uvicorn.Config(create_app(settings, runtime), log_level="warning", access_log=False)
     try:

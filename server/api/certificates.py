@@ -8,6 +8,7 @@ request by rig.certificates.
 from __future__ import annotations
 
 import datetime as dt
+import re
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import JSONResponse, PlainTextResponse, Response
@@ -30,8 +31,9 @@ CERTIFICATE_ID = "a certificate's id, or its number (RIG-2026-000001)"
 
 
 def fetch(db, certificate_id: str) -> dict:
-    """get_certificate, with ids too large for SQLite answered as 404 rather than an overflow."""
-    if certificate_id.isdigit() and int(certificate_id) >= 2**63:
+    """get_certificate, with ids SQLite cannot hold (too large, non-ASCII digits) answered as 404."""
+    ascii_number = re.fullmatch(r"[0-9]+", certificate_id) is not None
+    if (ascii_number and int(certificate_id) >= 2**63) or (certificate_id.isdigit() and not ascii_number):
         raise HTTPException(404, f"no certificate {certificate_id!r}; GET /api/certificates searches them")
     return get_certificate(db, certificate_id)
 

@@ -6,6 +6,7 @@ thread, and its journal is the record that GET and the event stream read back.
 
 from __future__ import annotations
 
+import re
 from contextlib import closing
 
 from anyio import to_thread
@@ -150,7 +151,7 @@ async def events(request: Request, principal: Principal = Depends(require(READ))
                  last_event_id: str | None = Header(None, description="resume after this journal id"),
                  after: int | None = Query(None, ge=0, le=2**62, description="same as Last-Event-ID")):
     start_after = after or 0
-    if last_event_id and last_event_id.isdigit() and len(last_event_id) < 19:
+    if last_event_id and re.fullmatch(r"[0-9]{1,18}", last_event_id):
         start_after = int(last_event_id)
     async for item in run_event_stream(request.app.state.runtime, run_id, start_after):
         yield item

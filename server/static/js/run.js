@@ -42,8 +42,8 @@ export function runView(main, runId) {
       h("div", { class: "row between" },
         h("span", {}, `${t("run.poses")}: `, counter, " / ", h("span", { id: "pose-total" }, "–")),
         h("span", {}, `${t("run.eta")}: `, eta)),
-      h("div", { class: "progress big" }, bar),
-      h("div", { class: "legend" }, ...["done", "current", "todo"].map((k) => h("span", { class: `key ${k}` }, t(`run.legend.${k}`))))),
+      h("div", { class: "progress thick" }, bar),
+      h("div", { class: "legend" }, ...["done", "current", "todo"].map((k) => h("span", { class: `key key-${k}` }, t(`run.legend.${k}`))))),
     currentPanel,
     grid));
 
