@@ -55,6 +55,15 @@ def read(path: str | Path, *, need_angles: bool) -> ReadingsTable:
         raise ReadingsError(f"{path}: no such file") from None
     except UnicodeDecodeError:
         raise ReadingsError(f"{path}: not a UTF-8 text file; save it as CSV (UTF-8)") from None
+    except OSError as error:
+        raise ReadingsError(f"{path}: cannot read the file: {error.strerror or error}") from None
+    try:
+        return _parse(text, path, need_angles)
+    except csv.Error as error:  # NUL bytes, a field over the csv module's size limit, a stray quote
+        raise ReadingsError(f"{path}: not a readable CSV file ({error}); save it as plain CSV (UTF-8)") from None
+
+
+def _parse(text: str, path: Path, need_angles: bool) -> ReadingsTable:
     reader = csv.DictReader(text.splitlines())
     header = [name.strip() for name in (reader.fieldnames or [])]
     if not header:

@@ -122,7 +122,7 @@ def _parse_pose(raw, position: int, origin: str) -> Pose:
     where = f"{origin}: position {position}"
     if not isinstance(raw, list) or len(raw) not in (2, 3):
         raise SequenceError(f"{where}: a pose is [inclination_deg, toolface_deg] or [.., .., azimuth_deg], not {raw!r}")
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in raw):
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and _finite(v) for v in raw):
         raise SequenceError(f"{where}: every angle must be a finite number, not {raw!r}")
     inclination, toolface, azimuth = (float(v) for v in (*raw, 0.0)[:3])
     if not -90.0 <= inclination <= 90.0:
@@ -131,6 +131,11 @@ def _parse_pose(raw, position: int, origin: str) -> Pose:
         if not 0.0 <= value < 360.0:
             raise SequenceError(f"{where}: {label} {value}° is outside 0°..360° (360 is written 0)")
     return Pose(position, inclination, toolface, azimuth)
+
+
+def _finite(value: int | float) -> bool:
+    """A finite angle; TOML integers can be too big for a float (math.isfinite would raise OverflowError)."""
+    return abs(value) < 1e300 if isinstance(value, int) else math.isfinite(value)
 
 
 def fibonacci_sphere_angles(count: int) -> list[tuple[float, float]]:

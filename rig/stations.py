@@ -60,9 +60,13 @@ class Station:
 def load_stations(path: str | Path) -> list[Station]:
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
     except FileNotFoundError:
         raise StationsError(f"{path}: no such stations file") from None
+    except UnicodeDecodeError as error:
+        raise StationsError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start}); save it as UTF-8") from None
+    except OSError as error:
+        raise StationsError(f"{path}: cannot read the stations file: {error.strerror or error}") from None
     except tomllib.TOMLDecodeError as error:
         raise StationsError(f"{path}: not valid TOML: {error}") from None
     entries = data.get("stands")
@@ -72,6 +76,14 @@ def load_stations(path: str | Path) -> list[Station]:
     for stand_id, entry in entries.items():
         if not isinstance(entry, dict) or not entry.get("url") or not entry.get("probe"):
             raise StationsError(f"{path}: stand {stand_id} needs both 'url' (the stand) and 'probe' (its probe's line)")
+        for key in ("url", "probe", "name", "model", "reference_certificate", "traceability"):
+            if key in entry and not isinstance(entry[key], str):
+                raise StationsError(f"{path}: stand {stand_id}: {key} must be a string, not {entry[key]!r:.40}")
+        uncertainty = entry.get("reference_uncertainty_deg")
+        if uncertainty is not None and (isinstance(uncertainty, bool) or not isinstance(uncertainty, (int, float))
+                                        or not 0 < uncertainty < 360):
+            raise StationsError(f"{path}: stand {stand_id}: reference_uncertainty_deg must be a positive number of "
+                                f"degrees, not {uncertainty!r:.40}")
         due = entry.get("reference_due_date")
         if due is not None:
             try:

@@ -8,6 +8,7 @@ simulator both use this module, so the two sides cannot disagree on the format.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 TERMINATOR = b"\r\n"
@@ -69,6 +70,9 @@ def decode_data(frame: Frame, channel_count: int) -> tuple[int, list[float]]:
     if frame.type != "D" or len(frame.fields) != channel_count + 1:
         raise FrameError("malformed", f"data frame with {len(frame.fields) - 1} values, expected {channel_count}")
     try:
-        return int(frame.fields[0]), [float(v) for v in frame.fields[1:]]
+        sequence, values = int(frame.fields[0]), [float(v) for v in frame.fields[1:]]
     except ValueError:
-        raise FrameError("malformed", f"non-numeric field in data frame {frame.fields!r}") from None
+        raise FrameError("malformed", f"non-numeric field in data frame {frame.fields!r:.80}") from None
+    if not all(math.isfinite(v) for v in values):  # "nan" and "inf" parse as floats but are no reading
+        raise FrameError("malformed", f"non-finite value in data frame {frame.fields!r:.80}")
+    return sequence, values

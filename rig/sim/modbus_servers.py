@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import asyncio
 import struct
+import time
 
 from rig.sim.modbus_slave import crc16, exception_pdu, handle_pdu, rtu_request_length
 from rig.sim.pty import PtyPort
 
 GATEWAY_TARGET_FAILED = 0x0B
+#: Silence after which a partial RTU frame is dropped: the spec's t3.5 is ~2 ms at 19200 baud; a pty delivers
+#: a master's request in one burst, so 50 ms of silence always means the bytes before it were a broken frame.
+RTU_RESYNC_GAP_S = 0.05
 
 
 async def _fault_gate(stand) -> bool:
@@ -79,6 +83,7 @@ class ModbusRtuServer:
         self.port = PtyPort(self._received)
         self.path = self.port.path
         self._buffer = b""
+        self._last_data = 0.0
         self._queue: asyncio.Queue[bytes] | None = None
         self._task: asyncio.Task | None = None
 
@@ -88,6 +93,10 @@ class ModbusRtuServer:
         self._task = asyncio.create_task(self._serve())
 
     def _received(self, data: bytes) -> None:
+        now = time.monotonic()
+        if self._buffer and now - self._last_data > RTU_RESYNC_GAP_S:
+            self._buffer = b""  # a silent gap ends any frame: what was left is garbage (resynchronise)
+        self._last_data = now
         self._buffer += data
         while True:
             length = rtu_request_length(self._buffer)

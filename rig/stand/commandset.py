@@ -14,11 +14,14 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from rig.stand.registermap import MAPS_DIR, RegisterMapError
+from rig.stand.registermap import MAPS_DIR, RegisterMapError, integer, read_toml, table
 
 DEFAULT_COMMAND_SET = "tx3s-ascii"
 REQUIRED_COMMANDS = ("move", "state", "stop", "home", "reset")
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?nan|[-+]?inf"
+#: Fields each template must carry, or the driver and the simulator could not fill or read it.
+REQUIRED_FIELDS = {("move", "request"): ("inclination_deg", "toolface_deg", "azimuth_deg"),
+                   ("state", "reply"): ("inclination_deg", "toolface_deg", "azimuth_deg", "moving", "in_position")}
 
 
 @dataclass(frozen=True)
@@ -42,7 +45,14 @@ class Template:
         for name, fmt in _fields(self.text):
             raw = match.group(name)
             kind = fmt[-1:] if fmt else ""
-            values[name] = int(raw) if kind == "d" else float(raw) if kind in "eEfFgG%" and kind else raw
+            if kind == "d":
+                values[name] = int(raw)
+            elif kind == "%":
+                values[name] = float(raw[:-1]) / 100.0
+            elif kind and kind in "eEfFgG":
+                values[name] = float(raw)
+            else:
+                values[name] = raw
         return values
 
 
@@ -60,8 +70,8 @@ def _compile(text: str) -> re.Pattern:
             parts.append(re.escape(literal))
             if name:
                 kind = fmt[-1:] if fmt else ""
-                body = r"[-+]?\d+" if kind == "d" else _NUMBER if kind in "eEfFgG" and kind else (
-                    r".*" if name == "message" else r"\S+")
+                body = r"[-+]?\d+" if kind == "d" else f"(?:{_NUMBER})" if kind in "eEfFgG" and kind else (
+                    f"(?:{_NUMBER})%" if kind == "%" else r".*" if name == "message" else r"\S+")
                 parts.append(f"(?P<{name}>{body})")
         _compiled[text] = re.compile("".join(parts))
     return _compiled[text]
@@ -89,28 +99,71 @@ class CommandSet:
 
 
 def load_command_set(name_or_path: str | Path = DEFAULT_COMMAND_SET) -> CommandSet:
+    """A shipped command set by name (``tx3s-ascii``) or a TOML file; RegisterMapError naming the file and field."""
     path = Path(name_or_path)
     if not path.suffix and not path.exists():
         path = MAPS_DIR / f"{name_or_path}.toml"
     if not path.is_file():
         raise RegisterMapError(f"command set {name_or_path!s} not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as error:
-        raise RegisterMapError(f"{path}: not valid TOML: {error}") from None
-    device = data.get("device", {})
-    commands = data.get("commands", {})
+    data = read_toml(path, "command set")
+    device = table(data, "device", str(path))
+    commands = table(data, "commands", str(path))
     missing = [c for c in REQUIRED_COMMANDS if c not in commands]
     if missing:
         raise RegisterMapError(f"{path}: commands {', '.join(missing)} are missing")
+    requests, replies = {}, {}
     for command, spec in commands.items():
-        if "request" not in spec or "reply" not in spec:
+        if not isinstance(spec, dict) or "request" not in spec or "reply" not in spec:
             raise RegisterMapError(f"{path}: commands.{command} needs a request and a reply template")
-    error = data.get("error", {})
-    return CommandSet(device.get("name", path.stem), device.get("terminator", "\r\n").encode("ascii"),
-                      int(device.get("baud", 9600)),
-                      {c: Template(s["request"]) for c, s in commands.items()},
-                      {c: Template(s["reply"]) for c, s in commands.items()},
-                      Template(error.get("reply", "ERR {code:d} {message}")),
-                      {int(k): v for k, v in error.get("codes", {}).items()},
-                      {int(k): v for k, v in error.get("alarms", {}).items()}, str(path))
+        requests[command] = _template(spec["request"], f"{path}: commands.{command}.request",
+                                      REQUIRED_FIELDS.get((command, "request"), ()))
+        replies[command] = _template(spec["reply"], f"{path}: commands.{command}.reply",
+                                     REQUIRED_FIELDS.get((command, "reply"), ()))
+    error = table(data, "error", str(path))
+    terminator = device.get("terminator", "\r\n")
+    if not isinstance(terminator, str) or not 1 <= len(terminator) <= 4 or not terminator.isascii():
+        raise RegisterMapError(f"{path}: device.terminator must be 1 to 4 ASCII characters such as \"\\r\\n\", "
+                               f"not {terminator!r:.40}")
+    name = device.get("name", path.stem)
+    if not isinstance(name, str):
+        raise RegisterMapError(f"{path}: device.name must be a string, not {name!r:.40}")
+    return CommandSet(name, terminator.encode("ascii"),
+                      integer(device.get("baud", 9600), f"{path}: device.baud", 1, 10_000_000),
+                      requests, replies,
+                      _template(error.get("reply", "ERR {code:d} {message}"), f"{path}: error.reply", ("code",)),
+                      _codes(table(error, "codes", f"{path}: error"), f"{path}: error.codes"),
+                      _codes(table(error, "alarms", f"{path}: error"), f"{path}: error.alarms"), str(path))
+
+
+def _template(text, where: str, required: tuple[str, ...] = ()) -> Template:
+    """A template checked now (format syntax, field names, the fields the driver needs), not at first use."""
+    if not isinstance(text, str) or not text.strip():
+        raise RegisterMapError(f"{where} must be a non-empty string, not {text!r:.40}")
+    try:
+        names = [name for _, name, _, _ in string.Formatter().parse(text) if name is not None]
+        bad = [name for name in names if not name.isidentifier()]
+        if bad:
+            raise RegisterMapError(f"{where}: field {{{bad[0]}}} must be a name such as {{inclination_deg}}, "
+                                   f"in {text!r:.60}")
+        _compile(text)
+    except (ValueError, re.error) as error:
+        if isinstance(error, RegisterMapError):
+            raise
+        raise RegisterMapError(f"{where}: not a usable template ({error}): {text!r:.60}") from None
+    lacking = [name for name in required if name not in names]
+    if lacking:
+        raise RegisterMapError(f"{where}: needs the field(s) {', '.join('{' + n + '}' for n in lacking)}: {text!r:.60}")
+    return Template(text)
+
+
+def _codes(codes: dict, where: str) -> dict[int, str]:
+    result = {}
+    for key, meaning in codes.items():
+        try:
+            code = int(key)
+        except ValueError:
+            raise RegisterMapError(f"{where}: key {key!r:.20} must be an error number") from None
+        if not isinstance(meaning, str):
+            raise RegisterMapError(f"{where}.{key} must be a string, not {meaning!r:.40}")
+        result[code] = meaning
+    return result

@@ -10,6 +10,7 @@ default map (rig/stand/maps/tx3s.toml).
 
 from __future__ import annotations
 
+import math
 import struct
 import tomllib
 from dataclasses import dataclass, field
@@ -25,6 +26,8 @@ REQUIRED_FIELDS = ("status", "alarms", "inclination_deg", "toolface_deg", "azimu
 REQUIRED_STATUS_BITS = ("moving", "in_position")
 REQUIRED_COMMANDS = ("move", "stop", "home", "reset")
 AXES = ("inclination", "toolface", "azimuth")
+#: A read spans at most 125 registers (Modbus), so no gap can be wider.
+MAX_READ_GAP = 125
 
 
 class RegisterMapError(ValueError):
@@ -66,10 +69,10 @@ class RegisterMap:
         """Registers that carry ``value`` of field ``name``, in the map's word and byte order."""
         f = self.fields[name]
         code, count = TYPES[f.type]
-        raw = value if f.type == "float32" else int(round(value * f.scale))
         try:
+            raw = value if f.type == "float32" else int(round(value * f.scale))
             data = struct.pack(">" + code, raw)
-        except struct.error:
+        except (struct.error, ValueError, OverflowError, TypeError):  # too big, inf or NaN for an integer
             raise ValueError(f"{value} does not fit {f.type} register {name} (scale {f.scale:g})") from None
         words = [int.from_bytes(data[i: i + 2], "big") for i in range(0, 2 * count, 2)]
         if self.word_order == "little":
@@ -140,42 +143,92 @@ def load_register_map(name_or_path: str | Path = DEFAULT_MAP) -> RegisterMap:
     if not path.is_file():
         shipped = ", ".join(sorted(p.stem for p in MAPS_DIR.glob("*.toml") if not p.stem.endswith("-ascii")))
         raise RegisterMapError(f"register map {name_or_path!s} not found (shipped maps: {shipped})")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as error:
-        raise RegisterMapError(f"{path}: not valid TOML: {error}") from None
+    data = read_toml(path, "register map")
     return parse_register_map(data, str(path))
 
 
+def read_toml(path: Path, what: str) -> dict:
+    """A TOML file's tables; RegisterMapError (naming the file) for unreadable, non-UTF-8 or invalid TOML."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise RegisterMapError(f"{path}: the {what} is not UTF-8 text ({error.reason} at byte {error.start})") from None
+    except OSError as error:
+        raise RegisterMapError(f"{path}: cannot read the {what}: {error.strerror or error}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise RegisterMapError(f"{path}: not valid TOML: {error}") from None
+
+
+def table(data: dict, key: str, source: str) -> dict:
+    """data[key] as a table (an empty one if absent); RegisterMapError if it is something else."""
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise RegisterMapError(f"{source}: {key} must be a table ([{key}]), not {type(value).__name__} {value!r:.40}")
+    return value
+
+
+def integer(value, where: str, low: int, high: int) -> int:
+    """An integer in low..high (TOML integer, or a whole float); RegisterMapError naming ``where`` otherwise."""
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise RegisterMapError(f"{where} must be an integer {low}..{high}, not {value!r:.40}")
+    return value
+
+
+def _text(value, where: str) -> str:
+    if not isinstance(value, str):
+        raise RegisterMapError(f"{where} must be a string, not {value!r:.40}")
+    return value
+
+
 def parse_register_map(data: dict, source: str = "<dict>") -> RegisterMap:
-    device = data.get("device", {})
+    if not isinstance(data, dict):
+        raise RegisterMapError(f"{source}: a register map is a TOML document of tables, not {type(data).__name__}")
+    device = table(data, "device", source)
     word_order = device.get("word_order", "big")
     byte_order = device.get("byte_order", "big")
     for label, order in (("word_order", word_order), ("byte_order", byte_order)):
         if order not in ("big", "little"):
-            raise RegisterMapError(f"{source}: device.{label} must be 'big' or 'little', not {order!r}")
+            raise RegisterMapError(f"{source}: device.{label} must be 'big' or 'little', not {order!r:.40}")
     fields = {}
-    for name, spec in data.get("registers", {}).items():
+    for name, spec in table(data, "registers", source).items():
         if not isinstance(spec, dict) or "address" not in spec or "type" not in spec:
             raise RegisterMapError(f"{source}: registers.{name} needs an address and a type")
-        if spec["type"] not in TYPES:
-            raise RegisterMapError(f"{source}: registers.{name}: type {spec['type']!r} is not one of {', '.join(TYPES)}")
-        fields[name] = Field(name, int(spec["address"]), spec["type"], float(spec.get("scale", 1.0)),
-                             spec.get("access", "r"), spec.get("unit", ""), spec.get("description", ""))
+        kind = spec["type"]
+        if not isinstance(kind, str) or kind not in TYPES:
+            raise RegisterMapError(f"{source}: registers.{name}: type {kind!r:.40} is not one of {', '.join(TYPES)}")
+        address = integer(spec["address"], f"{source}: registers.{name}.address", 0, 0x10000 - TYPES[kind][1])
+        scale = spec.get("scale", 1.0)
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale == 0:
+            raise RegisterMapError(f"{source}: registers.{name}.scale must be a finite non-zero number, not {scale!r:.40}")
+        access = spec.get("access", "r")
+        if access not in ("r", "rw"):
+            raise RegisterMapError(f"{source}: registers.{name}.access must be 'r' or 'rw', not {access!r:.40}")
+        fields[name] = Field(name, address, kind, float(scale), access,
+                             _text(spec.get("unit", ""), f"{source}: registers.{name}.unit"),
+                             _text(spec.get("description", ""), f"{source}: registers.{name}.description"))
     missing = [n for n in REQUIRED_FIELDS if n not in fields]
     if missing:
         raise RegisterMapError(f"{source}: registers {', '.join(missing)} are missing")
     _check_overlaps(fields, source)
-    status_bits = {k: int(v) for k, v in data.get("status_bits", {}).items()}
-    commands = {k: int(v) for k, v in data.get("commands", {}).items()}
-    for label, names, table in (("status_bits", REQUIRED_STATUS_BITS, status_bits),
-                                ("commands", REQUIRED_COMMANDS, commands)):
-        lacking = [n for n in names if n not in table]
+    status_bits = {k: integer(v, f"{source}: status_bits.{k}", 0, 31)
+                   for k, v in table(data, "status_bits", source).items()}
+    alarm_bits = {k: integer(v, f"{source}: alarm_bits.{k}", 0, 31)
+                  for k, v in table(data, "alarm_bits", source).items()}
+    commands = {k: integer(v, f"{source}: commands.{k}", 0, 0xFFFF)
+                for k, v in table(data, "commands", source).items()}
+    for label, names, bits in (("status_bits", REQUIRED_STATUS_BITS, status_bits),
+                               ("commands", REQUIRED_COMMANDS, commands)):
+        lacking = [n for n in names if n not in bits]
         if lacking:
             raise RegisterMapError(f"{source}: {label} {', '.join(lacking)} are missing")
-    return RegisterMap(device.get("name", Path(source).stem), int(device.get("unit", 1)), word_order, byte_order,
-                       fields, status_bits, {k: int(v) for k, v in data.get("alarm_bits", {}).items()},
-                       commands, source, int(device.get("max_read_gap", 0)))
+    name = _text(device.get("name", Path(source).stem), f"{source}: device.name")
+    return RegisterMap(name, integer(device.get("unit", 1), f"{source}: device.unit", 0, 255), word_order,
+                       byte_order, fields, status_bits, alarm_bits, commands, source,
+                       integer(device.get("max_read_gap", 0), f"{source}: device.max_read_gap", 0, MAX_READ_GAP))
 
 
 def _check_overlaps(fields: dict[str, Field], source: str) -> None:
