@@ -221,3 +221,13 @@ def test_users_tokens_audit(db):
     assert store.audit_entries(db, user="qa")[0]["detail"] == {"reason": "typo"}
     with pytest.raises(sqlite3.IntegrityError, match="append-only"):
         db.execute("DELETE FROM audit_log")
+
+
+def test_certificate_lookup_by_odd_ids_is_not_found(tmp_path):
+    from rig.store import NotFound, get_certificate, open_db
+
+    db = open_db(tmp_path / "odd.db")
+    for odd in ("³", "٣", str(2**63), str(2**70), "-1", "RIG-1999-000001"):
+        with pytest.raises(NotFound):
+            get_certificate(db, odd)
+    db.close()

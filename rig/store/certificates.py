@@ -102,9 +102,16 @@ def _canonical(value) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
 
 
+#: SQLite's largest integer: a larger id cannot exist (and would overflow the query).
+_MAX_ROW_ID = 2**63 - 1
+
+
 def _certificate_id(db, id_or_number) -> int:
-    if isinstance(id_or_number, int) or str(id_or_number).isdigit():
-        row = db.execute("SELECT id FROM certificates WHERE id = ?", [int(id_or_number)]).fetchone()
+    text = str(id_or_number)
+    if isinstance(id_or_number, int) or (text.isascii() and text.isdigit()):  # "³".isdigit() is True too
+        row_id = int(id_or_number)
+        row = db.execute("SELECT id FROM certificates WHERE id = ?", [row_id]).fetchone() \
+            if 0 <= row_id <= _MAX_ROW_ID else None
     else:
         row = db.execute("SELECT id FROM certificates WHERE number = ?", [str(id_or_number)]).fetchone()
     if row is None:
