@@ -130,6 +130,8 @@ def test_qualification_run_verifies_over_both_fig4_sweeps(engine, line):
     assert [s["sequence"] for s in verification["sweeps"]] == ["verify-fig4a", "verify-fig4b"]
     assert verification["poses"] == 76 + 180
     assert verification["inclination_error_deg"]["max_abs"] < 0.2
+    phases = [r["phase"] for r in cert["readings"]]
+    assert phases == ["calibration"] * 36 + ["verify-fig4a"] * 76 + ["verify-fig4b"] * 180
 
 
 def test_a_slipped_pose_is_flagged_and_measured_again_once(engine, line):

@@ -61,6 +61,7 @@ READING_KEYS = ("pose_index", "attempt", "position", "inclination_deg", "toolfac
 def certificate_reading(row: dict, include_raw_samples: bool = True) -> dict:
     """One pose reading as the certificate lists it (from a pose_readings row or any dict like it)."""
     reading = {key: row.get(key) for key in READING_KEYS}
+    reading["phase"] = row.get("phase") or (row.get("extra") or {}).get("phase") or "calibration"
     if include_raw_samples:
         reading["raw_samples"] = row.get("raw_samples")
     return reading
