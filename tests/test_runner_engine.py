@@ -166,3 +166,22 @@ def test_a_probe_that_never_settles_fails_its_pose_with_the_reason(engine, line)
     reason = state_of(engine, run_id)["reason"]
     assert "never settled at position 1" in reason and "3 samples" in reason and "clamped" in reason
     assert stand.stops >= 1  # cleanup commanded the stand to stop
+
+
+def test_a_certificate_recomputes_from_its_own_readings(engine, line):
+    from rig.calibration.models import get_model
+    from rig.calibration.solver import fit_at_angles
+    from rig.certificates.signing import verify
+
+    run_id = engine.start_run("sim-1", serial(line), operator="op", options=FAST)
+    assert engine.wait(run_id, 60) == "completed"
+    with closing(store.open_db(engine.db_path)) as db:
+        cert = store.certificate_document(db, store.find_certificates(db, run_id=run_id)[0]["id"])
+    assert verify(cert)[0]
+    calibration = [r for r in cert["readings"] if r["phase"] == "calibration"]
+    assert len(calibration) == 36 and all(len(r["raw_samples"]) == r["count"] for r in calibration)
+    refit = fit_at_angles(get_model(cert["method"]["model"]), [r["inclination_deg"] for r in calibration],
+                          [r["toolface_deg"] for r in calibration], [[r["ax"], r["ay"], r["az"]] for r in calibration],
+                          g0=cert["coefficients"]["g0"])
+    for name, entry in cert["coefficients"]["coefficients"].items():
+        assert abs(refit.coefficients[name] - entry["value"]) < 1e-12, name
