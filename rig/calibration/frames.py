@@ -62,3 +62,55 @@ def angle_difference_deg(measured_deg, reference_deg) -> np.ndarray:
     diff = np.asarray(measured_deg, dtype=float) - np.asarray(reference_deg, dtype=float)
     wrapped = np.mod(diff + 180.0, 360.0) - 180.0
     return np.where(wrapped == -180.0, 180.0, wrapped)
+
+
+# ---- the magnetic field (docs/magnetic-temperature.md, eq. M1-M5) ---------------------------------------
+
+#: Above this |inclination| the azimuth is too poorly defined to verify (the tool axis is nearly vertical).
+AZIMUTH_MAX_INCLINATION_DEG = 80.0
+
+
+def field_vector(inclination_deg, toolface_deg, azimuth_deg, field_nT: float, dip_deg: float) -> np.ndarray:
+    """Theoretical magnetometer reading at stand angles (θ, φ, ψ) in a local field; shape (..., 3), in nT.
+
+    The local field has total intensity ``field_nT`` and dip ``dip_deg`` (positive downward); ψ is
+    the magnetic azimuth of the tool's y axis. The probe frame is the one of `gravity_vector`: G is
+    the accelerometer's reading, the *up* direction, so eq. 2-4 hold, and azimuth_deg(G, B) == ψ for
+    every pose away from vertical (derivation: docs/magnetic-temperature.md, eq. M1-M4):
+
+        Bx = F·(−cos δ·sin ψ·cos φ − (cos δ·sin θ·cos ψ − sin δ·cos θ)·sin φ)
+        By = F·( cos δ·cos θ·cos ψ + sin δ·sin θ)
+        Bz = F·(−cos δ·sin ψ·sin φ + (cos δ·sin θ·cos ψ − sin δ·cos θ)·cos φ)
+    """
+    theta, phi, psi = (np.radians(np.asarray(a, dtype=float)) for a in (inclination_deg, toolface_deg, azimuth_deg))
+    theta, phi, psi = np.broadcast_arrays(theta, phi, psi)
+    dip = np.radians(float(dip_deg))
+    horizontal, vertical = np.cos(dip), np.sin(dip)
+    b_x0 = -horizontal * np.sin(psi)  # along x at toolface 0: horizontal, east of the tool's heading
+    b_y = horizontal * np.cos(theta) * np.cos(psi) + vertical * np.sin(theta)
+    b_z0 = horizontal * np.sin(theta) * np.cos(psi) - vertical * np.cos(theta)  # along z at toolface 0
+    b_x = np.cos(phi) * b_x0 - np.sin(phi) * b_z0
+    b_z = np.sin(phi) * b_x0 + np.cos(phi) * b_z0
+    return float(field_nT) * np.stack([b_x, b_y, b_z], axis=-1)
+
+
+def total_gravity(gravity) -> np.ndarray:
+    """|G|: a surveyor's first check of a reading (against G0)."""
+    return np.linalg.norm(np.asarray(gravity, dtype=float), axis=-1)
+
+
+def total_field(field) -> np.ndarray:
+    """|B|, in the field's unit (nT): checked against the local reference total field."""
+    return np.linalg.norm(np.asarray(field, dtype=float), axis=-1)
+
+
+def dip_deg(gravity, field) -> np.ndarray:
+    """Magnetic dip from G and B (eq. M5): δ = atan2(−G·B, |G×B|), positive when the field points down.
+
+    G is the up direction, so −G·B/|G| is the field's downward component and |G×B|/|G| its horizontal one.
+    """
+    g = np.asarray(gravity, dtype=float)
+    b = np.asarray(field, dtype=float)
+    down = -np.sum(g * b, axis=-1)
+    horizontal = np.linalg.norm(np.cross(g, b), axis=-1)
+    return np.degrees(np.arctan2(down, horizontal))

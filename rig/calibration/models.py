@@ -88,33 +88,54 @@ class ErrorModel:
                 powers[j, power - 2] = coefficients[f"k{j + 1}{power + 2}"]
         return matrix, bias, powers
 
-    def forward(self, coefficients: dict[str, float], true_normalised) -> np.ndarray:
-        """Eq. 5 (or the linear baseline): measured readings from true ones, both normalised by G0."""
+    def forward(self, coefficients: dict[str, float], true_normalised, scale_offset=None, bias_offset=None) -> np.ndarray:
+        """Eq. 5 (or the linear baseline): measured readings from true ones, both normalised by G0.
+
+        ``scale_offset`` and ``bias_offset`` (each broadcastable to the readings' shape) are added per
+        reading to the diagonal k_jj and to b_j: that is how a temperature model (temperature.py)
+        moves the scale factors and biases with each reading's temperature, without a second map.
+        """
         matrix, bias, powers = self.split(coefficients)
         t = np.asarray(true_normalised, dtype=float)
-        return t @ matrix.T + bias + _own_axis_polynomial(t, powers)
+        measured = t @ matrix.T + bias + _own_axis_polynomial(t, powers)
+        if scale_offset is not None:
+            measured = measured + np.asarray(scale_offset, dtype=float) * t
+        if bias_offset is not None:
+            measured = measured + np.asarray(bias_offset, dtype=float)
+        return measured
 
-    def correct(self, coefficients: dict[str, float], measured_normalised) -> np.ndarray:
+    def correct(self, coefficients: dict[str, float], measured_normalised, scale_offset=None,
+                bias_offset=None) -> np.ndarray:
         """Invert the forward map: true readings from measured ones, vectorised over (n, 3).
 
         Starts from the linear solution K⁻¹(a − b) and takes Newton steps with the exact Jacobian
         K + diag(d/dt of the own-axis polynomial) until the forward map reproduces every reading to
         CORRECTION_TOLERANCE of G0. Raises CorrectionError naming the readings it could not invert.
+        With per-reading ``scale_offset``/``bias_offset`` (see `forward`) the diagonal of K differs
+        from reading to reading; the linear start and every Newton step then solve the per-reading
+        3×3 by `_newton_step`, which already takes a per-reading diagonal.
         """
         matrix, bias, powers = self.split(coefficients)
         m = np.atleast_2d(np.asarray(measured_normalised, dtype=float))
         if not np.all(np.isfinite(m)):
             bad = np.flatnonzero(~np.all(np.isfinite(m), axis=1))
             raise CorrectionError(f"readings at index {_first(bad)} are not finite numbers; remove or re-measure them")
-        t = (m - bias) @ np.linalg.inv(matrix).T
+        varying = scale_offset is not None or bias_offset is not None
+        diagonal = np.broadcast_to(np.zeros(3) if scale_offset is None else np.asarray(scale_offset, dtype=float),
+                                   m.shape)
+        bias = bias + (0.0 if bias_offset is None else np.broadcast_to(np.asarray(bias_offset, dtype=float), m.shape))
+        if varying:
+            t = _newton_step(matrix, diagonal, m - bias)
+        else:
+            t = (m - bias) @ np.linalg.inv(matrix).T
         if self.max_power < 2:
             return t.reshape(np.shape(measured_normalised))
         for _ in range(CORRECTION_MAX_ITERATIONS):
-            error = t @ matrix.T + bias + _own_axis_polynomial(t, powers) - m
+            error = t @ matrix.T + diagonal * t + bias + _own_axis_polynomial(t, powers) - m
             if np.max(np.abs(error)) <= CORRECTION_TOLERANCE:
                 return t.reshape(np.shape(measured_normalised))
-            t = t - _newton_step(matrix, _own_axis_polynomial_slope(t, powers), error)
-        error = t @ matrix.T + bias + _own_axis_polynomial(t, powers) - m
+            t = t - _newton_step(matrix, diagonal + _own_axis_polynomial_slope(t, powers), error)
+        error = t @ matrix.T + diagonal * t + bias + _own_axis_polynomial(t, powers) - m
         bad = np.flatnonzero(~(np.max(np.abs(error), axis=1) <= CORRECTION_TOLERANCE))
         if bad.size:
             raise CorrectionError(
@@ -195,12 +216,30 @@ LINEAR6 = ErrorModel(
     max_power=1,
 )
 
+#: The magnetometer's model (docs/magnetic-temperature.md, eq. M6): b_measured = M·b_true + h, normalised by
+#: the local total field F. k (= M) holds scale, soft iron, non-orthogonality and the alignment of the
+#: magnetometer triad to the accelerometer frame (the true field of a pose is expressed in the frame the
+#: accelerometer calibration corrects into, so the fit absorbs the alignment into M; magnetic.alignment
+#: separates it again for the record by the polar decomposition M = R·S). b (= h) is the hard-iron bias.
+MAG12 = ErrorModel(
+    name="mag12",
+    version=1,
+    description="magnetometer: 3×3 scale, soft iron, misalignment and alignment to the accelerometer, hard iron (12)",
+    cross_axis=True,
+    max_power=1,
+)
+
 MODELS: dict[str, ErrorModel] = {model.name: model for model in (YAN2017, LINEAR12, LINEAR6)}
 DEFAULT_MODEL = YAN2017.name
+#: Models of the magnetometer, by name; kept apart from MODELS so that no accelerometer is fitted with one.
+MAGNETIC_MODELS: dict[str, ErrorModel] = {MAG12.name: MAG12}
+DEFAULT_MAGNETIC_MODEL = MAG12.name
+SENSORS = ("accelerometer", "magnetometer")
 
 
-def get_model(name: str) -> ErrorModel:
+def get_model(name: str, sensor: str = "accelerometer") -> ErrorModel:
+    registry = MAGNETIC_MODELS if sensor == "magnetometer" else MODELS
     try:
-        return MODELS[name]
+        return registry[name]
     except KeyError:
-        raise ValueError(f"unknown error model {name!r}; choose one of {', '.join(MODELS)}") from None
+        raise ValueError(f"unknown {sensor} error model {name!r}; choose one of {', '.join(registry)}") from None

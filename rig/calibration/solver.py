@@ -15,7 +15,15 @@ import numpy as np
 
 from rig import __version__
 from rig.calibration.frames import gravity_vector
-from rig.calibration.models import AXES, ErrorModel, get_model
+from rig.calibration.models import AXES, SENSORS, ErrorModel, get_model
+from rig.calibration.temperature import (
+    DEGREES,
+    REFERENCE_TEMPERATURE_C,
+    TemperatureTerms,
+    design_columns,
+    temperature_levels,
+    term_names,
+)
 
 COEFFICIENT_FORMAT = "rig-coefficients"
 COEFFICIENT_FORMAT_VERSION = 1
@@ -28,6 +36,13 @@ DEFAULT_OUTLIER_THRESHOLD = 4.5
 OUTLIER_ABSOLUTE_FLOOR = 1e-9
 #: |reading| / G0 must lie within this band, or the readings are in another unit than G0's.
 UNIT_BAND = (0.75, 1.33)
+#: Per sensor: the file key of the reference magnitude that normalises the readings, and the model's convention.
+SENSOR_SCALE = {
+    "accelerometer": ("g0", "a_measured/g0 = model(a_true/g0); k dimensionless, b in units of g0"),
+    "magnetometer": ("field_nT", "b_measured/field_nT = M·b_true/field_nT + h; M (k) dimensionless: scale, soft "
+                                 "iron, misalignment and alignment to the accelerometer frame; h (b), the hard "
+                                 "iron, in units of field_nT; b_true in the accelerometer's corrected frame"),
+}
 
 
 class CalibrationError(ValueError):
@@ -45,7 +60,13 @@ class UnderdeterminedError(CalibrationError):
 
 @dataclass
 class Solution:
-    """A fitted (or known) set of coefficients that knows its model, G0, unit and format version."""
+    """A fitted (or known) set of coefficients that knows its model, G0, unit and format version.
+
+    ``g0`` is the reference magnitude the model is normalised by: local gravity for the accelerometer,
+    the local total field (nT) for the magnetometer (``sensor``). ``temperature``, when present, makes the
+    scale factors and biases functions of temperature (temperature.py); forward and correct then need
+    each reading's temperature_c, and correction refuses temperatures outside the calibrated range.
+    """
 
     model: ErrorModel
     coefficients: dict[str, float]
@@ -53,26 +74,61 @@ class Solution:
     unit: str = "g"
     standard_errors: dict[str, float | None] = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
+    sensor: str = "accelerometer"
+    temperature: TemperatureTerms | None = None
 
-    def forward(self, true_readings) -> np.ndarray:
+    def _offsets(self, readings: np.ndarray, temperature_c, operation: str):
+        """(scale, bias) offsets normalised like the readings, or (None, None) without temperature terms."""
+        if self.temperature is None:
+            return None, None
+        if temperature_c is None:
+            raise CalibrationError(
+                f"this {self.sensor} solution is temperature compensated: {operation} needs each reading's "
+                "temperature_c"
+            )
+        shape = np.atleast_2d(readings).shape
+        return self.temperature.offsets(temperature_c, shape)
+
+    def forward(self, true_readings, temperature_c=None) -> np.ndarray:
         """Measured readings that this probe gives for true ones, in the readings' unit."""
-        return self.g0 * self.model.forward(self.coefficients, np.asarray(true_readings, dtype=float) / self.g0)
+        t = np.asarray(true_readings, dtype=float)
+        scale, bias = self._offsets(t, temperature_c, "forward")
+        if scale is not None:
+            return (self.g0 * self.model.forward(self.coefficients, np.atleast_2d(t) / self.g0, scale, bias)
+                    ).reshape(t.shape)
+        return self.g0 * self.model.forward(self.coefficients, t / self.g0)
 
-    def correct(self, measured_readings) -> np.ndarray:
-        """True readings from measured ones (the inverse of eq. 5), in the readings' unit."""
-        return self.g0 * self.model.correct(self.coefficients, np.asarray(measured_readings, dtype=float) / self.g0)
+    def correct(self, measured_readings, temperature_c=None, outside_range: str = "refuse") -> np.ndarray:
+        """True readings from measured ones (the inverse of eq. 5), in the readings' unit.
+
+        With temperature terms, readings outside the calibrated temperature range raise
+        TemperatureRangeError unless ``outside_range`` is "flag" (then `temperature.outside` tells which).
+        """
+        m = np.asarray(measured_readings, dtype=float)
+        scale, bias = self._offsets(m, temperature_c, "correction")
+        if scale is not None:
+            self.temperature.check(temperature_c, outside_range)
+            return (self.g0 * self.model.correct(self.coefficients, np.atleast_2d(m) / self.g0, scale, bias)
+                    ).reshape(m.shape)
+        return self.g0 * self.model.correct(self.coefficients, m / self.g0)
 
     def to_dict(self) -> dict:
-        """The coefficient file (docs/formats.md): plain JSON, readable without this software."""
-        return {
+        """The coefficient file (docs/formats.md): plain JSON, readable without this software.
+
+        An accelerometer solution without temperature terms writes exactly the keys it always did;
+        ``sensor`` and ``temperature`` are added only where they apply, so older readers still work.
+        """
+        scale_key, convention = SENSOR_SCALE[self.sensor]
+        data = {
             "format": COEFFICIENT_FORMAT,
             "format_version": COEFFICIENT_FORMAT_VERSION,
+            **({"sensor": self.sensor} if self.sensor != "accelerometer" else {}),
             "model": self.model.name,
             "model_version": self.model.version,
             "model_description": self.model.description,
-            "g0": self.g0,
+            scale_key: self.g0,
             "unit": self.unit,
-            "convention": "a_measured/g0 = model(a_true/g0); k dimensionless, b in units of g0",
+            "convention": convention,
             "coefficients": {
                 name: {"value": self.coefficients[name], "standard_error": self.standard_errors.get(name)}
                 for name in self.model.coefficient_names
@@ -80,9 +136,13 @@ class Solution:
             "diagnostics": self.diagnostics,
             "software_version": __version__,
         }
+        if self.temperature is not None:
+            data["temperature"] = self.temperature.to_dict()
+        return data
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Solution":
+    def from_dict(cls, data: dict, sensor: str | None = None) -> "Solution":
+        """Read a coefficient file (or one sensor's part of it); ``sensor`` None takes the file's own, default accelerometer."""
         if not isinstance(data, dict) or data.get("format") != COEFFICIENT_FORMAT:
             raise CalibrationError(f"not a coefficient file: its 'format' must be {COEFFICIENT_FORMAT!r}")
         version = data.get("format_version")
@@ -91,30 +151,50 @@ class Solution:
                 f"coefficient file format_version {version!r} is not supported (this software reads "
                 f"{COEFFICIENT_FORMAT_VERSION}); re-export it with a matching rig version"
             )
+        own_sensor = data.get("sensor", "accelerometer")
+        if own_sensor not in SENSORS or (sensor is not None and own_sensor != sensor):
+            raise CalibrationError(f"coefficient file: sensor {own_sensor!r} where {sensor or 'one of ' + ', '.join(SENSORS)} "
+                                   "was expected")
         try:
-            model = get_model(data["model"])
+            model = get_model(data["model"], own_sensor)
         except (KeyError, ValueError) as error:
             raise CalibrationError(f"coefficient file: {error}") from None
         entries = data.get("coefficients") or {}
         missing = [name for name in model.coefficient_names if name not in entries]
         if missing:
             raise CalibrationError(f"coefficient file lacks {', '.join(missing)} of model {model.name}")
+        scale_key = SENSOR_SCALE[own_sensor][0]
         try:
             values = {name: float(entries[name]["value"]) for name in model.coefficient_names}
-            g0 = float(data.get("g0", 1.0))
+            g0 = float(data.get(scale_key, 1.0))
         except (TypeError, ValueError, KeyError) as error:
             raise CalibrationError(f"coefficient file has a value that is not a number: {error}") from None
         if not all(np.isfinite(list(values.values()))) or not np.isfinite(g0) or g0 <= 0:
-            raise CalibrationError("coefficient file has a non-finite coefficient or a g0 that is not positive")
+            raise CalibrationError(f"coefficient file has a non-finite coefficient or a {scale_key} that is not positive")
         errors = {name: entries[name].get("standard_error") for name in model.coefficient_names}
-        return cls(model, values, g0, str(data.get("unit", "g")), errors, data.get("diagnostics", {}))
+        temperature = None
+        if data.get("temperature") is not None:
+            try:
+                temperature = TemperatureTerms.from_dict(data["temperature"])
+            except ValueError as error:
+                raise CalibrationError(f"coefficient file: {error}") from None
+        return cls(model, values, g0, str(data.get("unit", "g" if own_sensor == "accelerometer" else "nT")), errors,
+                   data.get("diagnostics", {}), own_sensor, temperature)
 
 
-def check_unit(readings, g0: float) -> None:
-    """Refuse readings whose size says they are in another unit than G0's (g against m/s², say)."""
+def check_unit(readings, g0: float, sensor: str = "accelerometer") -> None:
+    """Refuse readings whose size says they are in another unit than G0's (g against m/s², nT against µT, say)."""
     magnitude = float(np.median(np.linalg.norm(np.asarray(readings, dtype=float), axis=-1)))
     ratio = magnitude / g0
     if not UNIT_BAND[0] <= ratio <= UNIT_BAND[1]:
+        if sensor == "magnetometer":
+            hint = (" (they look like µT: give bx, by, bz in nT)" if 5e-4 < ratio < 2e-3 else
+                    " (they look like gauss: give bx, by, bz in nT)" if 5e-6 < ratio < 2e-5 else
+                    " (the field reference looks like µT: give it in nT, e.g. 52000)" if 500 < ratio < 2000 else "")
+            raise CalibrationError(
+                f"the field readings' magnitude is about {magnitude:.4g} but the local total field is {g0:g} nT: "
+                f"the readings are in another unit than nT{hint}, or the field reference (--field-nt) is wrong"
+            )
         hint = " (they look like m/s²: pass --g0 9.80665, or the local gravity)" if 8 < ratio < 11 else ""
         raise CalibrationError(
             f"the readings' magnitude is about {magnitude:.4g} but g0 is {g0:g}: the readings are in another "
@@ -131,8 +211,18 @@ def fit(
     unit: str = "g",
     positions: list[int] | None = None,
     outlier_threshold: float = DEFAULT_OUTLIER_THRESHOLD,
+    sensor: str = "accelerometer",
+    temperature_c=None,
+    temperature_degree: int = 0,
+    reference_temperature_c: float = REFERENCE_TEMPERATURE_C,
 ) -> Solution:
-    """Fit ``model`` to measured readings at poses whose true readings are known (both (n, 3))."""
+    """Fit ``model`` to measured readings at poses whose true readings are known (both (n, 3)).
+
+    ``g0`` normalises both (local gravity, or the total field in nT for ``sensor`` "magnetometer").
+    With ``temperature_degree`` 1 or 2 and each reading's ``temperature_c`` (readings pooled from runs
+    at several temperatures), eq. T1's terms are fitted together with the model's in one least-squares
+    problem per axis, and the solution holds for the range of the calibration temperatures.
+    """
     true_normalised = np.asarray(true_readings, dtype=float) / g0
     measured_normalised = np.asarray(measured_readings, dtype=float) / g0
     if true_normalised.ndim != 2 or true_normalised.shape[1] != 3 or true_normalised.shape != measured_normalised.shape:
@@ -141,6 +231,14 @@ def fit(
         raise CalibrationError("a reading is NaN or infinite; re-measure that pose before fitting")
     poses = len(true_normalised)
     positions = list(range(1, poses + 1)) if positions is None else list(positions)
+    temperatures = None
+    if temperature_c is not None:
+        temperatures = np.broadcast_to(np.asarray(temperature_c, dtype=float), (poses,))
+        if not np.all(np.isfinite(temperatures)):
+            raise CalibrationError("a reading's temperature_c is NaN or infinite; re-measure that pose before fitting")
+    if temperature_degree:
+        _check_temperature_levels(temperatures, temperature_degree)
+        delta_c = temperatures - reference_temperature_c
 
     coefficients: dict[str, float] = {}
     standard_errors: dict[str, float | None] = {}
@@ -148,7 +246,11 @@ def fit(
     outliers: list[dict] = []
     for axis, axis_name in enumerate(AXES):
         names = model.axis_coefficient_names(axis)
-        result = _fit_axis(model.design_matrix(true_normalised, axis), measured_normalised[:, axis], names, axis_name)
+        design = model.design_matrix(true_normalised, axis)
+        if temperature_degree:
+            names = names + term_names(axis, temperature_degree)
+            design = np.column_stack([design, design_columns(true_normalised, axis, delta_c, temperature_degree)])
+        result = _fit_axis(design, measured_normalised[:, axis], names, axis_name)
         coefficients.update(zip(names, result["values"]))
         standard_errors.update(zip(names, result["standard_errors"]))
         studentized = result["studentized"]
@@ -176,7 +278,34 @@ def fit(
         "axes": axes,
         "outliers": sorted(outliers, key=lambda o: (o["pose_index"], o["axis"])),
     }
-    return Solution(model, coefficients, g0, unit, standard_errors, diagnostics)
+    if temperatures is not None:
+        diagnostics["temperature_c"] = {
+            "min": float(temperatures.min()), "max": float(temperatures.max()),
+            "levels": [list(level) for level in temperature_levels(temperatures)],
+        }
+    terms = None
+    if temperature_degree:
+        names = [name for axis in range(3) for name in term_names(axis, temperature_degree)]
+        terms = TemperatureTerms(temperature_degree, {name: coefficients.pop(name) for name in names},
+                                 (float(temperatures.min()), float(temperatures.max())), reference_temperature_c,
+                                 {name: standard_errors.pop(name) for name in names})
+    return Solution(model, coefficients, g0, unit, standard_errors, diagnostics, sensor, terms)
+
+
+def _check_temperature_levels(temperatures, degree: int) -> None:
+    """A degree-n tempco needs n + 1 distinct chamber temperatures; say so before the SVD finds it ill-posed."""
+    if degree not in DEGREES:
+        raise CalibrationError(f"the temperature model's degree must be one of {DEGREES} (or 0: none), not {degree!r}")
+    if temperatures is None:
+        raise CalibrationError("a temperature model needs each reading's temperature_c; the readings have none")
+    levels = temperature_levels(temperatures)
+    if len(levels) < degree + 1:
+        found = ", ".join(f"{low:.1f}..{high:.1f} °C" for low, high in levels)
+        raise CalibrationError(
+            f"a temperature model of degree {degree} needs readings at {degree + 1} or more temperatures; these are "
+            f"at {len(levels)} ({found}): run the sequence at more chamber temperatures and pool the readings, or "
+            "use a lower degree"
+        )
 
 
 def fit_at_angles(model: ErrorModel, inclination_deg, toolface_deg, measured_readings, *, g0: float = 1.0, **options):

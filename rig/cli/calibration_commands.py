@@ -1,4 +1,9 @@
-"""Offline calibration commands: solve, correct, sequences, simulate-readings, demo."""
+"""Offline calibration commands: solve, correct, sequences, simulate-readings, demo.
+
+Readings with bx, by, bz (nT) calibrate the magnetometer too when the local field is given
+(--field-nt, --dip-deg); readings with temperature_c from runs at several temperatures give a
+temperature-compensated solution (--temperature-model t1|t2). docs/magnetic-temperature.md has the math.
+"""
 
 from __future__ import annotations
 
@@ -9,12 +14,33 @@ from pathlib import Path
 import numpy as np
 
 from rig import readings_csv, sequences
-from rig.calibration.frames import inclination_deg, toolface_deg
-from rig.calibration.models import DEFAULT_MODEL, MODELS, get_model
-from rig.calibration.simprobe import SAMPLE_NOISE_G, STAND_POSE_SIGMA_DEG, SimulatedProbe, simulate_mean_readings
+from rig.calibration.frames import azimuth_deg, dip_deg, inclination_deg, toolface_deg, total_field, total_gravity
+from rig.calibration.magnetic import (
+    DEFAULT_DIP_DEG,
+    DEFAULT_FIELD_NT,
+    ProbeCalibration,
+    QualityTolerances,
+    fit_magnetometer_at_angles,
+    survey_quality,
+)
+from rig.calibration.models import DEFAULT_MAGNETIC_MODEL, DEFAULT_MODEL, MAGNETIC_MODELS, MODELS, get_model
+from rig.calibration.simprobe import (
+    FIELD_SAMPLE_NOISE_NT,
+    SAMPLE_NOISE_G,
+    STAND_POSE_SIGMA_DEG,
+    SimulatedProbe,
+    simulate_mean_readings,
+    simulate_survey_readings,
+)
 from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD, Solution, check_unit, fit_at_angles
+from rig.calibration.temperature import OUTSIDE_RANGE_POLICIES, REFERENCE_TEMPERATURE_C
 from rig.calibration.verification import verify
 from rig.cli.main import CommandError
+
+
+class CalibrationCommandError(CommandError, ValueError):
+    """A CommandError that is a ValueError too, so that main() prints it as one line however it was started
+    (``python -m rig.cli.main`` makes rig.cli.main's CommandError a second class, which main() does not catch)."""
 
 
 def register(subparsers) -> None:
@@ -25,6 +51,16 @@ def register(subparsers) -> None:
     solve.add_argument("--unit", default=None, help="name of the readings' unit (default: g when g0 is 1)")
     solve.add_argument("--outlier-threshold", type=float, default=DEFAULT_OUTLIER_THRESHOLD,
                        help="flag poses whose studentized residual exceeds this (default %(default)s)")
+    solve.add_argument("--field-nt", type=float, default=None,
+                       help="local total magnetic field at the stand, nT: with --dip-deg, calibrates the magnetometer "
+                            "from columns bx, by, bz (nT) and azimuth_deg")
+    solve.add_argument("--dip-deg", type=float, default=None, help="local magnetic dip at the stand, degrees (down +)")
+    solve.add_argument("--mag-model", default=DEFAULT_MAGNETIC_MODEL, choices=sorted(MAGNETIC_MODELS))
+    solve.add_argument("--temperature-model", default="none", choices=["none", "t1", "t2"],
+                       help="scale factors and biases linear (t1) or quadratic (t2) in temperature, from column "
+                            "temperature_c of readings pooled from runs at several temperatures (default none)")
+    solve.add_argument("--reference-temperature-c", type=float, default=REFERENCE_TEMPERATURE_C,
+                       help="T0 of the temperature model (default %(default)s)")
     solve.add_argument("-o", "--output", required=True, metavar="COEFFS.json")
     solve.set_defaults(handler=run_solve)
 
@@ -32,6 +68,13 @@ def register(subparsers) -> None:
     correct.add_argument("coefficients", metavar="COEFFS.json")
     correct.add_argument("readings", metavar="READINGS.csv")
     correct.add_argument("-o", "--output", required=True, metavar="OUT.csv")
+    correct.add_argument("--field-nt", type=float, default=None,
+                         help="local total field for the quality checks, nT (default: the calibration site's)")
+    correct.add_argument("--dip-deg", type=float, default=None,
+                         help="local dip for the quality checks, degrees (default: the calibration site's)")
+    correct.add_argument("--outside-temperature", default="refuse", choices=OUTSIDE_RANGE_POLICIES,
+                         help="readings outside the calibrated temperature range: refuse them (default) or flag them "
+                              "in column temperature_in_range")
     correct.set_defaults(handler=run_correct)
 
     seqs = subparsers.add_parser("sequences", help="list the sequences, or show one")
@@ -47,6 +90,15 @@ def register(subparsers) -> None:
     simulate.add_argument("--noise-ug", type=float, default=SAMPLE_NOISE_G * 1e6, help="per-sample noise, µg")
     simulate.add_argument("--samples", type=int, default=64, help="samples averaged per pose")
     simulate.add_argument("--stand-sigma-deg", type=float, default=STAND_POSE_SIGMA_DEG)
+    simulate.add_argument("--magnetometer", action="store_true",
+                          help="write the magnetometer too (bx, by, bz in nT), in the field of --field-nt/--dip-deg")
+    simulate.add_argument("--temperature", type=_temperatures, default=None, metavar="C[,C...]",
+                          help="probe temperature(s), °C: the sequence is run once at each and the readings pooled, "
+                               "with column temperature_c (e.g. -10,25,60,85)")
+    simulate.add_argument("--field-nt", type=float, default=DEFAULT_FIELD_NT, help="local total field, nT")
+    simulate.add_argument("--dip-deg", type=float, default=DEFAULT_DIP_DEG, help="local dip, degrees")
+    simulate.add_argument("--field-noise-nt", type=float, default=FIELD_SAMPLE_NOISE_NT,
+                          help="per-sample magnetometer noise, nT")
     simulate.add_argument("-o", "--output", required=True, metavar="READINGS.csv")
     simulate.set_defaults(handler=run_simulate_readings)
 
@@ -58,67 +110,171 @@ def register(subparsers) -> None:
     demo.set_defaults(handler=run_demo)
 
 
+def _temperatures(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of temperatures in °C") from None
+    if not values or not all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of temperatures in °C")
+    return values
+
+
+FIELD_COLUMNS = ("bx", "by", "bz")
+
+
+def _has_field(table) -> bool:
+    return all(table.has(name) for name in FIELD_COLUMNS)
+
+
+def _field(table) -> np.ndarray:
+    return np.column_stack([table.column(name) for name in FIELD_COLUMNS])
+
+
 def run_solve(args) -> int:
     table = readings_csv.read(args.readings, need_angles=True)
     model = get_model(args.model)
     measured = table.accel
     check_unit(measured, args.g0)
     unit = args.unit or ("g" if args.g0 == 1.0 else "readings' unit")
-    solution = fit_at_angles(model, table.column("inclination_deg"), table.column("toolface_deg"), measured,
-                             g0=args.g0, unit=unit, positions=table.positions,
-                             outlier_threshold=args.outlier_threshold)
-    Path(args.output).write_text(json.dumps(solution.to_dict(), indent=2) + "\n", encoding="utf-8")
+    if (args.field_nt is None) != (args.dip_deg is None):
+        raise CalibrationCommandError("give both --field-nt and --dip-deg (the local field at the stand), or neither")
+    calibrate_field = args.field_nt is not None
+    if calibrate_field and not _has_field(table):
+        raise CalibrationCommandError(f"{args.readings}: --field-nt given but the readings lack column(s) "
+                           f"{', '.join(n for n in FIELD_COLUMNS if not table.has(n))} (the magnetometer, nT)")
+    if calibrate_field and not table.has("azimuth_deg"):
+        raise CalibrationCommandError(f"{args.readings}: calibrating the magnetometer needs the stand's azimuth_deg column")
+    degree = {"none": 0, "t1": 1, "t2": 2}[args.temperature_model]
+    if degree and not table.has("temperature_c"):
+        raise CalibrationCommandError(f"{args.readings}: --temperature-model {args.temperature_model} needs column temperature_c")
+    temperature = dict(temperature_c=table.column("temperature_c") if table.has("temperature_c") else None,
+                       temperature_degree=degree, reference_temperature_c=args.reference_temperature_c)
+    inclination, toolface = table.column("inclination_deg"), table.column("toolface_deg")
+    solution = fit_at_angles(model, inclination, toolface, measured, g0=args.g0, unit=unit,
+                             positions=table.positions, outlier_threshold=args.outlier_threshold, **temperature)
+    magnetometer = None
+    if calibrate_field:
+        magnetometer = fit_magnetometer_at_angles(
+            inclination, toolface, table.column("azimuth_deg"), _field(table), field_nT=args.field_nt,
+            dip_deg_local=args.dip_deg, model=get_model(args.mag_model, "magnetometer"), positions=table.positions,
+            outlier_threshold=args.outlier_threshold, **temperature)
+    calibration = ProbeCalibration(solution, magnetometer)
+    Path(args.output).write_text(json.dumps(calibration.to_dict(), indent=2) + "\n", encoding="utf-8")
     print(format_solution_summary(solution))
+    if magnetometer is not None:
+        print(format_solution_summary(magnetometer))
+    elif _has_field(table):
+        print("magnetometer columns bx, by, bz not calibrated: give --field-nt and --dip-deg (the local field) to "
+              "calibrate them")
     print(f"wrote {args.output}")
     return 0
 
 
 def format_solution_summary(solution: Solution) -> str:
     d = solution.diagnostics
-    lines = [f"model {solution.model.name} v{solution.model.version} ({len(solution.model.coefficient_names)} "
-             f"coefficients), {d['poses']} poses, g0 {solution.g0:g} {solution.unit}",
-             f"{'axis':<5} {'rank':>6} {'condition':>10} {'rms residual':>14}"]
+    reference = (f"g0 {solution.g0:g} {solution.unit}" if solution.sensor == "accelerometer" else
+                 f"field {solution.g0:g} nT, dip {d.get('field_reference', {}).get('dip_deg', float('nan')):g}°")
+    lines = [f"{solution.sensor}: " if solution.sensor != "accelerometer" else ""]
+    lines = [f"{lines[0]}model {solution.model.name} v{solution.model.version} "
+             f"({len(solution.model.coefficient_names)} coefficients), {d['poses']} poses, {reference}"]
+    if solution.temperature is not None:
+        t = solution.temperature
+        lines.append(f"temperature model poly{t.degree} about T0 {t.reference_c:g} °C, holds for "
+                     f"{t.range_c[0]:.1f}..{t.range_c[1]:.1f} °C ({len(d['temperature_c']['levels'])} levels)")
+    lines.append(f"{'axis':<5} {'rank':>6} {'condition':>10} {'rms residual':>14}")
     for axis, info in d["axes"].items():
         lines.append(f"{axis:<5} {info['rank']:>3}/{info['parameters']:<2} {info['condition_number']:>10.1f} "
                      f"{info['rms_residual']:>14.3e}")
     flagged = ", ".join(f"position {o['position']} ({o['axis']}, {o['studentized_residual']:+.1f})" for o in d["outliers"])
     lines.append(f"outliers (|studentized residual| > {d['outlier_threshold']:g}): {flagged or 'none'}")
+    if "alignment" in d:
+        a = d["alignment"]
+        lines.append(f"alignment to the accelerometer {a['rotation_angle_deg']:.3f}° (rotation vector mrad "
+                     + ", ".join(f"{v:+.2f}" for v in a["rotation_mrad"]) + ")")
     return "\n".join(lines)
 
 
-def load_solution(path: str) -> Solution:
+def _load_json(path: str) -> dict:
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        return json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise CommandError(f"{path}: no such file") from None
+        raise CalibrationCommandError(f"{path}: no such file") from None
     except json.JSONDecodeError as error:
-        raise CommandError(f"{path}: not a JSON coefficient file ({error})") from None
-    return Solution.from_dict(data)
+        raise CalibrationCommandError(f"{path}: not a JSON coefficient file ({error})") from None
+
+
+def load_solution(path: str) -> Solution:
+    return Solution.from_dict(_load_json(path))
+
+
+def load_calibration(path: str) -> ProbeCalibration:
+    """The accelerometer's solution and, where the file has one, the magnetometer's."""
+    return ProbeCalibration.from_dict(_load_json(path))
 
 
 def run_correct(args) -> int:
-    solution = load_solution(args.coefficients)
+    calibration = load_calibration(args.coefficients)
+    solution, magnetometer = calibration.accelerometer, calibration.magnetometer
     table = readings_csv.read(args.readings, need_angles=False)
     measured = table.accel
     check_unit(measured, solution.g0)
-    corrected = solution.correct(measured)
+    compensated = any(s is not None and s.temperature is not None for s in (solution, magnetometer))
+    temperature = table.column("temperature_c") if table.has("temperature_c") else None
+    if compensated and temperature is None:
+        raise CalibrationCommandError(f"{args.readings}: the coefficient file is temperature compensated; the readings need "
+                           "column temperature_c")
+    with_field = magnetometer is not None and _has_field(table)
+    if with_field:
+        check_unit(_field(table), magnetometer.g0, sensor="magnetometer")
+    corrected, corrected_field = calibration.correct(measured, _field(table) if with_field else None, temperature,
+                                                     args.outside_temperature)
     calc_inclination = inclination_deg(corrected)
     calc_toolface = toolface_deg(corrected)
     added = ["gx", "gy", "gz", "calc_inclination_deg", "calc_toolface_deg"]
+    columns = [*corrected.T, calc_inclination, calc_toolface]
+    if with_field:
+        reference = magnetometer.diagnostics.get("field_reference", {})
+        field_nt = args.field_nt if args.field_nt is not None else reference.get("field_nT", magnetometer.g0)
+        dip = args.dip_deg if args.dip_deg is not None else reference.get("dip_deg")
+        if dip is None:
+            raise CalibrationCommandError("the coefficient file does not name the calibration site's dip: give --dip-deg")
+        quality = survey_quality(corrected, corrected_field, solution.g0, field_nt, dip, QualityTolerances())
+        added += ["bx_corrected", "by_corrected", "bz_corrected", "calc_azimuth_deg", "calc_total_gravity",
+                  "calc_total_field_nT", "calc_dip_deg", "quality"]
+        columns += [*corrected_field.T, azimuth_deg(corrected, corrected_field), total_gravity(corrected),
+                    total_field(corrected_field), dip_deg(corrected, corrected_field),
+                    ["ok" if p["ok"] else "fail:" + "+".join(n for n in ("total_gravity", "total_field_nT", "dip_deg")
+                                                          if not p[f"{n}_ok"]) for p in quality["points"]]]
+    if compensated:
+        outside = np.zeros(len(table.rows), dtype=bool)
+        for part in (solution, magnetometer if with_field else None):
+            if part is not None and part.temperature is not None:
+                outside |= part.temperature.outside(temperature)
+        added.append("temperature_in_range")
+        columns.append(["0" if o else "1" for o in outside])
     header = table.header + [name for name in added if name not in table.header]
     rows = []
     for i, row in enumerate(table.rows):
-        values = dict(zip(added, (*corrected[i], calc_inclination[i], calc_toolface[i])))
-        rows.append({**row, **{name: float(value) for name, value in values.items()}})
+        values = {name: column[i] for name, column in zip(added, columns)}
+        rows.append({**row, **{name: (value if isinstance(value, str) else float(value))
+                               for name, value in values.items()}})
     readings_csv.write(args.output, header, rows)
-    print(f"corrected {len(rows)} readings with {solution.model.name}; wrote {args.output}")
+    parts = solution.model.name + (f" and {magnetometer.model.name}" if with_field else "")
+    print(f"corrected {len(rows)} readings with {parts}; wrote {args.output}")
+    if with_field:
+        print(f"quality ({quality['tolerances']['text']}): {quality['result'].upper()}"
+              + (f", failed at position(s) {', '.join(map(str, quality['failed_positions']))}"
+                 if quality["failed_positions"] else ""))
+    elif _has_field(table):
+        print("magnetometer columns bx, by, bz not corrected: the coefficient file has no magnetometer part")
     return 0
 
 
 def run_sequences(args) -> int:
     if args.action == "show":
         if not args.name:
-            raise CommandError("say which: rig sequences show NAME (rig sequences lists the names)")
+            raise CalibrationCommandError("say which: rig sequences show NAME (rig sequences lists the names)")
         sequence = sequences.load(args.name)
         if args.json:
             print(json.dumps(sequence.to_dict(), indent=2))
@@ -143,14 +299,39 @@ def run_simulate_readings(args) -> int:
     sequence = sequences.load(args.sequence)
     probe = SimulatedProbe.random(args.seed, noise_g=args.noise_ug * 1e-6)
     rng = np.random.default_rng(args.seed)
-    measured = simulate_mean_readings(probe, sequence.inclinations_deg, sequence.toolfaces_deg, rng,
-                                      samples_per_pose=args.samples, stand_sigma_deg=args.stand_sigma_deg)
     header = ["position", "inclination_deg", "toolface_deg", "azimuth_deg", "ax", "ay", "az", "samples"]
-    rows = [{"position": p.position, "inclination_deg": p.inclination_deg, "toolface_deg": p.toolface_deg,
-             "azimuth_deg": p.azimuth_deg, "ax": float(m[0]), "ay": float(m[1]), "az": float(m[2]),
-             "samples": args.samples} for p, m in zip(sequence.poses, measured)]
+    if not args.magnetometer and args.temperature is None:  # the paper's accelerometer-only readings, as always
+        measured = simulate_mean_readings(probe, sequence.inclinations_deg, sequence.toolfaces_deg, rng,
+                                          samples_per_pose=args.samples, stand_sigma_deg=args.stand_sigma_deg)
+        rows = [{"position": p.position, "inclination_deg": p.inclination_deg, "toolface_deg": p.toolface_deg,
+                 "azimuth_deg": p.azimuth_deg, "ax": float(m[0]), "ay": float(m[1]), "az": float(m[2]),
+                 "samples": args.samples} for p, m in zip(sequence.poses, measured)]
+        readings_csv.write(args.output, header, rows)
+        print(f"simulated probe {probe.serial} on {sequence.name}: wrote {len(rows)} readings to {args.output}")
+        return 0
+    if not (np.isfinite(args.field_nt) and args.field_nt > 0 and -90 < args.dip_deg < 90):
+        raise CalibrationCommandError("--field-nt must be a positive number of nT and --dip-deg lie between -90 and 90")
+    probe.field_noise_nT = args.field_noise_nt
+    temperatures = args.temperature or [REFERENCE_TEMPERATURE_C]
+    header = header[:-1] + (["bx", "by", "bz"] if args.magnetometer else []) + ["temperature_c", "samples"]
+    rows = []
+    for celsius in temperatures:
+        readings = simulate_survey_readings(probe, sequence.inclinations_deg, sequence.toolfaces_deg,
+                                            sequence.azimuths_deg, rng, field_nT=args.field_nt, dip_deg=args.dip_deg,
+                                            temperature_c=celsius, samples_per_pose=args.samples,
+                                            stand_sigma_deg=args.stand_sigma_deg)
+        for i, p in enumerate(sequence.poses):
+            a, b = readings["accel"][i], readings["field_nT"][i]
+            row = {"position": p.position, "inclination_deg": p.inclination_deg, "toolface_deg": p.toolface_deg,
+                   "azimuth_deg": p.azimuth_deg, "ax": float(a[0]), "ay": float(a[1]), "az": float(a[2]),
+                   "temperature_c": round(float(readings["temperature_c"][i]), 2), "samples": args.samples}
+            if args.magnetometer:
+                row.update(bx=float(b[0]), by=float(b[1]), bz=float(b[2]))
+            rows.append(row)
     readings_csv.write(args.output, header, rows)
-    print(f"simulated probe {probe.serial} on {sequence.name}: wrote {len(rows)} readings to {args.output}")
+    site = f", field {args.field_nt:g} nT dip {args.dip_deg:g}°" if args.magnetometer else ""
+    print(f"simulated probe {probe.serial} on {sequence.name} at {', '.join(f'{t:g}' for t in temperatures)} °C"
+          f"{site}: wrote {len(rows)} readings to {args.output}")
     return 0
 
 

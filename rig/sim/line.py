@@ -36,7 +36,8 @@ async def _cancel_pending() -> None:
 class SimulatedLine:
     def __init__(self, stands: int = 1, modbus_port: int = 0, time_scale: float = 1.0, seed: int = 1, *,
                  probe_port: int | None = None, control_port: int = 0, register_map: str = "tx3s",
-                 command_set: str = "tx3s-ascii", host: str = "127.0.0.1"):
+                 command_set: str = "tx3s-ascii", host: str = "127.0.0.1", magnetometer: bool = False,
+                 field_nT: float | None = None, dip_deg: float | None = None):
         if not 1 <= stands <= 64:
             raise ValueError(f"a simulated line has 1 to 64 stands, not {stands}")
         self.host = host
@@ -49,8 +50,10 @@ class SimulatedLine:
         self.control_port = control_port
         map_ = load_register_map(register_map)
         commands = load_command_set(command_set)
+        site = {name: value for name, value in (("field_nT", field_nT), ("dip_deg", dip_deg)) if value is not None}
         self.stands = [SimulatedStand(f"sim-{k + 1}", seed + k, self.clock, map_, commands,
-                                      SimulatedProbe.random(seed + k, serial=f"SIM{seed + k:05d}"))
+                                      SimulatedProbe.random(seed + k, serial=f"SIM{seed + k:05d}"),
+                                      magnetometer=magnetometer, **site)
                        for k in range(stands)]
         self._servers: list = []
         self._per_stand: list[dict] = []
@@ -198,5 +201,28 @@ class SimulatedLine:
                     "requests": stand.requests, "moves": stand.moves, "stops": stand.stops}
         if command == "truth":
             stand = self.stand(request.get("stand"))
-            return {"serial": stand.probe.serial, "truth": stand.probe.truth.to_dict()}
-        raise ValueError(f"unknown command {command!r}; commands: ping, endpoints, fault, clear, faults, state, truth")
+            probe = stand.probe
+            return {"serial": probe.serial, "truth": probe.truth.to_dict(),
+                    "accelerometer_tempco": None if probe.accel_tempco is None else probe.accel_tempco.to_dict(),
+                    "magnetometer": None if probe.magnetometer is None else probe.magnetometer.to_dict(),
+                    "field": {"field_nT": stand.field_nT, "dip_deg": stand.dip_deg}}
+        if command == "chamber":
+            return self._chamber(request)
+        raise ValueError(f"unknown command {command!r}; commands: ping, endpoints, fault, clear, faults, state, truth, "
+                         "chamber")
+
+    def _chamber(self, request: dict) -> dict:
+        """{"cmd": "chamber", "stand": S|null, "celsius": C, "tau_s": T}: set (one stand, or all when stand is
+        null and celsius is given) and report {"chamber": {stand id: {"chamber_c", "probe_temperature_c",
+        "thermal_tau_s"}}}; without celsius it only reports."""
+        targets = self.stands if request.get("stand") is None else [self.stand(request["stand"])]
+        if "celsius" in request:
+            celsius, tau_s = request["celsius"], request.get("tau_s")
+            if isinstance(celsius, bool) or not isinstance(celsius, (int, float)):
+                raise ValueError(f"chamber: celsius must be a number, not {celsius!r}")
+            if tau_s is not None and (isinstance(tau_s, bool) or not isinstance(tau_s, (int, float))):
+                raise ValueError(f"chamber: tau_s must be a number of sim seconds, not {tau_s!r}")
+            for stand in targets:
+                stand.set_chamber(celsius, tau_s)
+        return {"chamber": {s.id: {"chamber_c": s.chamber_c, "probe_temperature_c": s.probe_temperature_c(),
+                                   "thermal_tau_s": s.thermal_tau_s} for s in targets}}

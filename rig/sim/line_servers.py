@@ -11,7 +11,6 @@ import asyncio
 
 from rig.probe import frames
 from rig.sim.pty import PtyPort
-from rig.sim.stand import PROBE_CHANNELS
 
 TERMINATOR = b"\r\n"
 
@@ -63,7 +62,11 @@ class AsciiStandProtocol:
 
 
 class ProbeProtocol:
-    """$ID and $S,n (stream n data frames at the probe's rate, then $END,n); $X stops a stream."""
+    """$ID and $S,n (stream n data frames at the probe's rate, then $END,n); $X stops a stream.
+
+    $ID announces the stand's channels (stand.channels): ax;ay;az;temperature_c, or with a magnetometer
+    ax;ay;az;bx;by;bz;temperature_c; every D frame carries the values in that order.
+    """
 
     def __init__(self, stand):
         self.stand = stand
@@ -85,7 +88,7 @@ class ProbeProtocol:
         self._cancel(session)
         if frame.type == "ID":
             probe = self.stand.probe
-            session.send(frames.encode("ID", probe.serial, probe.firmware, ";".join(PROBE_CHANNELS),
+            session.send(frames.encode("ID", probe.serial, probe.firmware, ";".join(self.stand.channels),
                                        f"{self.stand.probe_rate_hz():g}"))
         elif frame.type == "S":
             try:
@@ -123,7 +126,7 @@ class ProbeProtocol:
                 times = [sim_start + i * interval_s * stand.clock.time_scale for i in range(sent, due)]
                 rows = stand.probe_readings(times)
                 for i, row in enumerate(rows, start=sent):
-                    line = frames.encode_data(i, PROBE_CHANNELS, row)
+                    line = frames.encode_data(i, stand.channels, row)
                     if stand.faults.take_probe_corrupt():
                         line = _corrupt_frame(line, i)
                     session.send(line)

@@ -5,6 +5,12 @@ sim time (wall time × time_scale). The register map and the command set are the
 files, so the two sides read one definition. The probe's true attitude is the stand's readback
 plus a pose error drawn once per move (TX-3S: ±0.05°), so repeated samples at one pose see one
 gravity, and while an axis moves the probe sees it move.
+
+The stand stands in a local magnetic field (``field_nT``, ``dip_deg``; its azimuth scale is read as
+magnetic azimuth) and in a temperature chamber (``chamber_c``): the probe's temperature follows the
+chamber with a first-order lag (``thermal_tau_s``, 0: at once), and both of its sensors drift with it.
+A stand made with ``magnetometer=True`` streams bx, by, bz (nT) as well; without, its probe announces
+the accelerometer and temperature channels only, as before.
 """
 
 from __future__ import annotations
@@ -13,8 +19,10 @@ import time
 
 import numpy as np
 
-from rig.calibration.frames import gravity_vector
-from rig.calibration.simprobe import SimulatedProbe, perturb_pose
+from rig.calibration.frames import field_vector, gravity_vector
+from rig.calibration.magnetic import DEFAULT_DIP_DEG, DEFAULT_FIELD_NT
+from rig.calibration.simprobe import STAND_POSE_SIGMA_DEG, SimulatedProbe, perturb_pose
+from rig.calibration.temperature import REFERENCE_TEMPERATURE_C
 from rig.sim.faults import AXES, SLIP_DEG, Faults
 from rig.sim.physics import AxisLimits, AxisMotion
 from rig.stand.commandset import CommandSet, load_command_set
@@ -26,6 +34,10 @@ NOMINAL_PROBE_RATE_HZ = 100.0
 #: Frequency of the `vibration_g` fault's swing, in sim time.
 VIBRATION_HZ = 7.0
 PROBE_CHANNELS = ["ax", "ay", "az", "temperature_c"]
+#: The channels of a probe with a magnetometer (bx, by, bz in nT).
+PROBE_CHANNELS_MAGNETIC = ["ax", "ay", "az", "bx", "by", "bz", "temperature_c"]
+#: The chamber's range, °C: a calibration chamber for downhole tools.
+CHAMBER_RANGE_C = (-40.0, 150.0)
 #: Modbus exception codes
 ILLEGAL_ADDRESS = 2
 ILLEGAL_VALUE = 3
@@ -46,7 +58,8 @@ class SimClock:
 
 class SimulatedStand:
     def __init__(self, stand_id: str, seed: int, clock: SimClock, register_map: RegisterMap | None = None,
-                 command_set: CommandSet | None = None, probe: SimulatedProbe | None = None, unit_id: int | None = None):
+                 command_set: CommandSet | None = None, probe: SimulatedProbe | None = None, unit_id: int | None = None,
+                 *, magnetometer: bool = False, field_nT: float = DEFAULT_FIELD_NT, dip_deg: float = DEFAULT_DIP_DEG):
         self.id = stand_id
         self.clock = clock
         self.map = register_map or load_register_map()
@@ -68,6 +81,14 @@ class SimulatedStand:
         self.moves = 0
         self.stops = 0  # stop commands received: tests check that cleanup commanded one
         self.requests = 0
+        # the magnetometer and the chamber draw from a stream of their own: the accelerometer's stay as they were
+        self.channels = list(PROBE_CHANNELS_MAGNETIC if magnetometer else PROBE_CHANNELS)
+        self.field_nT = float(field_nT)
+        self.dip_deg = float(dip_deg)
+        self.magnetic_rng = np.random.default_rng([seed, 0xB0B5])
+        self.azimuth_error_deg = 0.0
+        self.thermal_tau_s = 0.0
+        self._chamber = (REFERENCE_TEMPERATURE_C, REFERENCE_TEMPERATURE_C, 0.0)  # (from °C, to °C, since sim s)
 
     # ---- motion ------------------------------------------------------------------------------------
     def _draw_pose_error(self, inclination_deg: float, toolface_deg: float) -> tuple[float, float]:
@@ -112,6 +133,7 @@ class SimulatedStand:
             self.axes[axis].command(value, now)
         self.targets.update(target)
         self.pose_error_deg = self._draw_pose_error(inclination_deg, toolface_deg)
+        self.azimuth_error_deg = float(self.magnetic_rng.normal(0.0, STAND_POSE_SIGMA_DEG))
         if self.faults.take_slip():
             self.pose_error_deg = (self.pose_error_deg[0], self.pose_error_deg[1] + SLIP_DEG)
         self.moves += 1
@@ -253,14 +275,56 @@ class SimulatedStand:
         positions = self.readback(self.clock.now_s() if now_s is None else now_s)
         return (positions["inclination"] + self.pose_error_deg[0], positions["toolface"] + self.pose_error_deg[1])
 
+    def true_azimuth_deg(self, now_s: float | None = None) -> float:
+        """Magnetic azimuth of the probe as mounted: the azimuth readback plus this pose's error."""
+        return self.readback(self.clock.now_s() if now_s is None else now_s)["azimuth"] + self.azimuth_error_deg
+
+    # ---- chamber -----------------------------------------------------------------------------------
+    @property
+    def chamber_c(self) -> float:
+        """The chamber's set temperature, °C; setting it starts the probe on its way there."""
+        return self._chamber[1]
+
+    @chamber_c.setter
+    def chamber_c(self, celsius: float) -> None:
+        self.set_chamber(celsius)
+
+    def set_chamber(self, celsius: float, tau_s: float | None = None) -> None:
+        """Set the chamber (and optionally the probe's thermal time constant, sim seconds)."""
+        celsius = float(celsius)
+        if not (np.isfinite(celsius) and CHAMBER_RANGE_C[0] <= celsius <= CHAMBER_RANGE_C[1]):
+            raise ValueError(f"chamber temperature must lie in {CHAMBER_RANGE_C[0]:g}..{CHAMBER_RANGE_C[1]:g} °C, "
+                             f"not {celsius!r}")
+        if tau_s is not None:
+            if not (np.isfinite(tau_s) and tau_s >= 0):
+                raise ValueError(f"thermal time constant must be a non-negative number of seconds, not {tau_s!r}")
+            self.thermal_tau_s = float(tau_s)
+        now = self.clock.now_s()
+        self._chamber = (self.probe_temperature_c(now), celsius, now)
+
+    def probe_temperature_c(self, now_s: float | None = None) -> float:
+        """The probe's true temperature: first-order approach to the chamber since it was set."""
+        now = self.clock.now_s() if now_s is None else now_s
+        start, target, since = self._chamber
+        if self.thermal_tau_s <= 0:
+            return target
+        return target + (start - target) * float(np.exp(-max(0.0, now - since) / self.thermal_tau_s))
+
     def probe_readings(self, times_s: list[float]) -> np.ndarray:
-        """Rows (ax, ay, az, temperature_c) at these sim times."""
+        """Rows in ``self.channels`` order, (ax, ay, az[, bx, by, bz], temperature_c), at these sim times."""
+        magnetic = "bx" in self.channels
         rows = []
         for t in times_s:
             inclination, toolface = self.true_attitude_deg(t)
+            temperature = self.probe_temperature_c(t)
             gravity = gravity_vector(inclination, toolface, self.probe.truth.g0)
-            accel = self.probe.samples(gravity, 1, self.rng)[0]
+            accel = self.probe.samples(gravity, 1, self.rng, temperature)[0]
             if self.faults.vibration_g:
                 accel = accel + self.faults.vibration_g * np.sin(2 * np.pi * VIBRATION_HZ * t)
-            rows.append([*accel, 25.0 + self.rng.normal(0.0, 0.02)])
+            sensed_c = temperature + self.rng.normal(0.0, 0.02)
+            if magnetic:
+                field = field_vector(inclination, toolface, self.true_azimuth_deg(t), self.field_nT, self.dip_deg)
+                rows.append([*accel, *self.probe.field_samples(field, 1, self.magnetic_rng, temperature)[0], sensed_c])
+            else:
+                rows.append([*accel, sensed_c])
         return np.asarray(rows)
