@@ -44,6 +44,7 @@ from rig.store import (
     record_reading,
     run_state,
     unfinished_runs,
+    utc_now,
 )
 from rig.store.errors import RunFinished
 from rig.transport.errors import DeviceError, DeviceTimeout, LinkLost
@@ -52,6 +53,8 @@ log = logging.getLogger(__name__)
 
 #: Errors after which the run waits and tries again, instead of failing.
 TRANSIENT_ERRORS = (DeviceTimeout, LinkLost, sqlite3.OperationalError)
+#: First and longest wait between two tries to open the database for a run thread, in seconds.
+OPEN_RETRY_S, OPEN_RETRY_MAX_S = 0.2, 5.0
 
 
 class Aborted(Exception):
@@ -226,6 +229,9 @@ class RunEngine:
             existing = self._threads.get(run_id)
             if existing is not None and existing.is_alive():
                 return
+            for ended in [r for r, t in self._threads.items() if r != run_id and not t.is_alive()]:
+                del self._threads[ended]  # a long-lived engine must not keep every finished run's thread
+                self._controls.pop(ended, None)
             lock = RunLock(self.db_path, run_id)
             lock.acquire()  # raises RunLocked when another process executes this run
             control = self._controls.setdefault(run_id, _Control())
@@ -241,12 +247,29 @@ class RunEngine:
 
     def _execute(self, run_id: int, control: _Control, lock: RunLock) -> None:
         try:
-            with closing(open_db(self.db_path)) as db:
+            db = self._open_db_when_possible(run_id, control)
+            if db is None:  # the engine stopped while the database could not be opened: resumes on restart
+                return
+            with closing(db):
                 _RunExecution(self, db, run_id, control).run()
         except Exception:  # the run's own handler failed to record an outcome: keep a trace
             log.exception("run %s: the executor stopped unexpectedly", run_id)
         finally:
             lock.release()
+
+    def _open_db_when_possible(self, run_id: int, control: _Control):
+        """The run thread's connection; while the database cannot be opened (read-only folder, full disk)
+        the run waits and asks again, instead of ending its thread with the run left unfinished."""
+        delay = OPEN_RETRY_S
+        while True:
+            try:
+                return open_db(self.db_path)
+            except sqlite3.OperationalError as error:
+                self.bus.publish({"type": "retry", "run_id": run_id, "reason": _reason(error)})
+                control.wait(delay)
+                if control.shutdown:
+                    return None
+                delay = min(delay * 2, OPEN_RETRY_MAX_S)
 
     def _stop_stand(self, db, run_id: int, stand_id: str, stand: Stand | None = None) -> None:
         """Command the stand to stop: on the run's own connection, or on a new one if that is gone."""
@@ -292,8 +315,9 @@ class _RunExecution:
             self.plan = RunPlan.make(run["sequence_name"], self.options, run["sequence_sha256"])
             self.binding = self.engine.stands[self.stand_id]
             self._checkpoint()
-            self._set_state("running", detail={"resumed": run["state"] != "queued",
-                                                "next_pose_index": next_pose_index(self.db, self.run_id)})
+            self._write_when_possible(lambda: self._set_state(
+                "running", detail={"resumed": run["state"] != "queued",
+                                   "next_pose_index": next_pose_index(self.db, self.run_id)}), abortable=True)
             self._with_retries(self._measure_and_finish)
             outcome = "completed"
         except Aborted as error:
@@ -348,6 +372,7 @@ class _RunExecution:
         except WaitCancelled:
             self.control.raise_if_aborted()
             raise
+        in_position = time.monotonic()
         stand_angles = {"stand_inclination_deg": state.inclination_deg, "stand_toolface_deg": state.toolface_deg,
                         "stand_azimuth_deg": state.azimuth_deg}
         self._publish_pose(planned, "in_position", **stand_angles)
@@ -366,9 +391,15 @@ class _RunExecution:
                 f"{options.settle_attempts} samples, last spread {sample.spread_g * 1e6:.0f} µg and drift "
                 f"{sample.drift_g * 1e6:.0f} µg; check that the probe is clamped and the stand is not vibrating",
             )
+        sampled = time.monotonic()
         reading = _reading(planned, attempt, sample, stand_angles, settle_attempt)
+        reading["timing_s"] = {"move_and_wait": in_position - started, "settle_and_sample": sampled - in_position}
         record_reading(self.db, self.run_id, planned.index, attempt, reading)
-        self.pose_seconds.append(time.monotonic() - started)
+        committed = time.monotonic()
+        self.pose_seconds.append(committed - started)
+        self.engine.bus.publish({"type": "timing", "run_id": self.run_id, "pose_index": planned.index,
+                                 "move_and_wait_s": in_position - started, "settle_and_sample_s": sampled - in_position,
+                                 "commit_s": committed - sampled})
         self._publish_pose(planned, "committed", attempt=attempt, **stand_angles,
                            **{k: reading[k] for k in ("ax", "ay", "az", "ax_std", "ay_std", "az_std")})
 
@@ -393,7 +424,8 @@ class _RunExecution:
                 self._suspend(_reason(error))
 
     def _suspend(self, reason: str) -> None:
-        self._try_set_state("suspended", reason)
+        suspended_at = utc_now()
+        journaled = self._try_set_state("suspended", reason)
         delay = self.options.retry_interval_s
         while True:
             self.control.wait(self.options.scaled(delay))
@@ -401,6 +433,10 @@ class _RunExecution:
             try:
                 self._open_devices()
                 self.stand.read_state()
+                if not journaled:  # the database was the fault: the record gets the suspension now, in order
+                    self._set_state("suspended", reason=reason,
+                                    detail={"suspended_at": suspended_at, "journaled_late": True})
+                    journaled = True
                 self._set_state("running", reason="the devices and the database answer again")
                 return
             except TRANSIENT_ERRORS as error:
@@ -408,12 +444,34 @@ class _RunExecution:
                 self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error)})
                 delay = min(delay * 2, self.options.retry_interval_max_s)
 
-    def _try_set_state(self, state: str, reason: str) -> None:
+    def _try_set_state(self, state: str, reason: str) -> bool:
+        """Journal a state if the database takes it; else publish it live only. True if journaled."""
         try:
             self._set_state(state, reason=reason)
+            return True
         except sqlite3.OperationalError as error:  # the database itself is the fault: say so live
             self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": state,
-                                     "reason": f"{reason} (not journaled: {error})"})
+                                     "reason": f"{reason} (not journaled yet: {error})"})
+            return False
+
+    def _write_when_possible(self, write: Callable[[], None], abortable: bool) -> None:
+        """A journal write the run cannot go on without: while the database refuses it, wait and ask again.
+
+        An engine shutdown gives up (the run stays unfinished and resumes on restart); an abort does too
+        when ``abortable`` (the aborted state is then written the same way).
+        """
+        delay = self.options.retry_interval_s
+        while True:
+            try:
+                return write()
+            except sqlite3.OperationalError as error:
+                self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error)})
+                self.control.wait(self.options.scaled(delay))
+                if self.control.shutdown:
+                    raise _Shutdown() from None
+                if abortable:
+                    self.control.raise_if_aborted()
+                delay = min(delay * 2, self.options.retry_interval_max_s)
 
     def _open_devices(self) -> None:
         if self.stand is None:
@@ -442,9 +500,11 @@ class _RunExecution:
 
     def _end(self, state: str, reason: str) -> None:
         try:
-            self._set_state(state, reason=reason)
+            self._write_when_possible(lambda: self._set_state(state, reason=reason), abortable=False)
         except RunFinished:
             pass
+        except _Shutdown:  # the engine stops before the database took the outcome: resumes on restart
+            log.warning("run %s: could not journal %s (%s) before shutdown", self.run_id, state, reason)
 
     def _publish_pose(self, planned: PlannedPose, stage: str, **extra) -> None:
         done = planned.index
@@ -502,5 +562,7 @@ def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, set
 def _reason(error: BaseException) -> str:
     text = str(error) or error.__class__.__name__
     if isinstance(error, sqlite3.OperationalError):
-        return f"the database refused a write ({text}); free disk space or fix its permissions"
+        code = getattr(error, "sqlite_errorname", "")
+        return (f"the database refused a write ({text}{', ' + code if code else ''}); "
+                "free disk space or fix its permissions")
     return text
