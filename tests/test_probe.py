@@ -122,3 +122,35 @@ def test_summarise_spread_and_drift():
     ramp = still + np.linspace(0, 0.01, 60)[:, None]
     swinging = summarise(["ax", "ay", "az"], ramp.tolist(), {})
     assert not swinging.stationary and swinging.drift_g == pytest.approx(0.0067, abs=0.001)
+
+
+@pytest.mark.timeout(20)
+@pytest.mark.parametrize("rate", ["fast", "1e-300", "nan", "-5", "inf"])
+def test_an_identity_with_an_absurd_sample_rate_is_a_device_error(rate):
+    """A peer on loopback TCP that answers ?ID with a bad rate field: refused by name, never a hang."""
+    import socket
+    import threading
+
+    from rig.probe import frames, open_probe
+    from rig.transport.errors import DeviceError
+
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+
+    def answer_once():
+        connection, _ = server.accept()
+        with connection:
+            connection.recv(1024)
+            connection.sendall(frames.encode("ID", "P1", "fw", "ax;ay;az", rate).encode() + frames.TERMINATOR)
+            connection.recv(1024)
+
+    thread = threading.Thread(target=answer_once, daemon=True)
+    thread.start()
+    probe = open_probe(f"socket://127.0.0.1:{port}")
+    try:
+        with pytest.raises(DeviceError, match="sample rate"):
+            probe.identify()
+    finally:
+        probe.close()
+        server.close()
+        thread.join(5)

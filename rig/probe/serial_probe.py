@@ -54,7 +54,7 @@ class SerialProbe(Probe):
         frame = self._request("ID", expect="ID")
         if len(frame.fields) < 3:
             raise DeviceError(self.name, f"identity frame has {len(frame.fields)} fields, expected serial, firmware, channels")
-        rate = float(frame.fields[3]) if len(frame.fields) > 3 and frame.fields[3] else None
+        rate = _sample_rate_hz(self.name, frame.fields[3]) if len(frame.fields) > 3 and frame.fields[3] else None
         self._identity = ProbeIdentity(frame.fields[0], frame.fields[1], frame.fields[2].split(";"), rate)
         return self._identity
 
@@ -127,3 +127,19 @@ class SerialProbe(Probe):
 
     def __repr__(self) -> str:
         return f"SerialProbe({self.name!r}, {self.line.url})"
+
+
+#: Sample rates a probe may announce; outside them the per-frame timeout would be absurd.
+SAMPLE_RATE_RANGE_HZ = (0.1, 100_000.0)
+
+
+def _sample_rate_hz(device: str, text: str) -> float:
+    """The rate field of an identity frame, refused as a DeviceError unless a sane positive number."""
+    try:
+        rate = float(text)
+    except ValueError:
+        raise DeviceError(device, f"identity frame gives sample rate {text!r}, not a number") from None
+    low, high = SAMPLE_RATE_RANGE_HZ
+    if not low <= rate <= high:  # also refuses NaN and infinities
+        raise DeviceError(device, f"identity frame gives sample rate {text} Hz, outside {low:g}..{high:g} Hz")
+    return rate
