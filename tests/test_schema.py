@@ -36,7 +36,8 @@ def test_schemathesis_finds_no_server_error(tmp_path):
             capture_output=True, text=True, timeout=80, cwd=REPO, env={**os.environ, "NO_COLOR": "1"})
         report = result.stdout[-4000:] + result.stderr[-2000:]
         assert result.returncode == 0, report
-        assert re.search(r"\d+ generated, \d+ passed", result.stdout) and "Server error" not in result.stdout, report
+        passed = re.search(r"(\d+) passed", result.stdout)  # the summary's wording varies with the phases run
+        assert passed and int(passed.group(1)) > 0 and "Server error" not in result.stdout, report
         # A client that hangs up mid-stream makes FastAPI's SSE keep-alive task log BrokenResourceError
         # (not an answer to anyone); any other traceback is a server error the checks missed.
         server_log = "".join(server.output)
