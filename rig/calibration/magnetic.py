@@ -273,7 +273,9 @@ def verify_survey(
             value = errors[name][i]
             point[name] = None if np.isnan(value) else float(value)
         point["azimuth_error_deg"] = None if np.isnan(azimuth_error[i]) else float(azimuth_error[i])
-        point["quality_ok"] = quality["points"][i]["ok"]
+        check = quality["points"][i]
+        point.update(total_gravity_error=check["total_gravity_error"], total_field_error_nT=check["total_field_nT_error"],
+                     dip_error_deg=check["dip_deg_error"], quality_ok=check["ok"])
         points.append(point)
     return {
         "sequence": sequence_name,
