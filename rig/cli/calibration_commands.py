@@ -38,11 +38,6 @@ from rig.calibration.verification import verify
 from rig.cli.main import CommandError
 
 
-class CalibrationCommandError(CommandError, ValueError):
-    """A CommandError that is a ValueError too, so that main() prints it as one line however it was started
-    (``python -m rig.cli.main`` makes rig.cli.main's CommandError a second class, which main() does not catch)."""
-
-
 def register(subparsers) -> None:
     solve = subparsers.add_parser("solve", help="fit an error model to READINGS.csv and write the coefficient file")
     solve.add_argument("readings", metavar="READINGS.csv")
@@ -138,16 +133,16 @@ def run_solve(args) -> int:
     check_unit(measured, args.g0)
     unit = args.unit or ("g" if args.g0 == 1.0 else "readings' unit")
     if (args.field_nt is None) != (args.dip_deg is None):
-        raise CalibrationCommandError("give both --field-nt and --dip-deg (the local field at the stand), or neither")
+        raise CommandError("give both --field-nt and --dip-deg (the local field at the stand), or neither")
     calibrate_field = args.field_nt is not None
     if calibrate_field and not _has_field(table):
-        raise CalibrationCommandError(f"{args.readings}: --field-nt given but the readings lack column(s) "
+        raise CommandError(f"{args.readings}: --field-nt given but the readings lack column(s) "
                            f"{', '.join(n for n in FIELD_COLUMNS if not table.has(n))} (the magnetometer, nT)")
     if calibrate_field and not table.has("azimuth_deg"):
-        raise CalibrationCommandError(f"{args.readings}: calibrating the magnetometer needs the stand's azimuth_deg column")
+        raise CommandError(f"{args.readings}: calibrating the magnetometer needs the stand's azimuth_deg column")
     degree = {"none": 0, "t1": 1, "t2": 2}[args.temperature_model]
     if degree and not table.has("temperature_c"):
-        raise CalibrationCommandError(f"{args.readings}: --temperature-model {args.temperature_model} needs column temperature_c")
+        raise CommandError(f"{args.readings}: --temperature-model {args.temperature_model} needs column temperature_c")
     temperature = dict(temperature_c=table.column("temperature_c") if table.has("temperature_c") else None,
                        temperature_degree=degree, reference_temperature_c=args.reference_temperature_c)
     inclination, toolface = table.column("inclination_deg"), table.column("toolface_deg")
@@ -199,9 +194,9 @@ def _load_json(path: str) -> dict:
     try:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise CalibrationCommandError(f"{path}: no such file") from None
+        raise CommandError(f"{path}: no such file") from None
     except json.JSONDecodeError as error:
-        raise CalibrationCommandError(f"{path}: not a JSON coefficient file ({error})") from None
+        raise CommandError(f"{path}: not a JSON coefficient file ({error})") from None
 
 
 def load_solution(path: str) -> Solution:
@@ -222,7 +217,7 @@ def run_correct(args) -> int:
     compensated = any(s is not None and s.temperature is not None for s in (solution, magnetometer))
     temperature = table.column("temperature_c") if table.has("temperature_c") else None
     if compensated and temperature is None:
-        raise CalibrationCommandError(f"{args.readings}: the coefficient file is temperature compensated; the readings need "
+        raise CommandError(f"{args.readings}: the coefficient file is temperature compensated; the readings need "
                            "column temperature_c")
     with_field = magnetometer is not None and _has_field(table)
     if with_field:
@@ -238,7 +233,7 @@ def run_correct(args) -> int:
         field_nt = args.field_nt if args.field_nt is not None else reference.get("field_nT", magnetometer.g0)
         dip = args.dip_deg if args.dip_deg is not None else reference.get("dip_deg")
         if dip is None:
-            raise CalibrationCommandError("the coefficient file does not name the calibration site's dip: give --dip-deg")
+            raise CommandError("the coefficient file does not name the calibration site's dip: give --dip-deg")
         quality = survey_quality(corrected, corrected_field, solution.g0, field_nt, dip, QualityTolerances())
         added += ["bx_corrected", "by_corrected", "bz_corrected", "calc_azimuth_deg", "calc_total_gravity",
                   "calc_total_field_nT", "calc_dip_deg", "quality"]
@@ -274,7 +269,7 @@ def run_correct(args) -> int:
 def run_sequences(args) -> int:
     if args.action == "show":
         if not args.name:
-            raise CalibrationCommandError("say which: rig sequences show NAME (rig sequences lists the names)")
+            raise CommandError("say which: rig sequences show NAME (rig sequences lists the names)")
         sequence = sequences.load(args.name)
         if args.json:
             print(json.dumps(sequence.to_dict(), indent=2))
@@ -310,7 +305,7 @@ def run_simulate_readings(args) -> int:
         print(f"simulated probe {probe.serial} on {sequence.name}: wrote {len(rows)} readings to {args.output}")
         return 0
     if not (np.isfinite(args.field_nt) and args.field_nt > 0 and -90 < args.dip_deg < 90):
-        raise CalibrationCommandError("--field-nt must be a positive number of nT and --dip-deg lie between -90 and 90")
+        raise CommandError("--field-nt must be a positive number of nT and --dip-deg lie between -90 and 90")
     probe.field_noise_nT = args.field_noise_nt
     temperatures = args.temperature or [REFERENCE_TEMPERATURE_C]
     header = header[:-1] + (["bx", "by", "bz"] if args.magnetometer else []) + ["temperature_c", "samples"]

@@ -11,6 +11,7 @@ import importlib
 import sys
 
 from rig import __version__
+from rig.cli.errors import CommandError
 
 #: The modules that add sub-commands, in the order `rig --help` lists them.
 COMMAND_MODULES = [
@@ -21,9 +22,7 @@ COMMAND_MODULES = [
     "rig.cli.db_commands",
 ]
 
-
-class CommandError(Exception):
-    """A user-facing failure: the message says what is wrong and what to do."""
+__all__ = ["CommandError", "main", "build_parser"]
 
 
 def expected_errors() -> tuple[type[BaseException], ...]:
