@@ -27,7 +27,7 @@ from typing import Callable
 
 from rig.probe.base import Probe, ProbeNotSettled
 from rig.runner.events import EventBus, Subscription
-from rig.runner.finish import finish_run, fit_calibration
+from rig.runner.finish import finish_run, fit_calibration, outliers
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan
@@ -339,11 +339,10 @@ class _RunExecution:
         self._open_devices()
         count = self.plan.calibration_count
         self._measure_from(next_pose_index(self.db, self.run_id), count)
-        solution = fit_calibration(self.db, self.run_id, self.plan, self.options)
-        if self.options.remeasure_outliers and solution.diagnostics["outliers"]:
+        flagged = outliers(fit_calibration(self.db, self.run_id, self.plan, self.options))
+        if self.options.remeasure_outliers and flagged:
             attempts = _attempts(self.db, self.run_id)
-            again = sorted({o["pose_index"] for o in solution.diagnostics["outliers"]
-                            if attempts.get(o["pose_index"], 1) == 1})
+            again = sorted({o["pose_index"] for o in flagged if attempts.get(o["pose_index"], 1) == 1})
             for index in again:
                 append_event(self.db, self.run_id, "note", pose_index=index,
                              detail={"note": f"position {self.plan.poses[index].pose.position} flagged as an outlier: "

@@ -3,14 +3,20 @@
 The certificate and the run's 'completed' state commit in one transaction: a run is completed,
 and says PASS, only if its certificate is in the database. Everything here reads the committed
 readings back from the journal, so it gives the same answer after a crash as without one.
+
+A run with a local field reference (options field_nT and dip_deg) calibrates the magnetometer
+too, from the same poses, and verifies azimuth (eq. 4) and the survey quality checks.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from rig.calibration.magnetic import ProbeCalibration, SurveyDecisionRule, fit_magnetometer_at_angles, verify_survey
 from rig.calibration.models import get_model
-from rig.calibration.solver import Solution, fit_at_angles
+from rig.calibration.solver import CalibrationError, fit_at_angles
 from rig.calibration.verification import DecisionRule, verify
 from rig.certificates.issue import issue_certificate
 from rig.runner.options import RunOptions
@@ -18,57 +24,95 @@ from rig.runner.plan import RunPlan
 from rig.store import append_event, committed_readings, store_solution, write_transaction
 
 
-def _readings_of(db, run_id: int, indices: list[int]) -> list[dict]:
+@dataclass
+class _Readings:
+    """Committed readings of some poses, as the arrays the math wants."""
+
+    rows: list[dict]
+
+    @property
+    def positions(self) -> list[int]:
+        return [row["position"] for row in self.rows]
+
+    def column(self, name: str) -> np.ndarray:
+        return np.array([row[name] if row[name] is not None else 0.0 for row in self.rows], dtype=float)
+
+    def vectors(self, names: tuple[str, str, str]) -> np.ndarray:
+        missing = [name for name in names if any(row.get(name) is None for row in self.rows)]
+        if missing:
+            raise CalibrationError(f"the probe gave no {', '.join(missing)} readings; the magnetometer cannot be "
+                                   "calibrated (start the run without field_nT and dip_deg)")
+        return np.array([[row[name] for name in names] for row in self.rows], dtype=float)
+
+
+def _readings_of(db, run_id: int, indices: list[int]) -> _Readings:
     wanted = set(indices)
     rows = [row for row in committed_readings(db, run_id) if row["pose_index"] in wanted]
     missing = wanted - {row["pose_index"] for row in rows}
     if missing:
         raise RuntimeError(f"run {run_id} lacks readings of poses {sorted(missing)}; resume it to measure them")
-    return sorted(rows, key=lambda row: row["pose_index"])
+    return _Readings(sorted(rows, key=lambda row: row["pose_index"]))
 
 
-def _arrays(rows: list[dict]):
-    inclination = np.array([row["inclination_deg"] for row in rows])
-    toolface = np.array([row["toolface_deg"] for row in rows])
-    measured = np.array([[row["ax"], row["ay"], row["az"]] for row in rows])
-    return inclination, toolface, measured
+def fit_calibration(db, run_id: int, plan: RunPlan, options: RunOptions) -> ProbeCalibration:
+    """Fit the run's model to its calibration readings (the latest attempt of each pose), and the
+    magnetometer's where the run has a field reference."""
+    readings = _readings_of(db, run_id, plan.indices_of("calibration"))
+    inclination, toolface = readings.column("inclination_deg"), readings.column("toolface_deg")
+    accelerometer = fit_at_angles(get_model(options.model), inclination, toolface, readings.vectors(("ax", "ay", "az")),
+                                  g0=options.g0, positions=readings.positions,
+                                  outlier_threshold=options.outlier_threshold)
+    magnetometer = None
+    if options.calibrates_magnetometer:
+        magnetometer = fit_magnetometer_at_angles(
+            inclination, toolface, readings.column("azimuth_deg"), readings.vectors(("bx", "by", "bz")),
+            field_nT=options.field_nT, dip_deg_local=options.dip_deg, positions=readings.positions,
+            outlier_threshold=options.outlier_threshold)
+    return ProbeCalibration(accelerometer, magnetometer)
 
 
-def fit_calibration(db, run_id: int, plan: RunPlan, options: RunOptions) -> Solution:
-    """Fit the run's model to its calibration readings (the latest attempt of each pose)."""
-    rows = _readings_of(db, run_id, plan.indices_of("calibration"))
-    inclination, toolface, measured = _arrays(rows)
-    return fit_at_angles(get_model(options.model), inclination, toolface, measured, g0=options.g0,
-                         positions=[row["position"] for row in rows], outlier_threshold=options.outlier_threshold)
+def outliers(calibration: ProbeCalibration) -> list[dict]:
+    """Poses either sensor's fit flags (the runner measures them once more)."""
+    parts = [calibration.accelerometer, calibration.magnetometer]
+    return [o for part in parts if part is not None for o in part.diagnostics["outliers"]]
 
 
-def verification_record(db, run_id: int, plan: RunPlan, options: RunOptions, solution: Solution) -> dict | None:
+def _verify_one(calibration: ProbeCalibration, name: str, readings: _Readings, options: RunOptions) -> dict:
+    inclination, toolface = readings.column("inclination_deg"), readings.column("toolface_deg")
+    gravity = readings.vectors(("ax", "ay", "az"))
+    if calibration.magnetometer is None:
+        rule = DecisionRule(options.max_inclination_error_deg, options.max_toolface_error_deg)
+        return verify(calibration.accelerometer, name, readings.positions, inclination, toolface, gravity, rule)
+    rule = SurveyDecisionRule(options.max_inclination_error_deg, options.max_toolface_error_deg,
+                              options.max_azimuth_error_deg)
+    return verify_survey(calibration, name, readings.positions, inclination, toolface, readings.column("azimuth_deg"),
+                         gravity, readings.vectors(("bx", "by", "bz")), field_nT=options.field_nT,
+                         dip_deg_local=options.dip_deg, rule=rule)
+
+
+def verification_record(db, run_id: int, plan: RunPlan, options: RunOptions,
+                        calibration: ProbeCalibration) -> dict | None:
     """The verification over every verification sequence of the plan (None if it has none)."""
     if not plan.verifications:
         return None
-    rule = DecisionRule(options.max_inclination_error_deg, options.max_toolface_error_deg)
     indices = [i for v in plan.verifications for i in plan.indices_of(v.name)]
-    rows = _readings_of(db, run_id, indices)
-    inclination, toolface, measured = _arrays(rows)
     name = " + ".join(v.name for v in plan.verifications)
-    record = verify(solution, name, [row["position"] for row in rows], inclination, toolface, measured, rule)
+    record = _verify_one(calibration, name, _readings_of(db, run_id, indices), options)
     if len(plan.verifications) > 1:
         record["sweeps"] = []
         for sequence in plan.verifications:
-            part = _readings_of(db, run_id, plan.indices_of(sequence.name))
-            inc, tf, meas = _arrays(part)
-            sweep = verify(solution, sequence.name, [row["position"] for row in part], inc, tf, meas, rule)
-            record["sweeps"].append({k: sweep[k] for k in ("sequence", "poses", "inclination_error_deg",
-                                                          "toolface_error_deg", "result")})
+            sweep = _verify_one(calibration, sequence.name, _readings_of(db, run_id, plan.indices_of(sequence.name)),
+                                options)
+            record["sweeps"].append({k: v for k, v in sweep.items() if k not in ("points", "decision_rule")})
     return record
 
 
 def finish_run(db, run_id: int, plan: RunPlan, options: RunOptions, authorised_by: str = "") -> dict:
-    """Fit, verify and certify; returns {"result", "certificate_id", "number", "verification"}."""
-    solution = fit_calibration(db, run_id, plan, options)
-    record = verification_record(db, run_id, plan, options, solution)
-    result = record["result"] if record else ("pass" if not solution.diagnostics["outliers"] else "fail")
-    solution_dict = solution.to_dict()
+    """Fit, verify and certify; returns {"result", "certificate_id", "number", ...error summaries}."""
+    calibration = fit_calibration(db, run_id, plan, options)
+    record = verification_record(db, run_id, plan, options, calibration)
+    result = record["result"] if record else ("pass" if not outliers(calibration) else "fail")
+    solution_dict = calibration.to_dict()
     with write_transaction(db):
         store_solution(db, run_id, solution_dict)
         issued = issue_certificate(db, run_id, record, authorised_by or "rig (automatic decision rule)",
@@ -77,9 +121,8 @@ def finish_run(db, run_id: int, plan: RunPlan, options: RunOptions, authorised_b
             "result": result,
             "certificate_id": issued["id"],
             "number": issued["number"],
-            "inclination_error_deg": (record or {}).get("inclination_error_deg"),
-            "toolface_error_deg": (record or {}).get("toolface_error_deg"),
+            **{key: (record or {}).get(key) for key in ("inclination_error_deg", "toolface_error_deg",
+                                                         "azimuth_error_deg") if key in (record or {})},
         }
         append_event(db, run_id, "state", "completed", detail=summary)
     return summary
-

@@ -32,6 +32,9 @@ class RunOptions:
     retry_interval_max_s: float = 10.0
     time_scale: float = 1.0  # divides the runner's own waits (settle, retry): for simulated stands
     probe_model: str = ""
+    field_nT: float | None = None  # the site's total field: with dip_deg, the magnetometer is calibrated too
+    dip_deg: float | None = None
+    max_azimuth_error_deg: float = 0.3  # the decision rule's azimuth limit, with a magnetometer
 
     def __post_init__(self):
         get_model(self.model)
@@ -42,6 +45,12 @@ class RunOptions:
                 raise ValueError(f"option {name} must be positive, not {getattr(self, name)!r}")
         if self.settle_attempts < 1:
             raise ValueError("settle_attempts must be at least 1")
+        if (self.field_nT is None) != (self.dip_deg is None):
+            raise ValueError("give both field_nT and dip_deg (the site's field reference), or neither")
+
+    @property
+    def calibrates_magnetometer(self) -> bool:
+        return self.field_nT is not None
 
     @classmethod
     def from_dict(cls, data: dict | None) -> "RunOptions":

@@ -1,0 +1,56 @@
+"""A survey run: accelerometer and magnetometer on one sitting, azimuth verified, on the certificate."""
+
+from __future__ import annotations
+
+from contextlib import closing
+
+import pytest
+
+from rig import store
+from rig.calibration.magnetic import ProbeCalibration
+from rig.runner import RunEngine
+from rig.sim import SimulatedLine
+from rig.stations import bindings, register_stations, simulated_stations
+
+pytestmark = pytest.mark.timeout(120)
+FIELD_NT, DIP_DEG = 52000.0, 55.0
+
+
+@pytest.fixture(scope="module")
+def line():
+    with SimulatedLine(stands=1, time_scale=50.0, seed=31, magnetometer=True, field_nT=FIELD_NT,
+                       dip_deg=DIP_DEG) as simulated:
+        yield simulated
+
+
+@pytest.fixture
+def engine(line, tmp_path, monkeypatch):
+    monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
+    stations = simulated_stations(line.endpoints())
+    with closing(store.open_db(tmp_path / "mag.db")) as db:
+        register_stations(db, stations)
+    engine = RunEngine(tmp_path / "mag.db", bindings(stations))
+    yield engine
+    engine.shutdown(5)
+
+
+def test_survey_run_calibrates_the_magnetometer_and_verifies_azimuth(engine, line):
+    run_id = engine.start_run("sim-1", line.stands[0].probe.serial, "yan2017-36-mag", operator="op",
+                              options={"time_scale": 50.0, "verification": "verify-azimuth", "samples_per_pose": 32,
+                                       "field_nT": FIELD_NT, "dip_deg": DIP_DEG})
+    assert engine.wait(run_id, 100) == "completed"
+    with closing(store.open_db(engine.db_path)) as db:
+        cert = store.certificate_document(db, store.find_certificates(db, run_id=run_id)[0]["id"])
+    assert cert["result"] == "pass"
+    calibration = ProbeCalibration.from_dict(cert["coefficients"])
+    assert calibration.magnetometer is not None and calibration.magnetometer.unit == "nT"
+    verification = cert["verification"]
+    assert verification["azimuth_error_deg"]["max_abs"] < 0.3
+    assert verification["quality"]["result"] == "pass"
+    assert "azimuth" in verification["decision_rule"]["text"]
+    assert all(r["bx"] is not None for r in cert["readings"])
+
+
+def test_a_field_reference_needs_both_numbers(engine, line):
+    with pytest.raises(ValueError, match="both field_nT and dip_deg"):
+        engine.start_run("sim-1", line.stands[0].probe.serial, operator="op", options={"field_nT": FIELD_NT})
