@@ -54,3 +54,20 @@ def test_survey_run_calibrates_the_magnetometer_and_verifies_azimuth(engine, lin
 def test_a_field_reference_needs_both_numbers(engine, line):
     with pytest.raises(ValueError, match="both field_nT and dip_deg"):
         engine.start_run("sim-1", line.stands[0].probe.serial, operator="op", options={"field_nT": FIELD_NT})
+
+
+def test_rig_sim_with_magnetometer_and_rig_calibrate_over_the_wires(tmp_path):
+    from tests.runner_fixtures import calibrate_args, rig, sim_process
+
+    extra = ("--magnetometer", "--field-nt", "50000", "--dip-deg", "60")
+    with sim_process(seed=5, extra=extra) as endpoints:
+        args = calibrate_args(endpoints, tmp_path / "m.db", "modbus_tcp", 0, "--sequence", "yan2017-36-mag",
+                              "--option", "verification=verify-azimuth", "--option", "field_nT=50000",
+                              "--option", "dip_deg=60", "--option", "samples_per_pose=32")
+        result = rig(*args, env={"RIG_KEY_DIR": str(tmp_path / "keys")})
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert "completed: PASS" in result.stdout
+        read = rig("probe", "read", f"serial://{endpoints['stands'][0]['probe']}", "--count", "8")
+        assert read.returncode == 0 and "bx" in read.stdout
+    refused = rig("sim", "--field-nt", "50000")
+    assert refused.returncode == 1 and "--magnetometer" in refused.stderr

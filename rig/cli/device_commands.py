@@ -33,6 +33,10 @@ def register(subparsers) -> None:
     sim.add_argument("--commands", default="tx3s-ascii", help="ASCII command set name or TOML path")
     sim.add_argument("--fault", action="append", default=[], metavar="[STAND:]NAME[=VALUE]",
                      help="switch a fault on at start, e.g. sim-1:estop, 2:delay_s=0.3, drop_rate=0.1 (repeatable)")
+    sim.add_argument("--magnetometer", action="store_true",
+                     help="probes with a magnetometer too (channels bx, by, bz in nT)")
+    sim.add_argument("--field-nt", type=float, default=None, help="the site's total field, nT (with --magnetometer)")
+    sim.add_argument("--dip-deg", type=float, default=None, help="the site's dip, degrees (with --magnetometer)")
     sim.set_defaults(handler=run_sim)
 
     stand = subparsers.add_parser("stand", help="talk to a stand: status, move, stop, home")
@@ -154,8 +158,11 @@ def run_sim(args) -> int:
     from rig.sim import SimulatedLine, parse_fault_option
 
     faults = [parse_fault_option(text) for text in args.fault]
+    if (args.field_nt is not None or args.dip_deg is not None) and not args.magnetometer:
+        raise CommandError("--field-nt and --dip-deg describe the field a magnetometer sees: add --magnetometer")
     line = SimulatedLine(args.stands, args.modbus_port, args.time_scale, args.seed, probe_port=args.probe_port,
-                         control_port=args.control_port, register_map=args.map, command_set=args.commands)
+                         control_port=args.control_port, register_map=args.map, command_set=args.commands,
+                         magnetometer=args.magnetometer, field_nT=args.field_nt, dip_deg=args.dip_deg)
     for stand, name, value in faults:  # before serving, so the first request already sees them
         line.set_fault(stand, name, value)
     stop = threading.Event()
