@@ -26,7 +26,7 @@ import re
 import zlib
 
 FIRMWARE_FORMAT = "RIGCOEF"
-FIRMWARE_FORMAT_VERSION = 1
+FIRMWARE_FORMAT_VERSION = 1  # the accelerometer-only layout; version 2 appends temperature and magnetometer lines
 #: Eq. 5's coefficients in the order the firmware reads them: per axis k_j1 k_j2 k_j3 b_j k_j4..k_j7.
 ORDER = [name for j in (1, 2, 3) for name in (f"k{j}1", f"k{j}2", f"k{j}3", f"b{j}", f"k{j}4", f"k{j}5", f"k{j}6",
                                               f"k{j}7")]
@@ -45,21 +45,47 @@ def _token(value, what: str) -> str:
     return text
 
 
-def coefficient_file(solution: dict, serial: str, certificate_number: str | None = None) -> str:
-    """The firmware text for a coefficient dict (Solution.to_dict()); serial and number identify it."""
-    values = {name: entry["value"] for name, entry in solution["coefficients"].items()}
-    unknown = set(values) - set(ORDER)
+def _part_lines(part: dict, prefix: str, order: list[str]) -> list[str]:
+    """A calibration part's coefficient lines, then its temperature terms (if compensated), prefixed."""
+    values = {name: entry["value"] for name, entry in part["coefficients"].items()}
+    unknown = set(values) - set(order)
     if unknown:
-        raise FirmwareFileError(f"coefficients {', '.join(sorted(unknown))} are not part of eq. 5's 24")
+        raise FirmwareFileError(f"coefficients {', '.join(sorted(unknown))} are not part of model {part['model']}")
+    lines = [f"{prefix}{name.upper()} {float(values.get(name, 0.0))!r}" for name in order]
+    temperature = part.get("temperature")
+    if temperature:
+        low, high = temperature["valid_range_c"]
+        lines += [f"{prefix}TEMPMODEL {_token(temperature['model'], 'temperature model')} {int(temperature['degree'])}",
+                  f"{prefix}TREF {float(temperature['reference_temperature_c'])!r}",
+                  f"{prefix}TRANGE {float(low)!r} {float(high)!r}"]
+        lines += [f"{prefix}{name.upper()} {float(entry['value'])!r}"
+                  for name, entry in temperature["coefficients"].items()]
+    return lines
+
+
+def coefficient_file(solution: dict, serial: str, certificate_number: str | None = None) -> str:
+    """The firmware text for a coefficient dict (Solution.to_dict() or ProbeCalibration.to_dict()).
+
+    Version 1 when the file holds the accelerometer's 24 coefficients only (the original layout, byte
+    for byte); version 2 when it also carries temperature terms or a magnetometer part, appended after
+    the 24 lines as KEY VALUE lines (docs/formats.md), so a version-1 loader never misreads one.
+    """
+    magnetometer = solution.get("magnetometer")
+    extended = bool(solution.get("temperature") or magnetometer)
     lines = [
-        f"{FIRMWARE_FORMAT} {FIRMWARE_FORMAT_VERSION}",
+        f"{FIRMWARE_FORMAT} {2 if extended else FIRMWARE_FORMAT_VERSION}",
         f"SERIAL {_token(serial, 'serial')}",
         f"CERTIFICATE {_token(certificate_number, 'certificate number')}",
         f"MODEL {_token(solution['model'], 'model')} {int(solution.get('model_version') or 1)}",
         f"G0 {float(solution.get('g0', 1.0))!r}",
         f"UNIT {_token(solution.get('unit', 'g'), 'unit')}",
     ]
-    lines += [f"{name.upper()} {float(values.get(name, 0.0))!r}" for name in ORDER]
+    lines += _part_lines(solution, "", ORDER)
+    if magnetometer:
+        lines += [f"MAGMODEL {_token(magnetometer['model'], 'model')} {int(magnetometer.get('model_version') or 1)}",
+                  f"FIELD_NT {float(magnetometer['field_nT'])!r}",
+                  f"MUNIT {_token(magnetometer.get('unit', 'nT'), 'unit')}"]
+        lines += _part_lines(magnetometer, "M", list(magnetometer["coefficients"]))
     text = "\n".join(lines) + "\n"
     return text + f"CRC32 {zlib.crc32(text.encode('ascii')):08X}\n"
 
@@ -85,12 +111,21 @@ def parse_coefficient_file(text: str) -> dict:
     keys = [fields[0] for fields in header]
     if keys != [FIRMWARE_FORMAT, "SERIAL", "CERTIFICATE", "MODEL", "G0", "UNIT"]:
         raise FirmwareFileError(f"unexpected header {keys}; is this a {FIRMWARE_FORMAT} file?")
-    if header[0][1] != str(FIRMWARE_FORMAT_VERSION):
-        raise FirmwareFileError(f"format version {header[0][1]} is not supported (this reads {FIRMWARE_FORMAT_VERSION})")
-    coefficient_lines = lines[6:]
+    if header[0][1] not in ("1", "2"):
+        raise FirmwareFileError(f"format version {header[0][1]} is not supported (this reads 1 and 2)")
+    coefficient_lines = lines[6:6 + len(ORDER)]
     names = [line.split(" ")[0] for line in coefficient_lines]
     if names != [name.upper() for name in ORDER]:
         raise FirmwareFileError("the coefficient lines are not the 24 of eq. 5 in the fixed order (docs/formats.md)")
+    extra_lines = lines[6 + len(ORDER):]
+    if extra_lines and header[0][1] == "1":
+        raise FirmwareFileError("a version 1 file ends after the 24 coefficients; this one has more lines")
+    extra = {}
+    for line in extra_lines:
+        key, _, value = line.partition(" ")
+        if not key or key in extra:
+            raise FirmwareFileError(f"line {line!r} is empty or repeats a key")
+        extra[key] = value
     return {
         "format_version": int(header[0][1]),
         "serial": header[1][1],
@@ -100,4 +135,5 @@ def parse_coefficient_file(text: str) -> dict:
         "g0": float(header[4][1]),
         "unit": header[5][1],
         "coefficients": {name: float(line.split(" ")[1]) for name, line in zip(ORDER, coefficient_lines)},
+        "extra": extra,  # version 2: temperature terms and the magnetometer part, KEY -> value text
     }
