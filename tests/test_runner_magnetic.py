@@ -49,6 +49,19 @@ def test_survey_run_calibrates_the_magnetometer_and_verifies_azimuth(engine, lin
     assert verification["quality"]["result"] == "pass"
     assert "azimuth" in verification["decision_rule"]["text"]
     assert all(r["bx"] is not None for r in cert["readings"])
+    assert cert["uncertainty"]["azimuth"]["expanded_deg"] > 0
+    from rig.certificates.firmware import certificate_coefficient_file
+    from rig.certificates.pdf import render_pdf
+
+    assert "MAGMODEL mag12 1" in certificate_coefficient_file(cert)
+    pdf_path = engine.db_path.parent / "survey.pdf"
+    render_pdf(cert, pdf_path)
+    import shutil
+    import subprocess
+
+    if shutil.which("pdftotext"):
+        text = subprocess.run(["pdftotext", str(pdf_path), "-"], capture_output=True, text=True, timeout=30).stdout
+        assert "azimuth" in text
 
 
 def test_a_field_reference_needs_both_numbers(engine, line):

@@ -194,4 +194,7 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
         "supersedes": supersedes,
         "statements": statements or DEFAULT_STATEMENTS,
     }
+    if (verification or {}).get("azimuth_error_deg"):  # a survey run: the magnetometer was calibrated too
+        body["uncertainty"]["azimuth"] = expanded_uncertainty_deg(verification["azimuth_error_deg"].get("rms"),
+                                                                  stand_accuracy)
     return plain(body, non_finite="null")

@@ -135,8 +135,11 @@ def _results(cert: dict) -> list:
     uncertainty = cert.get("uncertainty") or {}
     rule = cert.get("decision_rule") or {}
     rows = [["Quantity", "max |error| (deg)", "RMS error (deg)", "U, k=2 (deg)", "limit (deg)", "points"]]
-    for label, key, limit_key in (("inclination", "inclination_error_deg", "max_inclination_error_deg"),
-                                  ("toolface", "toolface_error_deg", "max_toolface_error_deg")):
+    quantities = [("inclination", "inclination_error_deg", "max_inclination_error_deg"),
+                  ("toolface", "toolface_error_deg", "max_toolface_error_deg")]
+    if verification.get("azimuth_error_deg"):
+        quantities.append(("azimuth", "azimuth_error_deg", "max_azimuth_error_deg"))
+    for label, key, limit_key in quantities:
         stats = verification.get(key) or {}
         u = (uncertainty.get(label) or {}).get("expanded_deg")
         rows.append([label, _fmt(stats.get("max_abs")), _fmt(stats.get("rms")), _fmt(u, 3),
