@@ -16,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 
 from rig import __version__
 from server.api import router
+from server.body_limit import BodySizeLimit
 from server.config import ServerSettings
 from server.errors import install_error_handlers
 from server.rate_limit import LoginRateLimiter
@@ -51,6 +52,7 @@ def create_app(settings: ServerSettings | None = None, runtime: Runtime | None =
         "address": LoginRateLimiter(settings.login_max_failures_per_address, settings.login_window_s),
     }
     install_error_handlers(app)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.include_router(router)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
 

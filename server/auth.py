@@ -11,14 +11,14 @@ without the permission -> 403. Nothing under /api is anonymous except health and
 
 from __future__ import annotations
 
-from contextlib import closing
 from dataclasses import dataclass
 from datetime import datetime, timezone
 
 from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from rig.store import audit, list_tokens, open_db, user_for_token
+from rig.store import audit, list_tokens, user_for_token
+from server.db import cached_db
 from server.permissions import permissions_of
 
 SESSION_COOKIE = "rig_session"
@@ -67,7 +67,7 @@ def current_principal(request: Request,
         raise HTTPException(401, "not signed in: sign in, or send `Authorization: Bearer TOKEN` "
                                  "(make one with `rig tokens create --user NAME`)",
                             headers={"WWW-Authenticate": "Bearer"})
-    with closing(open_db(runtime.db_path)) as db:
+    with cached_db(runtime.db_path) as db:
         principal = _principal_for(db, token, via, runtime.settings.session_max_age_s)
     if principal is None:
         what = "token is unknown or revoked" if via == "token" else "session has ended"

@@ -20,6 +20,10 @@ class ServerSettings:
     time_scale: float = 1.0
     stations_file: Path | None = None
     seed: int = 1
+    #: Wire protocols of the simulated stands, cycled over them: modbus_tcp, modbus_rtu, ascii.
+    sim_protocols: tuple[str, ...] = ("modbus_tcp",)
+    #: Largest request body accepted, bytes; a larger one is refused with 413 before it is read whole.
+    max_body_bytes: int = 1024 * 1024
     #: Failed sign-ins allowed per user name, and per client address, in login_window_s.
     login_max_failures_per_name: int = 5
     login_max_failures_per_address: int = 20

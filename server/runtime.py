@@ -41,6 +41,11 @@ class Runtime:
         self._poll_lock = threading.Lock()
 
     @property
+    def control_address(self) -> str | None:
+        """host:port of the in-process simulator's control socket (docs/protocols.md), if simulated."""
+        return self.line.endpoints()["control"] if self.line is not None else None
+
+    @property
     def simulated(self) -> bool:
         return self.line is not None
 
@@ -66,7 +71,7 @@ class Runtime:
                                       time_scale=self.settings.time_scale, seed=self.settings.seed).start()
             endpoints = self.line.endpoints()
             self.probe_hints = {stand["id"]: stand["probe_serial"] for stand in endpoints["stands"]}
-            return simulated_stations(endpoints)
+            return simulated_stations(endpoints, protocols=tuple(self.settings.sim_protocols))
         if self.settings.stations_file:
             return load_stations(self.settings.stations_file)
         return []
@@ -95,8 +100,13 @@ class Runtime:
                 return cached[1]
         station = self.stations[stand_id]
         config = {"stands": {station.id: {"url": station.stand_url, **station.options}}}
+        # A Modbus port has ONE link object per process (rig.transport.modbus.modbus_link), and a timeout or
+        # retry count given when opening a stand reconfigures that shared link for good: a fast poll with
+        # retries=0 left the next run on the stand without retries, so one dropped reply suspended it.
+        # Modbus stands are therefore polled with the line's own policy; ASCII lines are per connection.
+        fast = {} if station.stand_url.startswith("modbus") else {"timeout_s": IDLE_POLL_TIMEOUT_S, "retries": 0}
         try:
-            stand = open_stand(station.id, config, timeout_s=IDLE_POLL_TIMEOUT_S, retries=0)
+            stand = open_stand(station.id, config, **fast)
             try:
                 state = stand.read_state()
             finally:

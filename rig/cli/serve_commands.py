@@ -17,6 +17,7 @@ from rig.store import (ROLES, NotFound, StoreError, add_user, count_users, creat
                        open_db, revoke_token, set_disabled)
 
 FIRST_ADMIN = "admin"
+SIM_PROTOCOLS = ("modbus_tcp", "modbus_rtu", "ascii")
 
 
 def register(subparsers) -> None:
@@ -29,6 +30,11 @@ def register(subparsers) -> None:
     serve.add_argument("--time-scale", type=float, default=1.0,
                        help="simulated seconds per wall second, with --simulate (default 1)")
     serve.add_argument("--seed", type=int, default=1, help="seed of the simulated probes (default 1)")
+    serve.add_argument("--sim-protocols", default="modbus_tcp", metavar="LIST",
+                       help="with --simulate: the stands' wire protocols, comma-separated and cycled over the "
+                            "stands: modbus_tcp, modbus_rtu, ascii (default modbus_tcp)")
+    serve.add_argument("--max-body-kib", type=int, default=1024, metavar="KIB",
+                       help="largest request body accepted, KiB (default 1024); larger ones get 413")
     serve.add_argument("--stations", default=None, metavar="FILE", help="the line's stations file (TOML)")
     serve.add_argument("--no-resume", action="store_true", help="do not resume runs a crash left unfinished")
     serve.set_defaults(handler=run_serve)
@@ -136,9 +142,14 @@ def ensure_first_admin(db_path) -> tuple[str, str] | None:
 
 
 def _listen(host: str, port: int) -> socket.socket:
-    """Bind the port first, so the URL printed is the real one (also with --port 0)."""
+    """Bind the port first, so the URL printed is the real one (also with --port 0).
+
+    proto must be IPPROTO_TCP, not the default 0: asyncio sets TCP_NODELAY only on accepted sockets whose
+    proto says TCP, and without it every answer written in two parts (headers, then body) waited for the
+    client's delayed ACK: 40 ms a request on loopback (docs/benchmarks-load.md).
+    """
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         sock.bind((host, port))
@@ -160,8 +171,16 @@ def run_serve(args) -> int:
         raise CommandError("give either --simulate N or --stations FILE, not both")
     if args.simulate < 0 or args.time_scale <= 0:
         raise CommandError("--simulate must be 0 or more and --time-scale positive")
+    protocols = tuple(p.strip() for p in args.sim_protocols.split(",") if p.strip())
+    unknown = [p for p in protocols if p not in SIM_PROTOCOLS]
+    if not protocols or unknown:
+        raise CommandError(f"--sim-protocols {args.sim_protocols!r}: use a comma-separated list of "
+                           f"{', '.join(SIM_PROTOCOLS)}")
+    if args.max_body_kib < 1:
+        raise CommandError("--max-body-kib must be 1 or more")
     settings = ServerSettings(db_path=Path(args.db) if args.db else None, simulate=args.simulate,
-                              time_scale=args.time_scale, seed=args.seed,
+                              time_scale=args.time_scale, seed=args.seed, sim_protocols=protocols,
+                              max_body_bytes=args.max_body_kib * 1024,
                               stations_file=Path(args.stations) if args.stations else None,
                               resume_unfinished=not args.no_resume)
     sock = _listen(args.host, args.port)
@@ -173,6 +192,9 @@ def run_serve(args) -> int:
     print(f"rig serve: {len(runtime.stations)} stand(s)"
           f"{' (simulated, time scale ' + format(args.time_scale, 'g') + ')' if runtime.simulated else ''}; "
           f"database {runtime.db_path}", flush=True)
+    if runtime.simulated:
+        print(f"rig serve: simulator control {runtime.control_address} (JSON lines, docs/protocols.md); "
+              f"protocols {','.join(protocols)}", flush=True)
     if not runtime.stations:
         print("rig serve: no stands: start with --simulate N or --stations FILE", file=sys.stderr, flush=True)
     if runtime.resumed:

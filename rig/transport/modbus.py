@@ -93,8 +93,13 @@ class ModbusLink:
                 pass
             self._client = None
 
-    def _call(self, device: str, what: str, operation):
-        """Run ``operation(client)`` under the lock with retries; return the pymodbus response."""
+    def _call(self, device: str, what: str, operation, answers=None):
+        """Run ``operation(client)`` under the lock with retries; return the pymodbus response.
+
+        ``answers(response)`` says whether a reply is an answer to this request: a reply that is not (a late
+        reply to an earlier request, which RTU cannot tell apart by a transaction id) counts as no reply,
+        the port is reopened and the request tried again.
+        """
         last_problem = "no attempt"
         with self.lock:
             for attempt in range(self.retries + 1):
@@ -117,6 +122,12 @@ class ModbusLink:
                 if response.isError():
                     code = getattr(response, "exception_code", "?")
                     raise DeviceError(device, f"{what} refused by the device: Modbus exception {code}")
+                if answers is not None and not answers(response):
+                    self.failures += 1
+                    last_problem = (f"a reply that does not answer {what} (function code "
+                                    f"{getattr(response, 'function_code', '?')}; a late reply to an earlier request?)")
+                    self._drop()
+                    continue
                 return response
         if lost:
             raise LinkLost(device, f"{what}: {last_problem} (after {self.retries + 1} tries)")
@@ -126,7 +137,8 @@ class ModbusLink:
     def read_holding(self, device: str, unit: int, address: int, count: int) -> list[int]:
         """Read ``count`` holding registers (FC 3) from 0-based ``address`` of unit ``unit``."""
         response = self._call(device, f"read {count} registers at {address} (unit {unit})",
-                              lambda c: c.read_holding_registers(address, count=count, device_id=unit))
+                              lambda c: c.read_holding_registers(address, count=count, device_id=unit),
+                              answers=lambda r: r.function_code == 3 and len(r.registers) == count)
         registers = list(response.registers)
         if len(registers) != count:
             raise DeviceError(device, f"asked for {count} registers at {address}, got {len(registers)}")
@@ -136,10 +148,12 @@ class ModbusLink:
         """Write registers (FC 16) from 0-based ``address``; FC 6 for a single one, as simple devices want."""
         if len(values) == 1:
             self._call(device, f"write register {address} (unit {unit})",
-                       lambda c: c.write_register(address, values[0], device_id=unit))
+                       lambda c: c.write_register(address, values[0], device_id=unit),
+                       answers=lambda r: r.function_code == 6)
         else:
             self._call(device, f"write {len(values)} registers at {address} (unit {unit})",
-                       lambda c: c.write_registers(address, values, device_id=unit))
+                       lambda c: c.write_registers(address, values, device_id=unit),
+                       answers=lambda r: r.function_code == 16)
 
     def close(self) -> None:
         with self.lock:

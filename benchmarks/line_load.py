@@ -1,0 +1,517 @@
+"""Load and scale of one `rig serve`: N simulated stands run whole calibrations at once while a client
+loop queries runs and certificates at a fixed rate. Results: docs/benchmarks-load.md and .png.
+
+    .venv/bin/python benchmarks/line_load.py                      # 1, 4, 16 and 32 stands (about 6 min)
+    .venv/bin/python benchmarks/line_load.py --stands 4 --no-write  # one scenario, print only
+
+What is measured (docs/benchmarks-load.md defines each):
+- software overhead per pose: the wall time between two committed poses of a run, minus what the
+  simulated stand and probe need by physics: the pure motion time of the move (rig.sim.physics,
+  command to settled in the 0.002° window, at the time scale), the runner's dwell in position and
+  the sampling time (samples / (100 Hz × time scale)), times the settle attempts; plus its split by
+  the reading's timing_s (move and wait / settle and sample / the rest: commit, events, checkpoint);
+- API latency of the client loop (each request's wall time on a keep-alive loopback connection);
+- the server's CPU (utime + stime from /proc/PID/stat) and memory (VmRSS, VmHWM), threads, open fds;
+- that every run completed with its certificate committed (checked in the database after the server stopped).
+
+The server is a subprocess on 127.0.0.1 with its own temp database and key folder, exactly as a
+user starts it; every wait here is bounded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import signal
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from rig.sim.physics import AxisLimits, AxisMotion  # noqa: E402
+
+RIG = [sys.executable, "-m", "rig.cli.main"]
+#: The simulated stand's axes (rig/sim/stand.py): inclination 20 °/s, 40 °/s²; toolface and azimuth 30 °/s, 60 °/s².
+AXIS_LIMITS = {"inclination": AxisLimits(-90.0, 90.0),
+               "toolface": AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0),
+               "azimuth": AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0)}
+PROBE_RATE_HZ = 100.0  # the simulated probe's nominal rate, × time scale
+TICKS = (1, 4, 16, 32)
+DEFAULT_TIME_SCALE = 10.0
+DEFAULT_RATE = 50.0
+DEFAULT_PROTOCOLS = "modbus_tcp,modbus_rtu,ascii"
+TARGET_OVERHEAD_P99_MS = 50.0
+TARGET_LATENCY_P99_MS = 100.0
+
+
+# ----- the server --------------------------------------------------------------------------------------
+@dataclass
+class Server:
+    process: subprocess.Popen
+    url: str
+    db: Path
+    env: dict
+    control: str | None
+    output: list = field(default_factory=list)
+
+    def rig(self, *args: str) -> str:
+        result = subprocess.run([*RIG, *args, "--db", str(self.db)], env=self.env, capture_output=True, text=True,
+                                timeout=30, cwd=REPO)
+        if result.returncode != 0:
+            raise RuntimeError(f"rig {' '.join(args)}: {result.stderr}")
+        return result.stdout
+
+    def stop(self, timeout_s: float = 20.0) -> int:
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(5)
+        return self.process.returncode
+
+
+def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEFAULT_PROTOCOLS, seed: int = 1,
+                 db: Path | None = None, extra: tuple[str, ...] = (), timeout_s: float = 30.0) -> Server:
+    """`rig serve --simulate N` on a free 127.0.0.1 port; returns once it serves /api/health."""
+    db = db or tmp / "rig.db"
+    env = {**os.environ, "RIG_KEY_DIR": str(tmp / "keys"), "RIG_DB": str(db), "PYTHONUNBUFFERED": "1"}
+    command = [*RIG, "serve", "--host", "127.0.0.1", "--port", "0", "--db", str(db), "--simulate", str(stands),
+               "--time-scale", format(time_scale, "g"), "--sim-protocols", protocols, "--seed", str(seed), *extra]
+    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               cwd=REPO)
+    lines: list[str] = []
+    url = control = None
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        line = process.stdout.readline()
+        if not line:
+            if process.poll() is not None:
+                break
+            continue
+        lines.append(line)
+        if m := re.search(r"simulator control (\S+)", line):
+            control = m.group(1)
+        if m := re.search(r"open (http://\S+?)/ ", line):
+            url = m.group(1)
+            break
+    if url is None:
+        if process.poll() is None:
+            process.kill()
+            process.wait(5)
+        raise RuntimeError("rig serve did not start:\n" + "".join(lines))
+
+    def drain():
+        for rest in process.stdout:
+            lines.append(rest)
+    threading.Thread(target=drain, daemon=True).start()
+    server = Server(process, url, db, env, control, lines)
+    for _ in range(100):
+        try:
+            if httpx.get(url + "/api/health", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    return server
+
+
+def make_tokens(server: Server) -> dict[str, str]:
+    """A user and a bearer token per role (the first admin exists already if the database was new)."""
+    tokens = {}
+    for role in ("operator", "qa", "admin"):
+        name = "admin" if role == "admin" else f"load-{role}"
+        if role != "admin":
+            try:
+                server.rig("users", "add", name, "--role", role, "--password", f"{role}-password-1")
+            except RuntimeError as error:
+                if "exists" not in str(error):
+                    raise
+        tokens[role] = server.rig("tokens", "create", "--user", name).split()[-1]
+    return tokens
+
+
+# ----- measuring the server process ---------------------------------------------------------------------
+class ProcSampler:
+    """Samples /proc/PID once a period: CPU seconds, RSS, threads, open file descriptors."""
+
+    def __init__(self, pid: int, period_s: float = 1.0):
+        self.pid = pid
+        self.period_s = period_s
+        self.samples: list[dict] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._tick = os.sysconf("SC_CLK_TCK")
+
+    def read(self) -> dict | None:
+        try:
+            stat = Path(f"/proc/{self.pid}/stat").read_text()
+            status = Path(f"/proc/{self.pid}/status").read_text()
+            fds = len(os.listdir(f"/proc/{self.pid}/fd"))
+        except (FileNotFoundError, ProcessLookupError, PermissionError):
+            return None
+        fields = stat.rsplit(")", 1)[1].split()
+        cpu_s = (int(fields[11]) + int(fields[12])) / self._tick  # utime, stime (fields 14, 15 of stat)
+        values = dict(re.findall(r"^(VmRSS|VmHWM|Threads):\s+(\d+)", status, re.M))
+        return {"t": time.monotonic(), "cpu_s": cpu_s, "rss_mib": int(values.get("VmRSS", 0)) / 1024,
+                "hwm_mib": int(values.get("VmHWM", 0)) / 1024, "threads": int(values.get("Threads", 0)), "fds": fds}
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.period_s):
+            sample = self.read()
+            if sample is None:
+                return
+            self.samples.append(sample)
+
+    def start(self) -> "ProcSampler":
+        first = self.read()
+        if first:
+            self.samples.append(first)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        last = self.read()
+        if last:
+            self.samples.append(last)
+
+
+# ----- the client loop ------------------------------------------------------------------------------------
+class ClientLoop:
+    """GETs runs and certificates at ``rate`` requests a second (open loop: a fixed schedule, spread over a few
+    threads so that one slow answer does not hold up the next), until stopped, at most max_requests."""
+
+    def __init__(self, url: str, token: str, run_ids: list[int], rate: float = DEFAULT_RATE, threads: int = 4,
+                 max_requests: int = 100_000):
+        self.url = url
+        self.token = token
+        self.run_ids = run_ids
+        self.rate = rate
+        self.threads = threads
+        self.max_requests = max_requests
+        self.results: list[tuple[str, int, float]] = []  # (what, status, seconds)
+        self.errors: list[str] = []
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._workers: list[threading.Thread] = []
+        self._certificate_ids: list[int] = []
+
+    def _paths(self, k: int) -> str:
+        run_id = self.run_ids[k % len(self.run_ids)]
+        kinds = ["/api/runs?limit=50", f"/api/runs/{run_id}", "/api/certificates?limit=50",
+                 "/api/certificates/{cert}", f"/api/runs?stand_id=sim-{k % len(self.run_ids) + 1}",
+                 "/api/certificates/{cert}/verify"]
+        path = kinds[k % len(kinds)]
+        if "{cert}" in path:
+            with self._lock:
+                ids = list(self._certificate_ids)
+            path = path.replace("{cert}", str(ids[k % len(ids)])) if ids else "/api/certificates?limit=10"
+        return path
+
+    def _worker(self, offset: int) -> None:
+        period = self.threads / self.rate
+        start = time.monotonic() + offset / self.rate
+        k = offset
+        with httpx.Client(base_url=self.url, headers={"Authorization": f"Bearer {self.token}"}, timeout=10) as client:
+            while not self._stop.is_set() and k < self.max_requests:
+                due = start + (k - offset) // self.threads * period
+                delay = due - time.monotonic()
+                if delay > 0 and self._stop.wait(delay):
+                    break
+                path = self._paths(k)
+                what = re.sub(r"/\d+", "/{id}", path.split("?")[0])
+                t0 = time.perf_counter()
+                try:
+                    response = client.get(path)
+                    status = response.status_code
+                    if path.startswith("/api/certificates?") and status == 200:
+                        ids = [c["id"] for c in response.json()]
+                        with self._lock:
+                            self._certificate_ids = ids or self._certificate_ids
+                except httpx.HTTPError as error:
+                    status = 0
+                    self.errors.append(f"{path}: {error!r}")
+                elapsed = time.perf_counter() - t0
+                with self._lock:
+                    self.results.append((what, status, elapsed))
+                k += self.threads
+
+    def start(self) -> "ClientLoop":
+        self.t0 = time.monotonic()
+        for offset in range(self.threads):
+            worker = threading.Thread(target=self._worker, args=(offset,), daemon=True)
+            worker.start()
+            self._workers.append(worker)
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        for worker in self._workers:
+            worker.join(15)
+        self.t1 = time.monotonic()
+
+
+# ----- overhead from the journal ---------------------------------------------------------------------------
+def _ts(text: str) -> float:
+    return datetime.strptime(text, "%Y-%m-%dT%H:%M:%S.%fZ").timestamp()
+
+
+def motion_time_s(start: tuple[float, float, float], target: tuple[float, float, float]) -> float:
+    """Sim seconds from the move command until every axis has settled (the simulator's own profiles)."""
+    longest = 0.0
+    for name, a, b in zip(("inclination", "toolface", "azimuth"), start, target):
+        axis = AxisMotion(name, AXIS_LIMITS[name], a)
+        axis.command(b, 0.0)
+        longest = max(longest, axis.motion_time_s())
+    return longest
+
+
+def pose_overheads(db_path: Path) -> dict[int, list[dict]]:
+    """Per run, per committed pose after the first: wall, physics and overhead, seconds (see the module doc)."""
+    conn = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True)
+    conn.row_factory = sqlite3.Row
+    try:
+        runs = {row["id"]: json.loads(row["options"]) for row in conn.execute("SELECT id, options FROM runs")}
+        out: dict[int, list[dict]] = {}
+        for run_id, options in runs.items():
+            scale = float(options.get("time_scale", 1.0))
+            dwell = float(options.get("dwell_s", 0.2)) / scale
+            settle_wait = float(options.get("settle_wait_s", 0.5)) / scale
+            samples = int(options.get("samples_per_pose", 64))
+            sample_s = samples / (PROBE_RATE_HZ * scale)
+            rows = conn.execute("SELECT pose_index, attempt, inclination_deg, toolface_deg, azimuth_deg, extra, at "
+                                "FROM pose_readings WHERE run_id = ? ORDER BY id", (run_id,)).fetchall()
+            # intervals that hold a suspension or pause are not the pipeline's overhead: leave them out
+            breaks = [_ts(r["at"]) for r in conn.execute(
+                "SELECT at FROM run_events WHERE run_id = ? AND kind = 'state' AND state IN "
+                "('suspended', 'paused')", (run_id,))]
+            poses = []
+            for previous, row in zip(rows, rows[1:]):
+                t_prev, t_now = _ts(previous["at"]), _ts(row["at"])
+                if any(t_prev <= b <= t_now for b in breaks):
+                    continue
+                extra = json.loads(row["extra"])
+                timing = extra.get("timing_s", {})
+                attempts = int(extra.get("settle_attempts", 1))
+                motion = motion_time_s((previous["inclination_deg"], previous["toolface_deg"],
+                                        previous["azimuth_deg"] or 0.0),
+                                       (row["inclination_deg"], row["toolface_deg"], row["azimuth_deg"] or 0.0)) / scale
+                wall = t_now - t_prev
+                physics = motion + dwell + attempts * sample_s + (attempts - 1) * settle_wait
+                move_wait = timing.get("move_and_wait", float("nan"))
+                settle_sample = timing.get("settle_and_sample", float("nan"))
+                poses.append({"pose_index": row["pose_index"], "wall": wall, "motion": motion, "physics": physics,
+                              "overhead": wall - physics, "wait_overhead": move_wait - motion - dwell,
+                              "sample_overhead": settle_sample - attempts * sample_s - (attempts - 1) * settle_wait,
+                              "rest_overhead": wall - move_wait - settle_sample})
+            out[run_id] = poses
+        return out
+    finally:
+        conn.close()
+
+
+def committed_outcome(db_path: Path) -> dict:
+    conn = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True)
+    try:
+        states = dict(conn.execute(
+            "SELECT run_id, state FROM run_events WHERE id IN (SELECT max(id) FROM run_events WHERE kind = 'state' "
+            "GROUP BY run_id)").fetchall())
+        certificates = dict(conn.execute("SELECT run_id, count(*) FROM certificates GROUP BY run_id").fetchall())
+        duplicates = conn.execute("SELECT count(*) FROM (SELECT run_id, pose_index FROM pose_readings "
+                                  "WHERE attempt = 1 GROUP BY run_id, pose_index HAVING count(*) > 1)").fetchone()[0]
+        integrity = conn.execute("PRAGMA integrity_check").fetchone()[0]
+        results = dict(conn.execute("SELECT result, count(*) FROM certificates GROUP BY result").fetchall())
+    finally:
+        conn.close()
+    return {"states": states, "certificates": certificates, "duplicate_poses": duplicates, "integrity": integrity,
+            "results": results}
+
+
+# ----- one scenario ------------------------------------------------------------------------------------------
+def percentile(values, q) -> float:
+    return float(np.percentile(values, q)) if len(values) else float("nan")
+
+
+def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: float = DEFAULT_RATE,
+                 protocols: str = DEFAULT_PROTOCOLS, sequence: str = "yan2017-36", options: dict | None = None,
+                 timeout_s: float = 300.0, tmp: Path | None = None, log=print) -> dict:
+    """Start a server with ``stands`` simulated stands, one run on each at once, the client loop meanwhile."""
+    own_tmp = tmp is None
+    tmp = tmp or Path(tempfile.mkdtemp(prefix="rig-load-"))
+    server = start_server(tmp, stands, time_scale, protocols)
+    try:
+        tokens = make_tokens(server)
+        headers = {"Authorization": f"Bearer {tokens['operator']}"}
+        with httpx.Client(base_url=server.url, headers=headers, timeout=20) as client:
+            hints = {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()}
+            sampler = ProcSampler(server.process.pid).start()
+            started = time.monotonic()
+            run_ids = []
+            for stand_id, serial in sorted(hints.items(), key=lambda kv: int(kv[0].split("-")[1])):
+                body = {"stand_id": stand_id, "probe_serial": serial, "sequence": sequence, "operator": "load"}
+                if options:
+                    body["options"] = options
+                response = client.post("/api/runs", json=body)
+                if response.status_code != 201:
+                    raise RuntimeError(f"start on {stand_id}: {response.status_code} {response.text}")
+                run_ids.append(response.json()["id"])
+            loop = ClientLoop(server.url, tokens["qa"], run_ids, rate=rate).start()
+            deadline = started + timeout_s
+            finished: dict[int, str] = {}
+            while time.monotonic() < deadline and len(finished) < len(run_ids):
+                time.sleep(1.0)
+                for run in client.get("/api/runs", params={"limit": 1000}).json():
+                    if run["id"] in run_ids and run["state"] in ("completed", "failed", "aborted"):
+                        finished[run["id"]] = run["state"]
+            elapsed = time.monotonic() - started
+            loop.stop()
+            sampler.stop()
+        exit_code = server.stop()
+    except BaseException:
+        server.stop(5)
+        raise
+    outcome = committed_outcome(server.db)
+    overheads = pose_overheads(server.db)
+    all_poses = [p for run_id in run_ids for p in overheads.get(run_id, [])]
+    ms = lambda key: np.array([p[key] for p in all_poses]) * 1000  # noqa: E731
+    per_run_p99 = {run_id: percentile([p["overhead"] * 1000 for p in overheads.get(run_id, [])], 99)
+                   for run_id in run_ids}
+    latencies = np.array([s for _, status, s in loop.results if status]) * 1000
+    statuses: dict[int, int] = {}
+    for _, status, _ in loop.results:
+        statuses[status] = statuses.get(status, 0) + 1
+    by_kind: dict[str, list[float]] = {}
+    for what, status, seconds in loop.results:
+        by_kind.setdefault(what, []).append(seconds * 1000)
+    samples = sampler.samples
+    cpu_window = samples[-1]["t"] - samples[0]["t"] if len(samples) > 1 else float("nan")
+    cpu_percent = 100 * (samples[-1]["cpu_s"] - samples[0]["cpu_s"]) / cpu_window if len(samples) > 1 else float("nan")
+    result = {
+        "stands": stands, "time_scale": time_scale, "protocols": protocols, "rate": rate,
+        "elapsed_s": elapsed, "runs": len(run_ids),
+        "completed": sum(1 for r in run_ids if outcome["states"].get(r) == "completed"),
+        "certificates": sum(outcome["certificates"].get(r, 0) for r in run_ids),
+        "pass": outcome["results"].get("pass", 0), "duplicate_poses": outcome["duplicate_poses"],
+        "integrity": outcome["integrity"], "final_states": {r: outcome["states"].get(r) for r in run_ids},
+        "poses": len(all_poses),
+        "overhead_ms": {q: percentile(ms("overhead"), q) for q in (50, 90, 99)},
+        "overhead_max_ms": float(ms("overhead").max()) if all_poses else float("nan"),
+        "worst_run_p99_ms": max(per_run_p99.values()) if per_run_p99 else float("nan"),
+        "wait_overhead_ms": {q: percentile(ms("wait_overhead"), q) for q in (50, 99)},
+        "sample_overhead_ms": {q: percentile(ms("sample_overhead"), q) for q in (50, 99)},
+        "rest_overhead_ms": {q: percentile(ms("rest_overhead"), q) for q in (50, 99)},
+        "physics_ms_mean": float(ms("physics").mean()) if all_poses else float("nan"),
+        "wall_ms_mean": float(ms("wall").mean()) if all_poses else float("nan"),
+        "requests": len(loop.results), "request_errors": len(loop.errors), "statuses": statuses,
+        "achieved_rate": len(loop.results) / (loop.t1 - loop.t0),
+        "latency_ms": {q: percentile(latencies, q) for q in (50, 90, 99)},
+        "latency_max_ms": float(latencies.max()) if len(latencies) else float("nan"),
+        "latency_by_kind": {k: {"n": len(v), "p50": percentile(v, 50), "p99": percentile(v, 99)}
+                            for k, v in sorted(by_kind.items())},
+        "cpu_percent": cpu_percent,
+        "rss_mib_max": max(s["rss_mib"] for s in samples) if samples else float("nan"),
+        "rss_mib_start": samples[0]["rss_mib"] if samples else float("nan"),
+        "threads_max": max(s["threads"] for s in samples) if samples else 0,
+        "fds_max": max(s["fds"] for s in samples) if samples else 0,
+        "server_exit": exit_code,
+        "server_errors": [line for line in server.output if "Traceback" in line or "ERROR" in line][:5],
+    }
+    log(f"  {stands:>2} stands: {result['completed']}/{result['runs']} completed, {result['certificates']} "
+        f"certificates, {elapsed:.0f} s; overhead p50 {result['overhead_ms'][50]:.1f} p99 "
+        f"{result['overhead_ms'][99]:.1f} ms; API p50 {result['latency_ms'][50]:.1f} p99 "
+        f"{result['latency_ms'][99]:.1f} ms at {result['achieved_rate']:.1f}/s; CPU {cpu_percent:.0f} %, "
+        f"RSS {result['rss_mib_max']:.0f} MiB")
+    if own_tmp:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return result
+
+
+# ----- the report --------------------------------------------------------------------------------------------
+def plot(results: list[dict], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = [r["stands"] for r in results]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    for q, style in ((50, "o-"), (99, "s-")):
+        left.plot(n, [r["overhead_ms"][q] for r in results], style, label=f"p{q}")
+        right.plot(n, [r["latency_ms"][q] for r in results], style, label=f"p{q}")
+    left.axhline(TARGET_OVERHEAD_P99_MS, color="red", ls="--", lw=1, label="p99 target")
+    right.axhline(TARGET_LATENCY_P99_MS, color="red", ls="--", lw=1, label="p99 target")
+    left.set(title="software overhead per pose", xlabel="simulated stands running at once", ylabel="ms")
+    right.set(title=f"API latency at {results[0]['rate']:g} requests/s", xlabel="simulated stands running at once",
+              ylabel="ms")
+    for ax in (left, right):
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(n, [str(x) for x in n])
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    fig.suptitle(f"rig serve, time scale {results[0]['time_scale']:g}, protocols {results[0]['protocols']}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def table(results: list[dict]) -> str:
+    head = ("| stands | runs completed | certificates | wall s | overhead p50 / p99 / max ms | worst run p99 ms | "
+            "API p50 / p99 / max ms | requests (rate/s) | server CPU % | RSS MiB (start → max) | threads | fds |")
+    rows = [head, "|" + "---|" * 12]
+    for r in results:
+        o, l = r["overhead_ms"], r["latency_ms"]
+        rows.append(f"| {r['stands']} | {r['completed']}/{r['runs']} | {r['certificates']} | {r['elapsed_s']:.0f} | "
+                    f"{o[50]:.1f} / {o[99]:.1f} / {r['overhead_max_ms']:.0f} | {r['worst_run_p99_ms']:.1f} | "
+                    f"{l[50]:.1f} / {l[99]:.1f} / {r['latency_max_ms']:.0f} | {r['requests']} "
+                    f"({r['achieved_rate']:.1f}) | {r['cpu_percent']:.0f} | {r['rss_mib_start']:.0f} → "
+                    f"{r['rss_mib_max']:.0f} | {r['threads_max']} | {r['fds_max']} |")
+    return "\n".join(rows)
+
+
+def split_table(results: list[dict]) -> str:
+    rows = ["| stands | mean physics ms/pose | mean wall ms/pose | wait overhead p50 / p99 | sampling overhead p50 / p99 "
+            "| commit + events p50 / p99 |", "|---|---|---|---|---|---|"]
+    for r in results:
+        w, s, c = r["wait_overhead_ms"], r["sample_overhead_ms"], r["rest_overhead_ms"]
+        rows.append(f"| {r['stands']} | {r['physics_ms_mean']:.0f} | {r['wall_ms_mean']:.0f} | {w[50]:.1f} / "
+                    f"{w[99]:.1f} | {s[50]:.1f} / {s[99]:.1f} | {c[50]:.1f} / {c[99]:.1f} |")
+    return "\n".join(rows)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--stands", type=int, nargs="*", default=list(TICKS))
+    parser.add_argument("--time-scale", type=float, default=DEFAULT_TIME_SCALE)
+    parser.add_argument("--rate", type=float, default=DEFAULT_RATE)
+    parser.add_argument("--protocols", default=DEFAULT_PROTOCOLS)
+    parser.add_argument("--json", default=str(REPO / "benchmarks" / "line_load_results.json"))
+    parser.add_argument("--no-write", action="store_true", help="print only; leave docs/ alone")
+    args = parser.parse_args(argv)
+    results = []
+    for n in args.stands:
+        results.append(run_scenario(n, args.time_scale, args.rate, args.protocols))
+    print(table(results))
+    print(split_table(results))
+    if not args.no_write:
+        Path(args.json).write_text(json.dumps(results, indent=1, default=str))
+        plot(results, REPO / "docs" / "benchmarks-load.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

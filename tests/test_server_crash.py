@@ -1,0 +1,110 @@
+"""kill -9 of `rig serve --simulate N` mid-run, then a restart on the same database: every run resumes by
+itself and completes, no pose is lost or measured twice, and `PRAGMA integrity_check` is ok after each kill.
+
+The simulator lives in the server process, so it dies with it and comes back with the restart: the same
+seed gives the same probe serials, but the ports and ptys are new, so the stations are registered again
+at start (checked: the stands' stored URLs change) and the resumed runs reach their stands over the new ones.
+"""
+
+from __future__ import annotations
+
+import random
+import signal
+import sqlite3
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import line_load  # noqa: E402
+
+pytestmark = pytest.mark.timeout(120)
+TIME_SCALE = 50
+POSES = 36 + 18  # yan2017-36 and verify-production
+PROTOCOLS = "modbus_tcp,ascii"
+
+
+def query(db: Path, sql: str, *args):
+    conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=10)
+    try:
+        return conn.execute(sql, args).fetchall()
+    finally:
+        conn.close()
+
+
+def committed(db: Path, run_id: int) -> int:
+    return query(db, "SELECT count(*) FROM pose_readings WHERE run_id = ?", run_id)[0][0]
+
+
+def wait_until(predicate, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def kill_9(server: line_load.Server) -> None:
+    server.process.send_signal(signal.SIGKILL)
+    server.process.wait(10)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_kill_9_mid_run_then_restart_resumes_every_run(tmp_path, seed):
+    rng = random.Random(seed)
+    server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=seed)
+    try:
+        tokens = line_load.make_tokens(server)
+        auth = {"Authorization": f"Bearer {tokens['operator']}"}
+        with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:
+            hints = {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()}
+            run_ids = [client.post("/api/runs", json={"stand_id": stand, "probe_serial": serial}).json()["id"]
+                       for stand, serial in sorted(hints.items())]
+        urls_before = dict(query(server.db, "SELECT id, url FROM stands"))
+        kills = 2 if seed == 2 else 1
+        for k in range(kills):
+            kill_at = rng.randint(2 + 20 * k, 18 + 20 * k)
+            wait_until(lambda: committed(server.db, run_ids[0]) >= kill_at, 60, f"{kill_at} committed poses")
+            kill_9(server)
+            assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
+            done = [committed(server.db, r) for r in run_ids]
+            assert all(n < POSES for n in done), done  # killed mid-run
+            states = dict(query(server.db, "SELECT run_id, state FROM run_events WHERE id IN (SELECT max(id) FROM "
+                                           "run_events WHERE kind = 'state' GROUP BY run_id)"))
+            assert all(states[r] in ("running", "queued") for r in run_ids), states  # unfinished, not ended
+            server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=seed, db=server.db)
+            assert any("resumed unfinished runs" in line for line in server.output), server.output
+            # re-registered: new ports / ptys for the same stands and the same probes
+            urls_after = dict(query(server.db, "SELECT id, url FROM stands"))
+            assert set(urls_after) == set(urls_before) and urls_after != urls_before
+            urls_before = urls_after
+        with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:
+            assert {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()} == hints
+            deadline = time.monotonic() + 60
+            runs = {}
+            while time.monotonic() < deadline:
+                runs = {r: client.get(f"/api/runs/{r}").json() for r in run_ids}
+                if all(run["state"] in ("completed", "failed", "aborted") for run in runs.values()):
+                    break
+                time.sleep(0.3)
+            assert all(run["state"] == "completed" for run in runs.values()), \
+                {r: (run["state"], run.get("reason")) for r, run in runs.items()}
+            for run_id, run in runs.items():
+                assert len(run["certificates"]) == 1
+                certificate = client.get(f"/api/certificates/{run['certificates'][0]['id']}").json()["certificate"]
+                assert sorted(r["pose_index"] for r in certificate["readings"]) == list(range(POSES))
+                firsts = [i for (i,) in query(server.db, "SELECT pose_index FROM pose_readings WHERE run_id = ? "
+                                                         "AND attempt = 1", run_id)]
+                assert sorted(firsts) == list(range(POSES))  # each pose once: none lost, none measured twice
+                verify = client.get(f"/api/certificates/{run['certificates'][0]['id']}/verify").json()
+                assert verify["valid_signature"] and verify["trusted_key"]
+        running = [s for (s,) in query(server.db, "SELECT state FROM run_events WHERE run_id = ? AND kind = 'state'",
+                                       run_ids[0])]
+        assert running.count("running") >= 1 + kills  # it was taken up again after each kill
+    finally:
+        server.stop()
+    assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
