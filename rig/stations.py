@@ -54,7 +54,9 @@ class Station:
 
     def binding(self) -> StandBinding:
         config = {"stands": {self.id: {"url": self.stand_url, **self.options}}}
-        return StandBinding(self.id, lambda: open_stand(self.id, config), lambda: open_probe(self.probe_url))
+        probe_name = f"probe on {self.id} ({self.probe_url})"  # errors then say which device, on which stand
+        return StandBinding(self.id, lambda: open_stand(self.id, config),
+                            lambda: open_probe(self.probe_url, name=probe_name))
 
 
 def load_stations(path: str | Path) -> list[Station]:
