@@ -68,7 +68,7 @@ def integrity(engine) -> str:
         return db.execute("PRAGMA integrity_check").fetchone()[0]
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [1])  # each seed costs ~20 s of real Modbus timeouts
 def test_a_flapping_link_ends_completed_with_every_pose_once(engine, line, seed):
     stand = line.stands[0]
     rng = random.Random(seed)

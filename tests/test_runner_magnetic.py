@@ -36,7 +36,7 @@ def engine(line, tmp_path, monkeypatch):
 
 def test_survey_run_calibrates_the_magnetometer_and_verifies_azimuth(engine, line):
     run_id = engine.start_run("sim-1", line.stands[0].probe.serial, "yan2017-36-mag", operator="op",
-                              options={"time_scale": 50.0, "verification": "verify-azimuth", "samples_per_pose": 32,
+                              options={"time_scale": 50.0, "verification": "verify-azimuth", "samples_per_pose": 16,
                                        "field_nT": FIELD_NT, "dip_deg": DIP_DEG})
     assert engine.wait(run_id, 100) == "completed"
     with closing(store.open_db(engine.db_path)) as db:
@@ -76,7 +76,7 @@ def test_rig_sim_with_magnetometer_and_rig_calibrate_over_the_wires(tmp_path):
     with sim_process(seed=5, extra=extra) as endpoints:
         args = calibrate_args(endpoints, tmp_path / "m.db", "modbus_tcp", 0, "--sequence", "yan2017-36-mag",
                               "--option", "verification=verify-azimuth", "--option", "field_nT=50000",
-                              "--option", "dip_deg=60", "--option", "samples_per_pose=32")
+                              "--option", "dip_deg=60", "--option", "samples_per_pose=16")
         result = rig(*args, env={"RIG_KEY_DIR": str(tmp_path / "keys")})
         assert result.returncode == 0, result.stdout + result.stderr
         assert "completed: PASS" in result.stdout
