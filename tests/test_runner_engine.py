@@ -185,3 +185,6 @@ def test_a_certificate_recomputes_from_its_own_readings(engine, line):
                           g0=cert["coefficients"]["g0"])
     for name, entry in cert["coefficients"]["coefficients"].items():
         assert abs(refit.coefficients[name] - entry["value"]) < 1e-12, name
+    temperatures = [r["temperature_c"] for r in cert["readings"]]
+    assert cert["validity"]["temperature_range_c"] == [min(temperatures), max(temperatures)]
+    assert "not temperature compensated" in cert["validity"]["basis"]

@@ -97,6 +97,23 @@ def _residuals(solution: dict) -> dict:
     }
 
 
+def _validity(solution: dict, conditions: dict) -> dict:
+    """The temperature range the calibration holds for, and why: the compensated range where the
+    coefficients carry temperature terms, else the range the probe was at while it was calibrated."""
+    terms = solution.get("temperature")
+    if terms:
+        low, high = terms["valid_range_c"]
+        return {"temperature_range_c": [low, high],
+                "basis": f"temperature compensated ({terms.get('model')}, T0 {terms.get('reference_temperature_c')} °C) "
+                         "over the calibration temperatures; correction refuses readings outside this range"}
+    measured = conditions.get("temperature_c")
+    if not measured:
+        return {"temperature_range_c": None,
+                "basis": "not temperature compensated, and the probe reported no temperature"}
+    return {"temperature_range_c": [measured["min"], measured["max"]],
+            "basis": "not temperature compensated: the results hold at the temperatures of the calibration"}
+
+
 def _day(timestamp: str | None) -> str | None:
     return None if not timestamp else str(timestamp)[:10]
 
@@ -194,6 +211,7 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
         "supersedes": supersedes,
         "statements": statements or DEFAULT_STATEMENTS,
     }
+    body["validity"] = _validity(solution, body["conditions"])
     if (verification or {}).get("azimuth_error_deg"):  # a survey run: the magnetometer was calibrated too
         body["uncertainty"]["azimuth"] = expanded_uncertainty_deg(verification["azimuth_error_deg"].get("rms"),
                                                                   stand_accuracy)

@@ -119,6 +119,7 @@ def _details(cert: dict) -> list:
          "temperature not recorded" if not temperature else
          f"probe temperature {temperature['mean']:.1f} degC (range {temperature['min']:.1f} to "
          f"{temperature['max']:.1f} degC over {temperature['readings']} poses)"),
+        ("Valid for temperatures", _validity_text(cert.get("validity") or {})),
         ("Authorised by", f"{authorised.get('name')}" + (f" ({authorised['role']})" if authorised.get("role") else "")
                           + f", {authorised.get('at')}"),
         ("Run", f"run {(cert.get('run') or {}).get('id')}, readings "
@@ -128,6 +129,12 @@ def _details(cert: dict) -> list:
     if supersedes:
         rows.append(("Supersedes", f"certificate {supersedes.get('number')}: {supersedes.get('reason')}"))
     return [_table([[_p(k, SMALL), _p(v, SMALL)] for k, v in rows], [42 * mm, 132 * mm], header_rows=0)]
+
+
+def _validity_text(validity: dict) -> str:
+    span = validity.get("temperature_range_c")
+    where = "not stated" if not span else f"{span[0]:.1f} to {span[1]:.1f} degC"
+    return f"{where}: {validity.get('basis', '-')}"
 
 
 def _results(cert: dict) -> list:
