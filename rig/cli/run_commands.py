@@ -17,7 +17,7 @@ import threading
 from contextlib import closing
 from pathlib import Path
 
-from rig import store
+from rig import readings_csv, store
 from rig.cli.main import CommandError
 from rig.runner import RunEngine, RunOptions
 from rig.runner.events import Subscription
@@ -64,6 +64,14 @@ def register(subparsers) -> None:
     resume.add_argument("run_id", type=int)
     resume.add_argument("--quiet", action="store_true")
     resume.set_defaults(handler=run_runs_resume)
+    export = runs_sub.add_parser("export", parents=[db],
+                                 help="write runs' committed readings as READINGS.csv (for rig solve, e.g. pooled "
+                                      "runs at several temperatures)")
+    export.add_argument("run_ids", type=int, nargs="+", metavar="RUN_ID")
+    export.add_argument("--phase", default="calibration",
+                        help="calibration (default), a verification sequence's name, or all")
+    export.add_argument("-o", "--output", required=True, metavar="READINGS.csv")
+    export.set_defaults(handler=run_runs_export)
     abort = runs_sub.add_parser("abort", parents=[db], help="abort a run that no process executes (stops its stand)")
     abort.add_argument("run_id", type=int)
     abort.add_argument("--operator", default=os.environ.get("USER", ""))
@@ -297,6 +305,31 @@ def run_runs_show(args) -> int:
         what = event["state"] or event["detail"].get("note") or ""
         print(f"  {event['at'][:19]}  {event['kind']:<6} {what}" + (f" — {event['reason']}" if event.get("reason") else ""))
     print(f"readings: {len(readings)} poses committed")
+    return 0
+
+
+EXPORT_COLUMNS = ["run_id", "phase", "position", "inclination_deg", "toolface_deg", "azimuth_deg", "ax", "ay", "az",
+                  "bx", "by", "bz", "temperature_c", "samples"]
+
+
+def run_runs_export(args) -> int:
+    """Committed readings (latest attempt of each pose) in the READINGS.csv columns of rig solve."""
+    rows = []
+    with closing(store.open_db(args.db)) as db:
+        for run_id in args.run_ids:
+            store.run_state(db, run_id)  # NotFound names an unknown run
+            for reading in store.committed_readings(db, run_id):
+                phase = reading["extra"].get("phase", "calibration")
+                if args.phase not in ("all", phase):
+                    continue
+                rows.append({"run_id": run_id, "phase": phase, "samples": reading["count"],
+                             **{name: reading.get(name) for name in EXPORT_COLUMNS[2:-1]}})
+    if not rows:
+        raise CommandError(f"runs {', '.join(map(str, args.run_ids))} have no committed {args.phase} readings")
+    columns = [c for c in EXPORT_COLUMNS if any(row.get(c) is not None for row in rows)]
+    readings_csv.write(args.output, columns, [{c: ("" if row.get(c) is None else row[c]) for c in columns}
+                                              for row in rows])
+    print(f"wrote {len(rows)} readings of {len(args.run_ids)} run(s) to {args.output}")
     return 0
 
 
