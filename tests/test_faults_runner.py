@@ -21,6 +21,7 @@ from rig import store
 from rig.runner import RunEngine
 from rig.sim import SimulatedLine
 from rig.stations import bindings, register_stations, simulated_stations
+from tests.runner_fixtures import wait_for
 
 pytestmark = pytest.mark.timeout(180)
 OPTIONS = {"time_scale": 50.0, "verification": "verify-smoke", "samples_per_pose": 16, "retry_interval_s": 1.0,
@@ -52,15 +53,6 @@ def engine(line, tmp_path, monkeypatch):
 def state(engine, run_id):
     with closing(store.open_db(engine.db_path)) as db:
         return store.run_state(db, run_id)
-
-
-def wait_for(predicate, timeout_s, what):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 def integrity(engine) -> str:

@@ -16,6 +16,7 @@ from rig.runner import InvalidTransition, RunEngine
 from rig.sim import SimulatedLine
 from rig.stations import bindings, register_stations, simulated_stations
 from rig.store.errors import StandBusy
+from tests.runner_fixtures import wait_for
 
 pytestmark = pytest.mark.timeout(120)
 TIME_SCALE = 50.0
@@ -47,15 +48,6 @@ def serial(line, k=0):
 def state_of(engine, run_id):
     with closing(store.open_db(engine.db_path)) as db:
         return store.run_state(db, run_id)
-
-
-def wait_for(predicate, timeout_s, what):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def test_pause_holds_and_resume_completes(engine, line):
