@@ -354,6 +354,7 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
     """Start a server with ``stands`` simulated stands, one run on each at once, the client loop meanwhile."""
     own_tmp = tmp is None
     tmp = tmp or Path(tempfile.mkdtemp(prefix="rig-load-"))
+    load_before = Path("/proc/loadavg").read_text().split()[0]
     server = start_server(tmp, stands, time_scale, protocols)
     try:
         tokens = make_tokens(server)
@@ -429,7 +430,7 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
         "rss_mib_start": samples[0]["rss_mib"] if samples else float("nan"),
         "threads_max": max(s["threads"] for s in samples) if samples else 0,
         "fds_max": max(s["fds"] for s in samples) if samples else 0,
-        "server_exit": exit_code,
+        "server_exit": exit_code, "loadavg_1min": f"{load_before} → {Path('/proc/loadavg').read_text().split()[0]}",
         "server_errors": [line for line in server.output if "Traceback" in line or "ERROR" in line][:5],
     }
     log(f"  {stands:>2} stands: {result['completed']}/{result['runs']} completed, {result['certificates']} "
@@ -455,6 +456,7 @@ def plot(results: list[dict], path: Path) -> None:
         right.plot(n, [r["latency_ms"][q] for r in results], style, label=f"p{q}")
     left.axhline(TARGET_OVERHEAD_P99_MS, color="red", ls="--", lw=1, label="p99 target")
     right.axhline(TARGET_LATENCY_P99_MS, color="red", ls="--", lw=1, label="p99 target")
+    left.set_yscale("log")
     left.set(title="software overhead per pose", xlabel="simulated stands running at once", ylabel="ms")
     right.set(title=f"API latency at {results[0]['rate']:g} requests/s", xlabel="simulated stands running at once",
               ylabel="ms")
@@ -501,7 +503,17 @@ def main(argv=None) -> int:
     parser.add_argument("--protocols", default=DEFAULT_PROTOCOLS)
     parser.add_argument("--json", default=str(REPO / "benchmarks" / "line_load_results.json"))
     parser.add_argument("--no-write", action="store_true", help="print only; leave docs/ alone")
+    parser.add_argument("--replot", action="store_true", help="only redraw the PNG and tables from --json")
     args = parser.parse_args(argv)
+    if args.replot:
+        results = json.loads(Path(args.json).read_text())
+        for r in results:  # JSON turned the percentile keys into strings
+            for key in ("overhead_ms", "latency_ms", "wait_overhead_ms", "sample_overhead_ms", "rest_overhead_ms"):
+                r[key] = {int(q): v for q, v in r[key].items()}
+        plot(results, REPO / "docs" / "benchmarks-load.png")
+        print(table(results))
+        print(split_table(results))
+        return 0
     results = []
     for n in args.stands:
         results.append(run_scenario(n, args.time_scale, args.rate, args.protocols))
