@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 Role = Literal["operator", "qa", "admin"]
 RunStateName = Literal["queued", "running", "paused", "suspended", "aborted", "failed", "completed"]
@@ -172,7 +172,19 @@ class Probe(BaseModel):
 
 # ----- runs ------------------------------------------------------------------------------------------
 class RunOptionsIn(BaseModel):
-    """The run options an operator may choose; the rest are the line's defaults."""
+    """The run options an operator may choose (docs/runner.md); the rest are the line's defaults.
+
+    Unknown names are refused (422), never dropped: a run must not start without an option it was given.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    model: Literal["yan2017", "linear12", "linear6"] | None = Field(default=None, description="error model")
+    field_nT: float | None = Field(default=None, gt=1000, lt=100000,
+                                   description="the site's total field, nT; with dip_deg the magnetometer is calibrated")
+    dip_deg: float | None = Field(default=None, gt=-90, lt=90, description="the site's magnetic dip, degrees")
+    max_azimuth_error_deg: float | None = Field(default=None, gt=0, le=10)
+    probe_model: str | None = Field(default=None, max_length=100)
 
     verification: str | None = Field(default=None, max_length=100,
                                      description="verification sequence, '' for none")

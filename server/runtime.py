@@ -88,8 +88,9 @@ class Runtime:
             line.stop()
 
     def run_defaults(self) -> dict:
-        """Options every run of this line gets: a simulated line's clock runs time_scale times fast."""
-        return {"time_scale": self.settings.time_scale} if self.simulated else {}
+        """Options every run of this line gets: a simulated line's clock runs time_scale times fast (also a
+        simulator reached through a stations file: `rig serve --stations F --time-scale X`)."""
+        return {"time_scale": self.settings.time_scale} if self.settings.time_scale != 1.0 else {}
 
     def poll_idle_stand(self, stand_id: str) -> dict:
         """The stand's readback, asked on a short-lived connection; only call it while no run owns the stand."""

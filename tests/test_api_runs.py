@@ -164,3 +164,12 @@ def test_sequences(server):
     detail = server.get("/api/sequences/yan2017-36", "operator").json()
     assert len(detail["pose_list"]) == 36 and detail["pose_list"][0]["inclination_deg"] == -90
     assert server.get("/api/sequences/nope", "operator").status_code == 404
+
+
+def test_run_options_are_checked_never_dropped(server):
+    unknown = start(server, stand="sim-1", options={"speed": 3})
+    assert unknown.status_code == 422 and "speed" in unknown.text
+    half = start(server, stand="sim-1", options={"field_nT": 50000})
+    assert half.status_code in (400, 422) and "dip_deg" in half.json()["detail"]
+    bad_model = start(server, stand="sim-1", options={"model": "cubic"})
+    assert bad_model.status_code == 422

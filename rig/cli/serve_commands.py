@@ -28,7 +28,8 @@ def register(subparsers) -> None:
     serve.add_argument("--simulate", type=int, default=0, metavar="N",
                        help="start N simulated stands in this process (instead of --stations)")
     serve.add_argument("--time-scale", type=float, default=1.0,
-                       help="simulated seconds per wall second, with --simulate (default 1)")
+                       help="simulated seconds per wall second: of --simulate's stands, or of a simulator "
+                            "behind --stations; every run's own waits shrink with it (default 1)")
     serve.add_argument("--seed", type=int, default=1, help="seed of the simulated probes (default 1)")
     serve.add_argument("--sim-protocols", default="modbus_tcp", metavar="LIST",
                        help="with --simulate: the stands' wire protocols, comma-separated and cycled over the "
