@@ -67,6 +67,8 @@ class Server:
     env: dict
     control: str | None
     output: list = field(default_factory=list)
+    sim_process: subprocess.Popen | None = None  # `rig sim` in its own process, when not in the server's
+    serials: dict = field(default_factory=dict)  # stand id -> the serial of the simulated probe on it
 
     def rig(self, *args: str) -> str:
         result = subprocess.run([*RIG, *args, "--db", str(self.db)], env=self.env, capture_output=True, text=True,
@@ -76,23 +78,57 @@ class Server:
         return result.stdout
 
     def stop(self, timeout_s: float = 20.0) -> int:
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(5)
+        for process in (self.process, self.sim_process):
+            if process is not None and process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                try:
+                    process.wait(timeout_s)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait(5)
         return self.process.returncode
 
 
+def start_sim(stands: int, time_scale: float, protocols: str, seed: int, tmp: Path) -> tuple:
+    """`rig sim` in a process of its own and a stations file for its stands: (process, endpoints, path)."""
+    from rig.stations import simulated_stations
+
+    process = subprocess.Popen([*RIG, "sim", "--stands", str(stands), "--modbus-port", "0", "--time-scale",
+                                format(time_scale, "g"), "--seed", str(seed)],
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO)
+    line = process.stdout.readline()
+    if not line:
+        process.kill()
+        raise RuntimeError("rig sim did not start")
+    endpoints = json.loads(line)
+    stations = simulated_stations(endpoints, protocols=tuple(protocols.split(",")))
+    lines = []
+    for station in stations:
+        lines.append(f'[stands."{station.id}"]')
+        lines.append(f"url = {json.dumps(station.stand_url)}")
+        lines.append(f"probe = {json.dumps(station.probe_url)}")
+        lines += [f"{key} = {json.dumps(value)}" for key, value in station.record.items()]
+    path = tmp / "stations.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return process, endpoints, path
+
+
 def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEFAULT_PROTOCOLS, seed: int = 1,
-                 db: Path | None = None, extra: tuple[str, ...] = (), timeout_s: float = 30.0) -> Server:
-    """`rig serve --simulate N` on a free 127.0.0.1 port; returns once it serves /api/health."""
+                 db: Path | None = None, extra: tuple[str, ...] = (), timeout_s: float = 30.0,
+                 separate_sim: bool = False) -> Server:
+    """`rig serve` on a free 127.0.0.1 port, with N simulated stands in its own process (`--simulate N`) or,
+    with ``separate_sim``, in a `rig sim` process reached through a stations file as real stands are."""
     db = db or tmp / "rig.db"
     env = {**os.environ, "RIG_KEY_DIR": str(tmp / "keys"), "RIG_DB": str(db), "PYTHONUNBUFFERED": "1"}
-    command = [*RIG, "serve", "--host", "127.0.0.1", "--port", "0", "--db", str(db), "--simulate", str(stands),
-               "--time-scale", format(time_scale, "g"), "--sim-protocols", protocols, "--seed", str(seed), *extra]
+    sim_process = endpoints = None
+    if separate_sim:
+        sim_process, endpoints, stations_path = start_sim(stands, time_scale, protocols, seed, tmp)
+        command = [*RIG, "serve", "--host", "127.0.0.1", "--port", "0", "--db", str(db), "--stations",
+                   str(stations_path), "--time-scale", format(time_scale, "g"), *extra]
+    else:
+        command = [*RIG, "serve", "--host", "127.0.0.1", "--port", "0", "--db", str(db), "--simulate", str(stands),
+                   "--time-scale", format(time_scale, "g"), "--sim-protocols", protocols, "--seed", str(seed),
+                   *extra]
     process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                cwd=REPO)
     lines: list[str] = []
@@ -111,16 +147,19 @@ def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEF
             url = m.group(1)
             break
     if url is None:
-        if process.poll() is None:
-            process.kill()
-            process.wait(5)
+        for started in (process, sim_process):
+            if started is not None and started.poll() is None:
+                started.kill()
+                started.wait(5)
         raise RuntimeError("rig serve did not start:\n" + "".join(lines))
 
     def drain():
         for rest in process.stdout:
             lines.append(rest)
     threading.Thread(target=drain, daemon=True).start()
-    server = Server(process, url, db, env, control, lines)
+    serials = {stand["id"]: stand["probe_serial"] for stand in endpoints["stands"]} if endpoints else {}
+    server = Server(process, url, db, env, endpoints["control"] if endpoints else control, lines, sim_process,
+                    serials)
     for _ in range(100):
         try:
             if httpx.get(url + "/api/health", timeout=1).status_code == 200:
@@ -350,18 +389,20 @@ def percentile(values, q) -> float:
 
 def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: float = DEFAULT_RATE,
                  protocols: str = DEFAULT_PROTOCOLS, sequence: str = "yan2017-36", options: dict | None = None,
-                 timeout_s: float = 300.0, tmp: Path | None = None, log=print) -> dict:
+                 timeout_s: float = 300.0, tmp: Path | None = None, log=print, separate_sim: bool = False) -> dict:
     """Start a server with ``stands`` simulated stands, one run on each at once, the client loop meanwhile."""
     own_tmp = tmp is None
     tmp = tmp or Path(tempfile.mkdtemp(prefix="rig-load-"))
     load_before = Path("/proc/loadavg").read_text().split()[0]
-    server = start_server(tmp, stands, time_scale, protocols)
+    server = start_server(tmp, stands, time_scale, protocols, separate_sim=separate_sim)
     try:
         tokens = make_tokens(server)
         headers = {"Authorization": f"Bearer {tokens['operator']}"}
         with httpx.Client(base_url=server.url, headers=headers, timeout=20) as client:
-            hints = {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()}
+            hints = server.serials or {s["stand_id"]: s["probe_serial_hint"]
+                                       for s in client.get("/api/stands/status").json()}
             sampler = ProcSampler(server.process.pid).start()
+            sim_sampler = ProcSampler(server.sim_process.pid).start() if server.sim_process else None
             started = time.monotonic()
             run_ids = []
             for stand_id, serial in sorted(hints.items(), key=lambda kv: int(kv[0].split("-")[1])):
@@ -383,6 +424,8 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
             elapsed = time.monotonic() - started
             loop.stop()
             sampler.stop()
+            if sim_sampler:
+                sim_sampler.stop()
         exit_code = server.stop()
     except BaseException:
         server.stop(5)
@@ -403,6 +446,9 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
     samples = sampler.samples
     cpu_window = samples[-1]["t"] - samples[0]["t"] if len(samples) > 1 else float("nan")
     cpu_percent = 100 * (samples[-1]["cpu_s"] - samples[0]["cpu_s"]) / cpu_window if len(samples) > 1 else float("nan")
+    sim_samples = sim_sampler.samples if server.sim_process else []
+    sim_cpu_percent = (100 * (sim_samples[-1]["cpu_s"] - sim_samples[0]["cpu_s"])
+                       / (sim_samples[-1]["t"] - sim_samples[0]["t"])) if len(sim_samples) > 1 else None
     result = {
         "stands": stands, "time_scale": time_scale, "protocols": protocols, "rate": rate,
         "elapsed_s": elapsed, "runs": len(run_ids),
@@ -425,7 +471,8 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
         "latency_max_ms": float(latencies.max()) if len(latencies) else float("nan"),
         "latency_by_kind": {k: {"n": len(v), "p50": percentile(v, 50), "p99": percentile(v, 99)}
                             for k, v in sorted(by_kind.items())},
-        "cpu_percent": cpu_percent,
+        "cpu_percent": cpu_percent, "simulator": "own process" if separate_sim else "in the server",
+        "sim_cpu_percent": sim_cpu_percent,
         "rss_mib_max": max(s["rss_mib"] for s in samples) if samples else float("nan"),
         "rss_mib_start": samples[0]["rss_mib"] if samples else float("nan"),
         "threads_max": max(s["threads"] for s in samples) if samples else 0,
@@ -501,6 +548,8 @@ def main(argv=None) -> int:
     parser.add_argument("--time-scale", type=float, default=DEFAULT_TIME_SCALE)
     parser.add_argument("--rate", type=float, default=DEFAULT_RATE)
     parser.add_argument("--protocols", default=DEFAULT_PROTOCOLS)
+    parser.add_argument("--in-process-sim", action="store_true",
+                        help="run the simulator inside rig serve (--simulate) instead of in its own process")
     parser.add_argument("--json", default=str(REPO / "benchmarks" / "line_load_results.json"))
     parser.add_argument("--no-write", action="store_true", help="print only; leave docs/ alone")
     parser.add_argument("--replot", action="store_true", help="only redraw the PNG and tables from --json")
@@ -516,7 +565,8 @@ def main(argv=None) -> int:
         return 0
     results = []
     for n in args.stands:
-        results.append(run_scenario(n, args.time_scale, args.rate, args.protocols))
+        results.append(run_scenario(n, args.time_scale, args.rate, args.protocols,
+                                    separate_sim=not args.in_process_sim))
     print(table(results))
     print(split_table(results))
     if not args.no_write:

@@ -131,6 +131,18 @@ class SimulatedProbe:
         clean = self._accel_clean(gravity_true, temperature_c)[0]
         return clean + rng.normal(0.0, self.noise_g * self.truth.g0, size=(count, 3))
 
+    def samples_at(self, gravity_true, rng: np.random.Generator, temperature_c=None) -> np.ndarray:
+        """One raw reading (n, 3) in each of n gravity vectors (n, 3), at each one's temperature (n,)."""
+        clean = self._accel_clean(gravity_true, temperature_c)
+        return clean + rng.normal(0.0, self.noise_g * self.truth.g0, size=clean.shape)
+
+    def field_samples_at(self, field_true, rng: np.random.Generator, temperature_c=REFERENCE_TEMPERATURE_C) -> np.ndarray:
+        """One raw magnetometer reading (n, 3), nT, in each of n true fields (n, 3)."""
+        if self.magnetometer is None:
+            raise ValueError(f"simulated probe {self.serial} has no magnetometer")
+        clean = self.magnetometer.forward(np.atleast_2d(field_true), temperature_c)
+        return clean + rng.normal(0.0, self.field_noise_nT, size=clean.shape)
+
     def field_samples(self, field_true, count: int, rng: np.random.Generator,
                       temperature_c: float = REFERENCE_TEMPERATURE_C) -> np.ndarray:
         """``count`` raw magnetometer readings (count, 3), nT, in the true field ``field_true`` (3,)."""

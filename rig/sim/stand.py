@@ -311,20 +311,22 @@ class SimulatedStand:
         return target + (start - target) * float(np.exp(-max(0.0, now - since) / self.thermal_tau_s))
 
     def probe_readings(self, times_s: list[float]) -> np.ndarray:
-        """Rows in ``self.channels`` order, (ax, ay, az[, bx, by, bz], temperature_c), at these sim times."""
-        magnetic = "bx" in self.channels
-        rows = []
-        for t in times_s:
-            inclination, toolface = self.true_attitude_deg(t)
-            temperature = self.probe_temperature_c(t)
-            gravity = gravity_vector(inclination, toolface, self.probe.truth.g0)
-            accel = self.probe.samples(gravity, 1, self.rng, temperature)[0]
-            if self.faults.vibration_g:
-                accel = accel + self.faults.vibration_g * np.sin(2 * np.pi * VIBRATION_HZ * t)
-            sensed_c = temperature + self.rng.normal(0.0, 0.02)
-            if magnetic:
-                field = field_vector(inclination, toolface, self.true_azimuth_deg(t), self.field_nT, self.dip_deg)
-                rows.append([*accel, *self.probe.field_samples(field, 1, self.magnetic_rng, temperature)[0], sensed_c])
-            else:
-                rows.append([*accel, sensed_c])
-        return np.asarray(rows)
+        """Rows in ``self.channels`` order, (ax, ay, az[, bx, by, bz], temperature_c), at these sim times.
+
+        One burst is computed in one vectorised step (the probe model over all its rows at once): at
+        high time scales many stands stream thousands of frames a second from one process.
+        """
+        times = np.asarray(times_s, dtype=float)
+        attitudes = np.array([self.true_attitude_deg(t) for t in times]).reshape(len(times), 2)
+        temperatures = np.array([self.probe_temperature_c(t) for t in times])
+        gravity = gravity_vector(attitudes[:, 0], attitudes[:, 1], self.probe.truth.g0)
+        accel = self.probe.samples_at(gravity, self.rng, temperatures)
+        if self.faults.vibration_g:
+            accel = accel + self.faults.vibration_g * np.sin(2 * np.pi * VIBRATION_HZ * times)[:, None]
+        sensed_c = temperatures + self.rng.normal(0.0, 0.02, len(times))
+        columns = [accel]
+        if "bx" in self.channels:
+            azimuths = np.array([self.true_azimuth_deg(t) for t in times])
+            field = field_vector(attitudes[:, 0], attitudes[:, 1], azimuths, self.field_nT, self.dip_deg)
+            columns.append(self.probe.field_samples_at(field, self.magnetic_rng, temperatures))
+        return np.column_stack([*columns, sensed_c])

@@ -72,6 +72,9 @@ class Stand(abc.ABC):
     name: str
     #: How often wait_in_position reads the state; small, because the overhead per pose counts.
     poll_interval_s: float = 0.005
+    #: ... and while the stand still reports itself moving, which is most of a move: a fifth of the
+    #: requests on the wire (a line of 16 stands polled every 5 ms is 3,200 requests a second).
+    moving_poll_interval_s: float = 0.025
 
     def __init__(self, name: str):
         self.name = name
@@ -134,7 +137,8 @@ class Stand(abc.ABC):
                 in_position_since = None
             if now >= deadline:
                 raise DeviceTimeout(self.name, self._not_there(state, errors, timeout_s, tolerance_deg))
-            time.sleep(min(self.poll_interval_s, max(0.0, deadline - now)))
+            interval_s = self.moving_poll_interval_s if state.moving else self.poll_interval_s
+            time.sleep(min(interval_s, max(0.0, deadline - now)))
 
     def _not_there(self, state: StandState, errors: dict, timeout_s: float, tolerance_deg: float) -> str:
         late = [f"{axis} at {state.angle_deg(axis):.3f} deg (target {target:.3f}, off {errors[axis]:+.3f})"

@@ -17,6 +17,9 @@ import serial
 from rig.transport.errors import DeviceTimeout, LinkLost
 
 DEFAULT_TIMEOUT_S = 0.5
+#: Longest single blocking read: reads take whatever has arrived (a burst of frames in one call, not
+#: pyserial's byte-by-byte read_until), and the port's timeout changes only near a deadline.
+READ_SLICE_S = 0.05
 
 
 class SerialLine:
@@ -31,6 +34,7 @@ class SerialLine:
         self.terminator = terminator
         self.lock = threading.RLock()
         self._port: serial.SerialBase | None = None
+        self._received = b""  # bytes read past the last complete line: the next frames of a stream
 
     def _open(self) -> serial.SerialBase:
         if self._port is not None:
@@ -53,6 +57,7 @@ class SerialLine:
                 except Exception:
                     pass
                 self._port = None
+            self._received = b""
 
     close = drop
 
@@ -61,6 +66,7 @@ class SerialLine:
             port = self._open()
             try:
                 port.reset_input_buffer()  # a late reply to an earlier request is not ours
+                self._received = b""
                 port.write(text.encode("ascii") + self.terminator)
                 port.flush()
             except (serial.SerialException, OSError) as error:
@@ -73,20 +79,24 @@ class SerialLine:
         with self.lock:
             port = self._open()
             deadline = time.monotonic() + timeout_s
-            buffer = b""
             try:
                 while True:
+                    end = self._received.find(self.terminator)
+                    if end >= 0:
+                        line = self._received[:end]
+                        self._received = self._received[end + len(self.terminator):]
+                        return line.decode("ascii", errors="replace")
                     remaining = deadline - time.monotonic()
                     if remaining <= 0:
                         break
-                    port.timeout = remaining
-                    chunk = port.read_until(self.terminator)
-                    buffer += chunk
-                    if buffer.endswith(self.terminator):
-                        return buffer[: -len(self.terminator)].decode("ascii", errors="replace")
+                    wait_s = min(remaining, READ_SLICE_S)
+                    if port.timeout != wait_s:  # changes only near the deadline: a posix port reconfigures on it
+                        port.timeout = wait_s
+                    self._received += port.read(max(1, port.in_waiting))
             except (serial.SerialException, OSError) as error:
                 self.drop()
                 raise LinkLost(self.device, f"read from {self.url} failed: {error}") from None
+            buffer = self._received
             detail = f" (partial: {buffer[:40]!r})" if buffer else ""
             raise DeviceTimeout(self.device, f"no reply line within {timeout_s:g} s on {self.url}{detail}")
 
