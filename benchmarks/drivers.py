@@ -19,6 +19,7 @@ from pathlib import Path
 from rig.probe import open_probe
 from rig.sim import SimulatedLine
 from rig.stand import open_stand
+from benchmarks_index import rebuild  # noqa: E402
 
 OUTPUT = Path(__file__).resolve().parent.parent / "docs" / "benchmarks-drivers.md"
 
@@ -99,6 +100,7 @@ def main(argv=None) -> int:
     print(text)
     if not args.no_write:
         OUTPUT.write_text(text)
+        rebuild()
         print(f"written to {OUTPUT}", file=sys.stderr)
     return 0
 

@@ -43,6 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from rig.sim.physics import AxisLimits, AxisMotion  # noqa: E402
+from benchmarks_index import rebuild  # noqa: E402
 
 RIG = [sys.executable, "-m", "rig.cli.main"]
 #: The simulated stand's axes (rig/sim/stand.py): inclination 20 °/s, 40 °/s²; toolface and azimuth 30 °/s, 60 °/s².
@@ -471,6 +472,11 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
         "latency_max_ms": float(latencies.max()) if len(latencies) else float("nan"),
         "latency_by_kind": {k: {"n": len(v), "p50": percentile(v, 50), "p99": percentile(v, 99)}
                             for k, v in sorted(by_kind.items())},
+        "overhead_p99_ms_by_protocol": {
+            protocol: percentile([p["overhead"] * 1000 for k, run_id in enumerate(run_ids)
+                                  if protocols.split(",")[k % len(protocols.split(","))] == protocol
+                                  for p in overheads.get(run_id, [])], 99)
+            for protocol in protocols.split(",")},
         "cpu_percent": cpu_percent, "simulator": "own process" if separate_sim else "in the server",
         "sim_cpu_percent": sim_cpu_percent,
         "rss_mib_max": max(s["rss_mib"] for s in samples) if samples else float("nan"),
@@ -484,7 +490,8 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
         f"certificates, {elapsed:.0f} s; overhead p50 {result['overhead_ms'][50]:.1f} p99 "
         f"{result['overhead_ms'][99]:.1f} ms; API p50 {result['latency_ms'][50]:.1f} p99 "
         f"{result['latency_ms'][99]:.1f} ms at {result['achieved_rate']:.1f}/s; CPU {cpu_percent:.0f} %, "
-        f"RSS {result['rss_mib_max']:.0f} MiB")
+        f"RSS {result['rss_mib_max']:.0f} MiB; overhead p99 by protocol "
+        + ", ".join(f"{k} {v:.0f} ms" for k, v in result["overhead_p99_ms_by_protocol"].items()))
     if own_tmp:
         shutil.rmtree(tmp, ignore_errors=True)
     return result
@@ -572,6 +579,7 @@ def main(argv=None) -> int:
     if not args.no_write:
         Path(args.json).write_text(json.dumps(results, indent=1, default=str))
         plot(results, REPO / "docs" / "benchmarks-load.png")
+        rebuild()  # the tables in docs/benchmarks-load.md are written from the JSON by hand: keep the page current
     return 0
 
 

@@ -32,6 +32,7 @@ from rig.calibration.magnetic import (
 from rig.calibration.models import YAN2017
 from rig.calibration.simprobe import SimulatedProbe, simulate_survey_readings
 from rig.calibration.solver import fit_at_angles
+from benchmarks_index import rebuild  # noqa: E402
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 CALIBRATION_TEMPERATURES_C = (-10.0, 25.0, 60.0, 85.0)
@@ -130,6 +131,7 @@ def main() -> int:
               "calibration holds its 25 °C accuracy over the whole range, also at the temperatures between its "
               "calibration points."]
     (DOCS / "benchmarks-magnetic.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    rebuild()
 
     import matplotlib
 

@@ -3,9 +3,10 @@
 For many seeded simulated probes (rig.calibration.simprobe): calibrate on each position set with
 each model, verify over the Fig. 4 sweeps, and report the mean over probes of the maximum absolute
 error. The floor is the same sweeps corrected with the probe's TRUE coefficients: what the stand's
-pose error and the averaged noise alone allow. Writes docs/benchmarks.md and PNG figures beside it.
+pose error and the averaged noise alone allow. Writes docs/benchmarks-paper.md (rebuilding
+docs/benchmarks.md) and PNG figures beside it.
 
-    .venv/bin/python benchmarks/paper_fig3_fig4.py [--probes 40] [--quick]
+    .venv/bin/python benchmarks/paper_fig3_fig4.py [--probes 40] [--no-write]
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks_index import rebuild
 from rig import sequences
 from rig.calibration.frames import gravity_vector
 from rig.calibration.models import MODELS, YAN2017
@@ -208,7 +210,8 @@ def main() -> None:
     if not args.no_write:
         figures = plot(results, fig4a, fig4b, calibration_sets)
         lines += ["## Figures", ""] + [f"![{name}]({name})" for name in figures] + [""]
-        (DOCS / "benchmarks.md").write_text("\n".join(lines), encoding="utf-8")
+        (DOCS / "benchmarks-paper.md").write_text("\n".join(lines), encoding="utf-8")
+        rebuild()
     print("\n".join(lines))
 
 

@@ -31,6 +31,7 @@ from rig import store  # noqa: E402
 from rig.runner import RunEngine  # noqa: E402
 from rig.sim import SimulatedLine  # noqa: E402
 from rig.stations import bindings, register_stations, simulated_stations  # noqa: E402
+from benchmarks_index import rebuild  # noqa: E402
 
 SEQUENCE = "yan2017-sphere-12"
 OPTIONS = {"time_scale": 200.0, "verification": "verify-smoke", "samples_per_pose": 8}
@@ -157,6 +158,7 @@ def main(argv=None) -> int:
     print(text)
     if not args.no_write:
         DOC.write_text(text)
+        rebuild()
         print(f"wrote {DOC}")
     return 0
 
