@@ -52,7 +52,7 @@ AXIS_LIMITS = {"inclination": AxisLimits(-90.0, 90.0),
                "azimuth": AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0)}
 PROBE_RATE_HZ = 100.0  # the simulated probe's nominal rate, × time scale
 TICKS = (1, 4, 16, 32)
-DEFAULT_TIME_SCALE = 10.0
+DEFAULT_TIME_SCALE = 2.0  # twice a real line's device traffic (docs/benchmarks-load.md)
 DEFAULT_RATE = 50.0
 DEFAULT_PROTOCOLS = "modbus_tcp,modbus_rtu,ascii"
 TARGET_OVERHEAD_P99_MS = 50.0

@@ -1,5 +1,5 @@
-"""The load benchmark's pipeline, small: `rig serve` with 4 simulated stands (Modbus TCP, RTU and ASCII
-mixed) runs one whole calibration on each at once while the client loop queries runs and certificates.
+"""The load benchmark's pipeline, small: `rig serve` with the 4 simulated stands of a `rig sim` process
+behind a stations file (Modbus TCP, RTU and ASCII mixed) runs one whole calibration on each at once while the client loop queries runs and certificates.
 Asserts that it works end to end and that every certificate is committed; no timing asserts (the numbers
 are benchmarks/line_load.py's, kept in docs/benchmarks-load.md)."""
 
@@ -19,7 +19,7 @@ pytestmark = pytest.mark.timeout(120)
 
 def test_four_stands_under_queries_all_complete_with_certificates(tmp_path):
     result = line_load.run_scenario(4, time_scale=50, rate=20, protocols="modbus_tcp,modbus_rtu,ascii",
-                                    timeout_s=90, tmp=tmp_path, log=lambda *_: None)
+                                    timeout_s=90, tmp=tmp_path, log=lambda *_: None, separate_sim=True)
     assert result["runs"] == 4
     assert result["completed"] == 4, result["final_states"]
     assert result["certificates"] == 4  # committed with each run's 'completed'
