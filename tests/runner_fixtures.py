@@ -81,6 +81,19 @@ def calibrating(endpoints: dict, db: Path, protocol: str = "modbus_tcp", k: int 
             process.wait(10)
 
 
+def engine_on(line, db_path: Path, **station_options):
+    """A RunEngine over the stands of an in-process SimulatedLine, their records kept in the database at
+    ``db_path``; ``station_options`` go to rig.stations.simulated_stations (protocols, probe_link)."""
+    from rig import store
+    from rig.runner import RunEngine
+    from rig.stations import bindings, register_stations, simulated_stations
+
+    stations = simulated_stations(line.endpoints(), **station_options)
+    with contextlib.closing(store.open_db(db_path)) as db:
+        register_stations(db, stations)
+    return RunEngine(db_path, bindings(stations))
+
+
 def wait_for(predicate, timeout_s: float, what: str):
     """Poll ``predicate`` until it is true (returned), or fail after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s

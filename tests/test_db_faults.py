@@ -10,8 +10,6 @@ mechanism is not available. PRAGMA integrity_check is run during the fault and a
 
 from __future__ import annotations
 
-import os
-import shutil
 import sqlite3
 import subprocess
 import time
@@ -22,9 +20,8 @@ import pytest
 
 from rig import store
 from rig.certificates import signing
-from rig.runner import RunEngine
 from rig.sim import SimulatedLine
-from rig.stations import bindings, register_stations, simulated_stations
+from tests.runner_fixtures import engine_on, wait_for
 
 pytestmark = pytest.mark.timeout(180)
 OPTIONS = {"time_scale": 50.0, "verification": "verify-smoke", "samples_per_pose": 16, "retry_interval_s": 1.0,
@@ -76,22 +73,9 @@ def integrity(db_path: Path) -> str:
         return conn.execute("PRAGMA integrity_check").fetchone()[0]
 
 
-def wait_for(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-
-
 def start(line, db_path: Path, tmp_path: Path, monkeypatch):
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
-    stations = simulated_stations(line.endpoints())
-    with closing(store.open_db(db_path)) as db:
-        register_stations(db, stations)
-    engine = RunEngine(db_path, bindings(stations))
+    engine = engine_on(line, db_path)
     subscription = engine.subscribe()
     run_id = engine.start_run("sim-1", line.stands[0].probe.serial, "yan2017-sphere-12", operator="op",
                               options=OPTIONS)
@@ -198,10 +182,7 @@ def test_a_run_whose_database_turns_read_only_before_it_starts_waits_instead_of_
     folder.mkdir()
     db_path = folder / "start.db"
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
-    stations = simulated_stations(line.endpoints())
-    with closing(store.open_db(db_path)) as db:
-        register_stations(db, stations)
-    engine = RunEngine(db_path, bindings(stations))
+    engine = engine_on(line, db_path)
     original = engine._spawn
     locked = [db_path, folder]
 

@@ -18,10 +18,8 @@ import numpy as np
 import pytest
 
 from rig import store
-from rig.runner import RunEngine
 from rig.sim import SimulatedLine
-from rig.stations import bindings, register_stations, simulated_stations
-from tests.runner_fixtures import wait_for
+from tests.runner_fixtures import engine_on, wait_for
 
 pytestmark = pytest.mark.timeout(180)
 OPTIONS = {"time_scale": 50.0, "verification": "verify-smoke", "samples_per_pose": 16, "retry_interval_s": 1.0,
@@ -39,10 +37,7 @@ def line():
 def engine(line, tmp_path, monkeypatch):
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
     db_path = tmp_path / "faults.db"
-    stations = simulated_stations(line.endpoints(), probe_link="probe_tcp")
-    with closing(store.open_db(db_path)) as db:
-        register_stations(db, stations)
-    engine = RunEngine(db_path, bindings(stations))
+    engine = engine_on(line, db_path, probe_link="probe_tcp")
     yield engine
     engine.shutdown(5)
     for stand in line.stands:

@@ -12,11 +12,10 @@ from contextlib import closing
 import pytest
 
 from rig import store
-from rig.runner import InvalidTransition, RunEngine
+from rig.runner import InvalidTransition
 from rig.sim import SimulatedLine
-from rig.stations import bindings, register_stations, simulated_stations
 from rig.store.errors import StandBusy
-from tests.runner_fixtures import wait_for
+from tests.runner_fixtures import engine_on, wait_for
 
 pytestmark = pytest.mark.timeout(120)
 TIME_SCALE = 50.0
@@ -33,10 +32,7 @@ def line():
 def engine(line, tmp_path, monkeypatch):
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
     db_path = tmp_path / "engine.db"
-    stations = simulated_stations(line.endpoints(), protocols=("modbus_tcp", "ascii"))
-    with closing(store.open_db(db_path)) as db:
-        register_stations(db, stations)
-    engine = RunEngine(db_path, bindings(stations))
+    engine = engine_on(line, db_path, protocols=("modbus_tcp", "ascii"))
     yield engine
     engine.shutdown(5)
 

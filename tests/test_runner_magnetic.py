@@ -8,9 +8,8 @@ import pytest
 
 from rig import store
 from rig.calibration.magnetic import ProbeCalibration
-from rig.runner import RunEngine
 from rig.sim import SimulatedLine
-from rig.stations import bindings, register_stations, simulated_stations
+from tests.runner_fixtures import engine_on
 
 pytestmark = pytest.mark.timeout(120)
 FIELD_NT, DIP_DEG = 52000.0, 55.0
@@ -26,10 +25,7 @@ def line():
 @pytest.fixture
 def engine(line, tmp_path, monkeypatch):
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
-    stations = simulated_stations(line.endpoints())
-    with closing(store.open_db(tmp_path / "mag.db")) as db:
-        register_stations(db, stations)
-    engine = RunEngine(tmp_path / "mag.db", bindings(stations))
+    engine = engine_on(line, tmp_path / "mag.db")
     yield engine
     engine.shutdown(5)
 

@@ -8,10 +8,8 @@ from contextlib import closing
 import pytest
 
 from rig import store
-from rig.runner import RunEngine
 from rig.sim import SimulatedLine
-from rig.stations import bindings, register_stations, simulated_stations
-from tests.runner_fixtures import rig
+from tests.runner_fixtures import engine_on, rig
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -20,10 +18,7 @@ def test_runs_at_three_chamber_temperatures_give_a_compensated_calibration(tmp_p
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
     db_path = tmp_path / "chamber.db"
     with SimulatedLine(stands=1, time_scale=50.0, seed=41) as line:
-        stations = simulated_stations(line.endpoints())
-        with closing(store.open_db(db_path)) as db:
-            register_stations(db, stations)
-        engine = RunEngine(db_path, bindings(stations))
+        engine = engine_on(line, db_path)
         stand = line.stands[0]
         run_ids = []
         for celsius in (-10.0, 25.0, 85.0):
