@@ -22,7 +22,6 @@ import numpy as np
 
 from benchmarks_index import rebuild
 from rig import sequences
-from rig.calibration.frames import gravity_vector
 from rig.calibration.models import MODELS, YAN2017
 from rig.calibration.simprobe import SAMPLE_NOISE_G, STAND_POSE_SIGMA_DEG, SimulatedProbe, simulate_mean_readings
 from rig.calibration.solver import fit_at_angles

@@ -15,7 +15,6 @@ from rig.calibration.frames import (
     field_vector,
     gravity_vector,
     inclination_deg,
-    toolface_deg,
     total_field,
 )
 from rig.calibration.magnetic import (

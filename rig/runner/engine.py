@@ -33,12 +33,10 @@ from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan
 from rig.stand.base import Stand, WaitCancelled
 from rig.store import (
-    ACTIVE_STATES,
     TERMINAL_STATES,
     all_readings,
     append_event,
     create_run,
-    get_stand,
     next_pose_index,
     open_db,
     record_reading,
