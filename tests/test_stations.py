@@ -49,3 +49,16 @@ def test_simulated_stations_cycle_protocols():
     assert simulated_stations(endpoints, probe_link="probe_tcp")[0].probe_url == "socket://127.0.0.1:5031"
     with pytest.raises(ValueError, match="unknown simulated protocol"):
         simulated_stations(endpoints, protocols=("can",))
+
+
+def test_a_stations_file_names_stands_and_their_probes_for_the_device_commands(tmp_path):
+    from tests.runner_fixtures import rig, sim_process
+
+    with sim_process(seed=2) as endpoints:
+        stand = endpoints["stands"][0]
+        (tmp_path / "stations.toml").write_text(
+            f'[stands.line-1]\nurl = "modbus-tcp://{stand["modbus_tcp"]}"\nprobe = "serial://{stand["probe"]}"\n')
+        status = rig("stand", "status", "line-1", "--stations", str(tmp_path / "stations.toml"), "--json")
+        assert status.returncode == 0, status.stderr
+        read = rig("probe", "read", "line-1", "--stations", str(tmp_path / "stations.toml"), "--count", "8")
+        assert read.returncode == 0 and "ax" in read.stdout, read.stderr

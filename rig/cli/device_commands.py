@@ -1,8 +1,8 @@
 """Device commands: `rig sim`, `rig stand status|move|stop|home STAND`, `rig probe read|identify PROBE`.
 
 STAND and PROBE are URLs (see rig.stand.open_stand / rig.probe.open_probe) or names from a stands
-config file (TOML: [stands.NAME] url = "...", [probes.NAME] url = "..."), given by --config or the
-RIG_DEVICES environment variable. Device errors become one-line messages that name the device.
+config file (TOML: [stands.NAME] url = "...", [probes.NAME] url = "..."; or a stations file, whose stand
+names also name their probes), given by --config / --stations or RIG_DEVICES / RIG_STATIONS. Device errors become one-line messages that name the device.
 """
 
 from __future__ import annotations
@@ -71,8 +71,9 @@ def register(subparsers) -> None:
 
 
 def _device_options(parser) -> None:
-    parser.add_argument("--config", default=os.environ.get("RIG_DEVICES"), metavar="DEVICES.toml",
-                        help="stands/probes config file (default: $RIG_DEVICES)")
+    parser.add_argument("--config", "--stations", dest="config",
+                        default=os.environ.get("RIG_DEVICES") or os.environ.get("RIG_STATIONS"), metavar="FILE",
+                        help="stands/probes config or stations file (default: $RIG_DEVICES, else $RIG_STATIONS)")
     parser.add_argument("--timeout", type=float, default=None, metavar="S", help="per-request timeout")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
 
@@ -81,11 +82,17 @@ def load_devices_config(path: str | None) -> dict | None:
     if not path:
         return None
     try:
-        return tomllib.loads(Path(path).read_text())
+        config = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
         raise CommandError(f"devices config {path} not found") from None
     except tomllib.TOMLDecodeError as error:
         raise CommandError(f"devices config {path} is not valid TOML: {error}") from None
+    # a stations file (docs/stations.md) names each stand's probe: `rig probe read STAND` reaches it too
+    probes = config.setdefault("probes", {})
+    for name, entry in (config.get("stands") or {}).items():
+        if isinstance(entry, dict) and isinstance(entry.get("probe"), str):
+            probes.setdefault(name, entry["probe"])
+    return config
 
 
 def run_stand(args) -> int:
