@@ -162,6 +162,7 @@ def run_probe(args) -> int:
 
 
 def run_sim(args) -> int:
+    from rig.gc_pauses import freeze_startup_objects
     from rig.sim import SimulatedLine, parse_fault_option
 
     faults = [parse_fault_option(text) for text in args.fault]
@@ -176,6 +177,7 @@ def run_sim(args) -> int:
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         line.start()
+        freeze_startup_objects()
         print(json.dumps(line.endpoints()), flush=True)
         while not stop.wait(0.5):
             pass

@@ -168,6 +168,8 @@ def run_serve(args) -> int:
     from server.config import ServerSettings
     from server.runtime import Runtime
 
+    from rig.gc_pauses import freeze_startup_objects
+
     if args.simulate and args.stations:
         raise CommandError("give either --simulate N or --stations FILE, not both")
     if args.simulate < 0 or args.time_scale <= 0:
@@ -207,6 +209,7 @@ def run_serve(args) -> int:
         print("rig serve: sign in with your user (add one: rig users add NAME --role operator|qa|admin)", flush=True)
     print(f"rig serve: open http://{shown_host}:{port}/  (API docs: http://{shown_host}:{port}/docs)", flush=True)
     config = uvicorn.Config(create_app(settings, runtime), log_level="warning", access_log=False)
+    freeze_startup_objects()
     try:
         uvicorn.Server(config).run(sockets=[sock])
     finally:
