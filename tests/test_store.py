@@ -130,6 +130,11 @@ def test_readings_latest_attempt_and_next_pose(db):
     assert committed[1]["extra"] == {"settle_s": 2.5}
     assert committed[0]["raw_samples"] == [[0.0, 1.0, 0.0]] * 3
     assert store.next_pose_index(db, run) == 3
+    values = store.committed_values(db, run)  # the same rows without the JSON columns, for a fit
+    assert [(r["pose_index"], r["attempt"], r["ax"]) for r in values] == \
+        [(r["pose_index"], r["attempt"], r["ax"]) for r in committed]
+    assert "raw_samples" not in values[0] and "extra" not in values[0]
+    assert store.attempts_by_pose(db, run) == {0: 1, 1: 2, 2: 1}
     assert store.run_state(db, run)["poses_done"] == 3
     assert len(store.all_readings(db, run)) == 4
     assert len(store.run_events(db, run, kind="pose")) == 4
@@ -231,3 +236,69 @@ def test_certificate_lookup_by_odd_ids_is_not_found(tmp_path):
         with pytest.raises(NotFound):
             get_certificate(db, odd)
     db.close()
+
+
+def test_writers_of_one_process_queue_on_one_lock_and_give_up_with_a_clear_error(tmp_path, monkeypatch):
+    """A writer waits for another thread's write transaction, and after BUSY_TIMEOUT_MS says why it stopped."""
+    import threading
+    import time
+
+    from rig.store import connection
+
+    path = tmp_path / "lock.db"
+    store.open_db(path).close()
+    holding, release, order = threading.Event(), threading.Event(), []
+
+    def hold():
+        db = store.open_db(path)
+        with write_transaction(db):
+            store.ensure_probe(db, "HELD")
+            holding.set()
+            release.wait(5)
+            order.append("first")
+        db.close()
+
+    holder = threading.Thread(target=hold)
+    holder.start()
+    assert holding.wait(5)
+    monkeypatch.setattr(connection, "BUSY_TIMEOUT_MS", 200)
+    db = store.open_db(path)
+    started = time.monotonic()
+    with pytest.raises(sqlite3.OperationalError, match="another writer of this process held it for 0.2 s"):
+        with write_transaction(db):
+            pass
+    assert time.monotonic() - started < 2
+    monkeypatch.setattr(connection, "BUSY_TIMEOUT_MS", 10_000)
+
+    def wait_then_write():
+        other = store.open_db(path)
+        store.ensure_probe(other, "WAITED")
+        order.append("second")
+        other.close()
+
+    waiter = threading.Thread(target=wait_then_write)
+    waiter.start()
+    time.sleep(0.1)
+    release.set()
+    holder.join(5)
+    waiter.join(5)
+    assert order == ["first", "second"]
+    assert store.get_probe(db, "WAITED")["serial"] == "WAITED"
+    db.close()
+
+
+def test_json_columns_are_plain_and_refuse_non_finite_numbers_anywhere():
+    import math
+
+    import numpy as np
+
+    from rig.store._json import dumps, plain
+
+    assert plain({"a": (1, 2.5), "b": np.array([[1.0, 2.0]]), "c": np.float64(3.0), "d": [True, None, "x"]}) == \
+        {"a": [1, 2.5], "b": [[1.0, 2.0]], "c": 3.0, "d": [True, None, "x"]}
+    samples = [[0.1, 0.2, 0.3]] * 4
+    assert plain(samples) == samples and plain(samples)[0] is not samples[0]  # a copy, not the caller's list
+    for bad in ([[0.1, math.nan, 0.3]], {"x": [1.0, math.inf]}, np.array([1.0, np.nan]), math.nan):
+        with pytest.raises(ValueError, match="NaN or infinite"):
+            dumps(bad)
+    assert plain({"x": [1.0, math.nan]}, non_finite="null") == {"x": [1.0, None]}

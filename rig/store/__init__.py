@@ -13,8 +13,8 @@ from rig.store.connection import open_db, resolve_db_path, utc_now, write_transa
 from rig.store.errors import (CertificateConflict, DuplicateReading, NotFound, RunFinished, SchemaTooNew,
                               StandBusy, StandCalibrationOverdue, StoreError)
 from rig.store.migrations import LATEST_VERSION, MIGRATIONS, migrate, schema_version
-from rig.store.runs import (all_readings, append_event, committed_readings, create_run, get_run, list_runs,
-                            next_pose_index, record_reading, release_stand, run_events, run_state,
+from rig.store.runs import (all_readings, append_event, attempts_by_pose, committed_readings, committed_values,
+                            create_run, get_run, list_runs, next_pose_index, record_reading, release_stand, run_events, run_state,
                             unfinished_runs)
 from rig.store.schema import ACTIVE_STATES, ROLES, RUN_STATES, TERMINAL_STATES
 from rig.store.stands import ensure_probe, get_probe, get_stand, list_probes, list_stands, upsert_stand

@@ -13,6 +13,13 @@ def plain(value: Any, non_finite: str = "refuse") -> Any:
     NaN and infinities (JSON has none) are refused with a clear error, or become null when
     non_finite="null" (a certificate says "no value" rather than failing to issue).
     """
+    kind = type(value)  # exact types first: a certificate body is ~20,000 plain floats, lists and dicts
+    if kind is float:
+        return value if math.isfinite(value) else _non_finite(non_finite)
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
+    if kind is list and all(type(v) is float for v in value) and all(map(math.isfinite, value)):
+        return list(value)
     if isinstance(value, dict):
         return {str(k): plain(v, non_finite) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -24,14 +31,16 @@ def plain(value: Any, non_finite: str = "refuse") -> Any:
     if isinstance(value, int):
         return int(value)
     if isinstance(value, float):
-        if not math.isfinite(value):
-            if non_finite == "null":
-                return None
-            raise ValueError("a value is NaN or infinite; store null (None) for a missing number instead")
-        return float(value)
+        return float(value) if math.isfinite(value) else _non_finite(non_finite)
     if hasattr(value, "item"):
         return plain(value.item(), non_finite)
     raise TypeError(f"cannot store a {type(value).__name__} as JSON; convert it to numbers, text, lists or dicts")
+
+
+def _non_finite(non_finite: str) -> None:
+    if non_finite == "null":
+        return None
+    raise ValueError("a value is NaN or infinite; store null (None) for a missing number instead")
 
 
 def dumps(value: Any) -> str:

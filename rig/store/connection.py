@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sqlite3
+import threading
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterator
@@ -61,7 +62,26 @@ def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
     # fine, but a lost certificate after reporting PASS would not).
     conn.execute("PRAGMA synchronous = FULL")
     db.path = db_path  # type: ignore[attr-defined]  # where it lives, for backup and the key folder
+    db.writer_lock = _writer_lock(db_path)  # type: ignore[attr-defined]
     return db
+
+
+_writer_locks: dict[str, threading.Lock] = {}
+_writer_locks_guard = threading.Lock()
+
+
+def _writer_lock(db_path: Path) -> threading.Lock:
+    """The one lock this process's writers of this database file queue on before BEGIN IMMEDIATE.
+
+    Why, when SQLite has its own lock: a writer that finds SQLite's lock taken sleeps in the busy
+    handler, 1, 2, 5 ... then 100 ms at a time, and meanwhile newer writers take the lock; with 16
+    runs finishing at once a pose's commit waited 0.7 s behind their certificates. Threads blocked
+    on this lock wake the moment it is released. Writers in other processes still meet SQLite's lock
+    and its busy timeout.
+    """
+    key = os.path.realpath(db_path)
+    with _writer_locks_guard:
+        return _writer_locks.setdefault(key, threading.Lock())
 
 
 def open_db(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
@@ -104,20 +124,27 @@ def write_transaction(db: sqlite_utils.Database) -> Iterator[sqlite_utils.Databa
         with db.atomic():
             yield db
         return
-    db.conn.execute("BEGIN IMMEDIATE")
+    writer_lock = getattr(db, "writer_lock", None) or _writer_lock(db_path_of(db) or Path(":memory:"))
+    if not writer_lock.acquire(timeout=BUSY_TIMEOUT_MS / 1000):
+        raise sqlite3.OperationalError(f"database is locked: another writer of this process held it for "
+                                       f"{BUSY_TIMEOUT_MS / 1000:g} s")
     try:
-        yield db
-    except BaseException:
-        if db.conn.in_transaction:
-            db.conn.execute("ROLLBACK")
-        raise
-    else:
+        db.conn.execute("BEGIN IMMEDIATE")
         try:
-            db.conn.execute("COMMIT")
+            yield db
         except BaseException:
             if db.conn.in_transaction:
                 db.conn.execute("ROLLBACK")
             raise
+        else:
+            try:
+                db.conn.execute("COMMIT")
+            except BaseException:
+                if db.conn.in_transaction:
+                    db.conn.execute("ROLLBACK")
+                raise
+    finally:
+        writer_lock.release()
 
 
 def utc_now() -> str:

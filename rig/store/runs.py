@@ -210,6 +210,26 @@ def committed_readings(db: sqlite_utils.Database, run_id) -> list[dict]:
     return [_decode_reading(row) for row in rows]
 
 
+#: pose_readings' columns of plain numbers and names: everything but raw_samples and extra (JSON).
+VALUE_COLUMNS = ("id", "run_id", "pose_index", "attempt", "position", "inclination_deg", "toolface_deg", "azimuth_deg",
+                 "stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg", "ax", "ay", "az",
+                 "ax_std", "ay_std", "az_std", "bx", "by", "bz", "count", "rejected_count", "temperature_c", "at")
+
+
+def committed_values(db: sqlite_utils.Database, run_id) -> list[dict]:
+    """committed_readings without the JSON columns: what a fit needs, without decoding every raw sample
+    (that decoding was nine tenths of a 36-pose fit's time)."""
+    rows = db.query(f"SELECT {', '.join(VALUE_COLUMNS)} FROM committed_pose_readings WHERE run_id = ? "
+                    "ORDER BY pose_index", [_run_id(run_id)])
+    return list(rows)
+
+
+def attempts_by_pose(db: sqlite_utils.Database, run_id) -> dict[int, int]:
+    """The highest attempt committed at each pose index of the run."""
+    return dict(db.execute("SELECT pose_index, MAX(attempt) FROM pose_readings WHERE run_id = ? GROUP BY pose_index",
+                           [_run_id(run_id)]).fetchall())
+
+
 def all_readings(db: sqlite_utils.Database, run_id) -> list[dict]:
     """Every attempt of every pose (superseded attempts too), in commit order."""
     rows = db.query("SELECT * FROM pose_readings WHERE run_id = ? ORDER BY id", [_run_id(run_id)])
