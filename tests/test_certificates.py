@@ -15,7 +15,7 @@ from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 from rig import store
 from rig.certificates import content, firmware, render, signing
 from rig.certificates.demo import record_simulated_run, simulated_facts
-from rig.certificates.issue import issue_certificate, reissue_certificate, trusted_keys_for
+from rig.certificates.issue import PENDING_NUMBER, issue_certificate, reissue_certificate, trusted_keys_for
 
 
 @pytest.fixture
@@ -253,3 +253,11 @@ def test_concurrent_issues_get_distinct_numbers(tmp_path, monkeypatch):
         thread.join(30)
     assert errors == []
     assert sorted(n[-6:] for n in numbers) == ["000001", "000002", "000003", "000004"]
+    check = store.open_db(path)
+    try:  # each body was built before its number was taken: the stored, signed body has the real one
+        for row in check.execute("SELECT number, body FROM certificates"):
+            assert json.loads(row[1])["number"] == row[0] and PENDING_NUMBER not in row[1]
+        for number in numbers:
+            assert signing.verify(store.get_certificate(check, number)["certificate"])[0]
+    finally:
+        check.close()

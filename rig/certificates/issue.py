@@ -8,6 +8,7 @@ database.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from datetime import datetime, timezone
 
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
@@ -26,15 +27,28 @@ def _now() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
-def issue_certificate(db, run_id, verification: dict | None, authorised_by: str | dict, *,
-                      key: Ed25519PrivateKey | None = None, key_dir=None, laboratory: dict | None = None,
-                      result: str | None = None, conditions: dict | None = None,
-                      solution: dict | None = None, issued_at: str | None = None,
-                      include_raw_samples: bool = True) -> dict:
-    """Build, sign and store the certificate of a run; returns {"id", "number", "certificate"}.
+#: The number a prepared body carries until commit_certificate gives it its real one.
+PENDING_NUMBER = "(number given when committed)"
 
-    solution defaults to the run's latest stored solution (store_solution). Pass or fail alike: every
-    finished run gets one. Raises CertificateContentError when the run lacks readings or a solution.
+
+@dataclass(frozen=True)
+class PreparedCertificate:
+    """A certificate body built and checked, waiting for its number, its signature and its row."""
+
+    body: dict
+    issued_at: str
+    key: Ed25519PrivateKey
+
+
+def prepare_certificate(db, run_id, verification: dict | None, authorised_by: str | dict, *,
+                        key: Ed25519PrivateKey | None = None, key_dir=None, laboratory: dict | None = None,
+                        result: str | None = None, conditions: dict | None = None,
+                        solution: dict | None = None, issued_at: str | None = None,
+                        include_raw_samples: bool = True) -> PreparedCertificate:
+    """Everything of issuing that needs no write lock: read the run, build the body (readings, raw samples).
+
+    Why apart from commit_certificate: building a 54-pose body takes tens of milliseconds, and inside
+    the write transaction every other run's commit waited for it (docs/benchmarks-load.md).
     """
     key = key or signing_key_for(db, key_dir)
     run = store.run_state(db, run_id)
@@ -45,15 +59,31 @@ def issue_certificate(db, run_id, verification: dict | None, authorised_by: str 
         raise content.CertificateContentError(f"run {run_id} has no stored solution; store_solution first")
     readings = store.committed_readings(db, run_id)
     issued_at = issued_at or _now()
+    body = content.build(number=PENDING_NUMBER, run=run, stand=stand, solution=solution, readings=readings,
+                         verification=verification, authorised_by=authorised_by, issued_at=issued_at,
+                         probe_model=probe.get("model"), laboratory=laboratory, result=result,
+                         conditions=conditions, include_raw_samples=include_raw_samples)
+    return PreparedCertificate(body, issued_at, key)
+
+
+def commit_certificate(db, prepared: PreparedCertificate) -> dict:
+    """Take the next number, sign and store, in one write transaction (or the caller's); returns
+    {"id", "number", "certificate"}. Two runs finishing at once cannot get the same number."""
     with write_transaction(db):
-        number = store.next_certificate_number(db, int(issued_at[:4]))
-        body = content.build(number=number, run=run, stand=stand, solution=solution, readings=readings,
-                             verification=verification, authorised_by=authorised_by, issued_at=issued_at,
-                             probe_model=probe.get("model"), laboratory=laboratory, result=result,
-                             conditions=conditions, include_raw_samples=include_raw_samples)
-        certificate = signing.sign(body, key, signed_at=issued_at)
+        number = store.next_certificate_number(db, int(prepared.issued_at[:4]))
+        certificate = signing.sign({**prepared.body, "number": number}, prepared.key, signed_at=prepared.issued_at)
         certificate_id = store.store_certificate(db, certificate)
     return {"id": certificate_id, "number": number, "certificate": certificate}
+
+
+def issue_certificate(db, run_id, verification: dict | None, authorised_by: str | dict, **options) -> dict:
+    """Build, sign and store the certificate of a run; returns {"id", "number", "certificate"}.
+
+    ``options`` are prepare_certificate's. solution defaults to the run's latest stored solution
+    (store_solution). Pass or fail alike: every finished run gets one. Raises CertificateContentError
+    when the run lacks readings or a solution.
+    """
+    return commit_certificate(db, prepare_certificate(db, run_id, verification, authorised_by, **options))
 
 
 def reissue_certificate(db, id_or_number, reason: str, authorised_by: str | dict, *,

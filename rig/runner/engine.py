@@ -34,8 +34,8 @@ from rig.runner.plan import PlannedPose, RunPlan
 from rig.stand.base import Stand, WaitCancelled
 from rig.store import (
     TERMINAL_STATES,
-    all_readings,
     append_event,
+    attempts_by_pose,
     create_run,
     next_pose_index,
     open_db,
@@ -339,7 +339,7 @@ class _RunExecution:
         self._measure_from(next_pose_index(self.db, self.run_id), count)
         flagged = outliers(fit_calibration(self.db, self.run_id, self.plan, self.options))
         if self.options.remeasure_outliers and flagged:
-            attempts = _attempts(self.db, self.run_id)
+            attempts = attempts_by_pose(self.db, self.run_id)
             again = sorted({o["pose_index"] for o in flagged if attempts.get(o["pose_index"], 1) == 1})
             for index in again:
                 append_event(self.db, self.run_id, "note", pose_index=index,
@@ -522,13 +522,6 @@ class WrongProbe(DeviceError):
 
 class _Shutdown(Exception):
     pass
-
-
-def _attempts(db, run_id: int) -> dict[int, int]:
-    attempts: dict[int, int] = {}
-    for row in all_readings(db, run_id):
-        attempts[row["pose_index"]] = max(attempts.get(row["pose_index"], 0), row["attempt"])
-    return attempts
 
 
 def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, settle_attempts: int) -> dict:

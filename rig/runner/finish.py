@@ -18,10 +18,10 @@ from rig.calibration.magnetic import ProbeCalibration, SurveyDecisionRule, fit_m
 from rig.calibration.models import get_model
 from rig.calibration.solver import CalibrationError, fit_at_angles
 from rig.calibration.verification import DecisionRule, verify
-from rig.certificates.issue import issue_certificate
+from rig.certificates.issue import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
-from rig.store import append_event, committed_readings, store_solution, write_transaction
+from rig.store import append_event, committed_values, store_solution, write_transaction
 
 
 @dataclass
@@ -47,7 +47,7 @@ class _Readings:
 
 def _readings_of(db, run_id: int, indices: list[int]) -> _Readings:
     wanted = set(indices)
-    rows = [row for row in committed_readings(db, run_id) if row["pose_index"] in wanted]
+    rows = [row for row in committed_values(db, run_id) if row["pose_index"] in wanted]
     missing = wanted - {row["pose_index"] for row in rows}
     if missing:
         raise RuntimeError(f"run {run_id} lacks readings of poses {sorted(missing)}; resume it to measure them")
@@ -113,10 +113,11 @@ def finish_run(db, run_id: int, plan: RunPlan, options: RunOptions, authorised_b
     record = verification_record(db, run_id, plan, options, calibration)
     result = record["result"] if record else ("pass" if not outliers(calibration) else "fail")
     solution_dict = calibration.to_dict()
-    with write_transaction(db):
-        store_solution(db, run_id, solution_dict)
-        issued = issue_certificate(db, run_id, record, authorised_by or "rig (automatic decision rule)",
+    prepared = prepare_certificate(db, run_id, record, authorised_by or "rig (automatic decision rule)",
                                    solution=solution_dict, result=None if record else result)
+    with write_transaction(db):  # short: the body is built; number, signature, rows and state commit together
+        store_solution(db, run_id, solution_dict)
+        issued = commit_certificate(db, prepared)
         summary = {
             "result": result,
             "certificate_id": issued["id"],
