@@ -72,8 +72,9 @@ class Stand(abc.ABC):
     name: str
     #: How often wait_in_position reads the state; small, because the overhead per pose counts.
     poll_interval_s: float = 0.005
-    #: ... and while the stand still reports itself moving, which is most of a move: a fifth of the
-    #: requests on the wire (a line of 16 stands polled every 5 ms is 3,200 requests a second).
+    #: ... and while the stand still reports itself moving and is more than two such intervals from
+    #: its target at the speed it moves: a fifth of the requests on the wire (a line of 16 stands polled
+    #: every 5 ms is 3,200 requests a second), without adding up to 25 ms to every pose's wait.
     moving_poll_interval_s: float = 0.025
 
     def __init__(self, name: str):
@@ -120,6 +121,7 @@ class Stand(abc.ABC):
             raise DeviceError(self.name, "wait_in_position called before any move_to or home")
         deadline = time.monotonic() + timeout_s
         in_position_since: float | None = None
+        previous: tuple[float, StandState] | None = None
         while True:
             if cancel is not None and cancel():
                 raise WaitCancelled(self.name, "the wait for the stand was cancelled")
@@ -137,8 +139,38 @@ class Stand(abc.ABC):
                 in_position_since = None
             if now >= deadline:
                 raise DeviceTimeout(self.name, self._not_there(state, errors, timeout_s, tolerance_deg))
-            interval_s = self.moving_poll_interval_s if state.moving else self.poll_interval_s
+            interval_s = self._poll_interval_s(previous, (now, state), tolerance_deg)
+            if in_position_since is not None:  # the poll that ends the dwell comes when the dwell ends
+                interval_s = min(interval_s, max(0.0, in_position_since + dwell_s - now))
+            previous = (now, state)
             time.sleep(min(interval_s, max(0.0, deadline - now)))
+
+    def _poll_interval_s(self, previous: tuple[float, StandState] | None, current: tuple[float, StandState],
+                         tolerance_deg: float) -> float:
+        """The long interval while the stand is moving and far from the target, else the short one.
+
+        "Far" is judged from the last two readbacks: at the speed each axis moved between them, the
+        slowest axis still outside the tolerance needs more than two long intervals to arrive. An axis
+        that moved nothing but is outside the tolerance (not started yet) counts as far. A stand that
+        decelerates arrives later than that estimate, so the short interval starts early, never late.
+        """
+        now, state = current
+        if not state.moving:
+            return self.poll_interval_s
+        if previous is None:
+            return self.moving_poll_interval_s
+        then, before = previous
+        elapsed_s = now - then
+        arrival_s = 0.0
+        for axis, target in zip(AXES, self.target):
+            error_deg = abs(axis_error_deg(axis, state.angle_deg(axis), target))
+            if error_deg <= tolerance_deg:
+                continue
+            moved_deg = abs(axis_error_deg(axis, state.angle_deg(axis), before.angle_deg(axis)))
+            if moved_deg <= 0.0 or elapsed_s <= 0.0:
+                return self.moving_poll_interval_s
+            arrival_s = max(arrival_s, error_deg * elapsed_s / moved_deg)
+        return self.moving_poll_interval_s if arrival_s > 2 * self.moving_poll_interval_s else self.poll_interval_s
 
     def _not_there(self, state: StandState, errors: dict, timeout_s: float, tolerance_deg: float) -> str:
         late = [f"{axis} at {state.angle_deg(axis):.3f} deg (target {target:.3f}, off {errors[axis]:+.3f})"
