@@ -452,6 +452,7 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
                        / (sim_samples[-1]["t"] - sim_samples[0]["t"])) if len(sim_samples) > 1 else None
     result = {
         "stands": stands, "time_scale": time_scale, "protocols": protocols, "rate": rate,
+        "measured_on": datetime.now().strftime("%Y-%m-%d"),
         "elapsed_s": elapsed, "runs": len(run_ids),
         "completed": sum(1 for r in run_ids if outcome["states"].get(r) == "completed"),
         "certificates": sum(outcome["certificates"].get(r, 0) for r in run_ids),
@@ -549,6 +550,36 @@ def split_table(results: list[dict]) -> str:
     return "\n".join(rows)
 
 
+RESULTS_BEGIN, RESULTS_END = "<!-- line_load.py results: begin -->", "<!-- line_load.py results: end -->"
+
+
+def results_block(results: list[dict]) -> str:
+    """The page's measured part: the two tables and the p99 by protocol, as the script last measured them."""
+    first = results[0]
+    lines = [RESULTS_BEGIN, "",
+             f"`.venv/bin/python benchmarks/line_load.py --time-scale {first['time_scale']:g}`, "
+             f"{first.get('measured_on') or datetime.now().strftime('%Y-%m-%d')}, simulator {first['simulator']}, {first['rate']:g} requests/s, "
+             f"protocols {first['protocols']} cycled.", "", table(results), "", split_table(results), "",
+             "Overhead p99 by the stand's protocol: " + "; ".join(
+                 f"{r['stands']} stands " + " / ".join("–" if v != v else f"{v:.0f}"  # NaN: no stand of it
+                                                        for v in r["overhead_p99_ms_by_protocol"].values())
+                 for r in results) + f" ms ({' / '.join(first['overhead_p99_ms_by_protocol'])}). "
+             "Simulator CPU %: " + ", ".join(f"{r['stands']} stands {r['sim_cpu_percent']:.0f}"
+                                              for r in results if r.get("sim_cpu_percent") is not None) + ".",
+             "", RESULTS_END]
+    return "\n".join(lines)
+
+
+def write_results(results: list[dict], page: Path) -> None:
+    """Replace the page's results block (between the markers) with these results; the prose stays."""
+    text = page.read_text(encoding="utf-8")
+    begin, end = text.find(RESULTS_BEGIN), text.find(RESULTS_END)
+    if begin < 0 or end < begin:
+        raise SystemExit(f"{page} has no results markers ({RESULTS_BEGIN} ... {RESULTS_END}); add them where "
+                         "the tables belong")
+    page.write_text(text[:begin] + results_block(results) + text[end + len(RESULTS_END):], encoding="utf-8")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--stands", type=int, nargs="*", default=list(TICKS))
@@ -567,8 +598,9 @@ def main(argv=None) -> int:
             for key in ("overhead_ms", "latency_ms", "wait_overhead_ms", "sample_overhead_ms", "rest_overhead_ms"):
                 r[key] = {int(q): v for q, v in r[key].items()}
         plot(results, REPO / "docs" / "benchmarks-load.png")
-        print(table(results))
-        print(split_table(results))
+        write_results(results, REPO / "docs" / "benchmarks-load.md")
+        rebuild()
+        print(results_block(results))
         return 0
     results = []
     for n in args.stands:
@@ -579,7 +611,8 @@ def main(argv=None) -> int:
     if not args.no_write:
         Path(args.json).write_text(json.dumps(results, indent=1, default=str))
         plot(results, REPO / "docs" / "benchmarks-load.png")
-        rebuild()  # the tables in docs/benchmarks-load.md are written from the JSON by hand: keep the page current
+        write_results(results, REPO / "docs" / "benchmarks-load.md")
+        rebuild()
     return 0
 
 
