@@ -1,7 +1,7 @@
 """Each simulator fault, on a run started over the API, ends in its documented state as GET /api/runs/{id}
 reports it (docs/protocols.md "Faults", docs/runner.md "States").
 
-One `rig serve --simulate 7` (Modbus TCP, ASCII and RTU stands mixed), one run per fault, all at once. The
+One `rig serve --simulate 10` (Modbus TCP, ASCII and RTU stands mixed), one run per fault, all at once. The
 in-process simulator's control socket is the address `rig serve` prints at start ("simulator control").
 
 | fault | injected after a few poses | expected, as the API reports it |
@@ -13,6 +13,10 @@ in-process simulator's control socket is the address `rig serve` prints at start
 | estop | E-stop pressed | failed, the reason says estop |
 | probe_disconnect | probe silent | suspended (reason names the probe); cleared: completed |
 | flapping link | probe_disconnect on/off five times | completed; no pose measured twice |
+| cable flapping (ASCII) | stand_disconnect on 0.15 s / off 0.25 s, five times | completed; no pose measured twice |
+| cable pulled (RTU, TCP) | stand_disconnect for longer than timeout x tries | suspended (reason names the stand); plugged back: completed |
+
+The protocols cycle TCP, ASCII, RTU: the cable of sim-8 is ASCII, of sim-9 RTU, of sim-10 TCP.
 """
 
 from __future__ import annotations
@@ -65,7 +69,8 @@ def finished(run):
     return run["state"] in ("completed", "failed", "aborted")
 
 
-SCENARIOS = ["drop", "corrupt", "delay", "stall", "estop", "probe_disconnect", "flapping"]
+SCENARIOS = ["drop", "corrupt", "delay", "stall", "estop", "probe_disconnect", "flapping",
+             "cable_flapping", "cable_pulled_rtu", "cable_pulled_tcp"]
 
 
 @pytest.fixture(scope="module")
@@ -112,12 +117,18 @@ def scenario(server, stand_id, serial, name, outcome: dict) -> None:
                 time.sleep(0.3)
                 outcome["held"] = run_of(client, run_id)["poses_done"] == held  # nothing measured meanwhile
                 fault("probe_disconnect", False)
-            elif name == "flapping":
+            elif name in ("flapping", "cable_flapping"):
+                which = "probe_disconnect" if name == "flapping" else "stand_disconnect"
                 for _ in range(5):
-                    fault("probe_disconnect", True)
+                    fault(which, True)
                     time.sleep(0.15)
-                    fault("probe_disconnect", False)
+                    fault(which, False)
                     time.sleep(0.25)
+            elif name.startswith("cable_pulled"):
+                fault("stand_disconnect", True)
+                outcome["while"] = wait_for(client, run_id, lambda r: r["state"] == "suspended" or finished(r), 40,
+                                            "suspension")
+                fault("stand_disconnect", False)
             outcome["final"] = wait_for(client, run_id, finished, 90, "the end of the run")
         finally:
             send(control, {"cmd": "clear", "stand": stand_id})
@@ -149,7 +160,7 @@ def test_each_fault_ends_in_its_documented_state(line):
     for name in ("drop", "corrupt"):  # a retry absorbs them: never suspended
         assert final[name]["state"] == "completed", summary
         assert "suspended" not in [s for s, _ in journal[name]], journal[name]
-    for name in ("delay", "probe_disconnect"):
+    for name in ("delay", "probe_disconnect", "cable_pulled_rtu", "cable_pulled_tcp"):
         assert outcomes[name]["while"]["state"] == "suspended", summary
         assert final[name]["state"] == "completed", summary
         states = [s for s, _ in journal[name]]
@@ -163,6 +174,9 @@ def test_each_fault_ends_in_its_documented_state(line):
     assert final["stall"]["state"] == "failed" and "stall" in final["stall"]["reason"], summary
     assert final["estop"]["state"] == "failed" and "estop" in final["estop"]["reason"], summary
     assert final["flapping"]["state"] == "completed", summary
+    assert final["cable_flapping"]["state"] == "completed", summary
+    for name, stand_id in (("cable_pulled_rtu", "sim-9"), ("cable_pulled_tcp", "sim-10")):
+        assert stand_id in outcomes[name]["while"]["reason"], outcomes[name]["while"]  # names the stand
 
     with httpx.Client(base_url=line.url, headers={"Authorization": f"Bearer {line.tokens['qa']}"}) as client:
         for name, run in final.items():

@@ -58,6 +58,15 @@ def test_a_silent_stand_is_a_timeout_naming_it(sim):
             stand.read_state()
 
 
+def test_a_pulled_cable_is_a_timeout_and_plugging_it_back_recovers(sim):
+    with ascii_stand(sim, timeout_s=0.05, retries=1) as stand:
+        sim.stands[0].faults.set("stand_disconnect", True)
+        with pytest.raises(DeviceTimeout, match=r"ascii-1: 'ST\?': no reply after 2 tries"):
+            stand.read_state()
+        sim.stands[0].faults.set("stand_disconnect", False)
+        assert stand.read_state().alarms == []
+
+
 def test_a_move_refused_by_estop_is_an_estop_alarm(sim):
     with ascii_stand(sim) as stand:
         sim.stands[0].faults.set("estop", True)

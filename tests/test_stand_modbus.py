@@ -222,3 +222,23 @@ def test_the_driver_reconnects_after_the_server_restarts_on_the_same_port():
     with SimulatedLine(stands=1, modbus_port=port, time_scale=TIME_SCALE):
         assert stand.read_state().alarms == []
     stand.close()
+
+
+@pytest.mark.parametrize("protocol", ["modbus_tcp", "modbus_rtu"])
+def test_a_pulled_cable_is_a_bounded_error_naming_the_stand_and_plugging_it_back_recovers(sim, protocol):
+    url = (f"modbus-tcp://{endpoint(sim, 'modbus_tcp')}" if protocol == "modbus_tcp"
+           else f"modbus-rtu://{endpoint(sim, 'modbus_rtu', 0)}?baud=19200&unit=1")
+    stand = open_stand(url, name="pulled", timeout_s=0.1, retries=1)
+    try:
+        assert stand.read_state().alarms == []
+        sim.stands[0].faults.set("stand_disconnect", True)
+        started = time.monotonic()
+        with pytest.raises((LinkLost, DeviceTimeout), match="pulled"):
+            stand.read_state()
+        assert time.monotonic() - started < 2.0  # 2 tries of 0.1 s, reconnects included
+        with pytest.raises((LinkLost, DeviceTimeout)):  # and it stays out while unplugged
+            stand.read_state()
+        sim.stands[0].faults.set("stand_disconnect", False)
+        assert stand.read_state().alarms == []
+    finally:
+        stand.close()

@@ -22,6 +22,8 @@ FAULTS = {
     "stall": "axis name or '': that axis stops following; stall alarm after 0.5 sim s",
     "following_error": "axis name or '': latch a following-error alarm on that axis",
     "estop": "bool: E-stop pressed (axes halt, moves refused, alarm latched until reset after release)",
+    "stand_disconnect": "bool: the stand's cable is pulled: Modbus TCP connections dropped and refused, "
+                        "RTU and ASCII replies never sent",
     "probe_disconnect": "bool: the probe goes silent (pty) and its TCP port drops and refuses connections",
     "probe_corrupt": "int: corrupt the next N probe frames (alternately a bad checksum and a truncated frame)",
     "probe_corrupt_rate": "float: corrupt each probe frame with this probability",
@@ -44,6 +46,7 @@ class Faults:
     stall: str = ""
     following_error: str = ""
     estop: bool = False
+    stand_disconnect: bool = False
     probe_disconnect: bool = False
     probe_corrupt: int = 0
     probe_corrupt_rate: float = 0.0
@@ -80,7 +83,9 @@ class Faults:
         return asdict(self)
 
     def take_drop(self) -> bool:
-        """Should this stand reply be dropped? Consumes one count."""
+        """Should this stand reply be dropped? Consumes one count (a pulled cable drops all, consuming none)."""
+        if self.stand_disconnect:
+            return True
         if self.drop > 0:
             self.drop -= 1
             return True

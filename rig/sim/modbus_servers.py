@@ -40,12 +40,14 @@ class ModbusTcpServer:
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         self._writers.add(writer)
         try:
-            while True:
+            while not self.stand.faults.stand_disconnect:  # a pulled cable: drop the connection, refuse new ones
                 header = await reader.readexactly(7)
                 transaction, protocol, length, unit = struct.unpack(">HHHB", header)
                 if protocol != 0 or not 2 <= length <= 254:
                     break  # not Modbus: drop the connection as real devices do
                 pdu = await reader.readexactly(length - 1)
+                if self.stand.faults.stand_disconnect:
+                    break
                 self.stand.requests += 1
                 if unit in (self.stand.unit_id, 0, 255):
                     reply = handle_pdu(self.stand, pdu)
