@@ -53,7 +53,12 @@ def kill_9(server: line_load.Server) -> None:
     server.process.wait(10)
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+#: seed -> the ranges of committed poses (of the first run) at which the server is killed, one kill each:
+#: in calibration, twice, and in verification (after the fit, before the certificate).
+KILL_WINDOWS = {1: [(2, 18)], 2: [(2, 18), (22, 34)], 3: [(40, 52)]}
+
+
+@pytest.mark.parametrize("seed", sorted(KILL_WINDOWS))
 def test_kill_9_mid_run_then_restart_resumes_every_run(tmp_path, seed):
     rng = random.Random(seed)
     server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=seed)
@@ -65,9 +70,9 @@ def test_kill_9_mid_run_then_restart_resumes_every_run(tmp_path, seed):
             run_ids = [client.post("/api/runs", json={"stand_id": stand, "probe_serial": serial}).json()["id"]
                        for stand, serial in sorted(hints.items())]
         urls_before = dict(query(server.db, "SELECT id, url FROM stands"))
-        kills = 2 if seed == 2 else 1
-        for k in range(kills):
-            kill_at = rng.randint(2 + 20 * k, 18 + 20 * k)
+        kills = len(KILL_WINDOWS[seed])
+        for low, high in KILL_WINDOWS[seed]:
+            kill_at = rng.randint(low, high)
             wait_until(lambda: committed(server.db, run_ids[0]) >= kill_at, 60, f"{kill_at} committed poses")
             kill_9(server)
             assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
