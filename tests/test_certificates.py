@@ -113,6 +113,16 @@ def test_wrong_key_fails(issued):
     assert signing.verify(swapped) == (False, "the certificate has no signature block")
 
 
+def test_check_tells_intact_and_trusted_apart_in_one_pass(db, issued):
+    certificate = issued["certificate"]
+    assert signing.check(certificate, trusted_keys_for(db))[:2] == (True, True)
+    assert signing.check(certificate, [Ed25519PrivateKey.generate().public_key()])[:2] == (True, False)
+    assert signing.check(certificate)[:2] == (True, None)
+    altered = {**certificate, "probe_serial": certificate["probe_serial"] + "X"}
+    intact, trusted, reason = signing.check(altered, trusted_keys_for(db))
+    assert (intact, trusted) == (False, False) and "altered after signing" in reason
+
+
 def test_canonical_form_survives_non_ascii_and_reserialisation():
     facts = simulated_facts(2)
     body = content.build(number="RIG-2026-000009", authorised_by="质量 李工", laboratory={"name": "煤田地质 校准实验室"},

@@ -145,35 +145,43 @@ def verify(certificate: dict, trusted_public_keys: Iterable | None = None) -> tu
     trusted_public_keys: Ed25519 public (or private) keys, PEM text/bytes, paths of PEM files, raw or
     base64 keys. Without it only the integrity is checked, and the reason says so.
     """
+    intact, trusted, reason = check(certificate, trusted_public_keys)
+    return intact and trusted is not False, reason
+
+
+def check(certificate: dict, trusted_public_keys: Iterable | None = None) -> tuple[bool, bool | None, str]:
+    """(intact, trusted, reason) from one canonicalisation: trusted is None without trusted keys, and
+    False for an intact certificate signed by another key (or one that is not intact)."""
     if not isinstance(certificate, dict):
-        return False, "not a certificate: the JSON is not an object"
+        return False, False, "not a certificate: the JSON is not an object"
     block = certificate.get("signature")
     if not isinstance(block, dict):
-        return False, "the certificate has no signature block"
+        return False, False, "the certificate has no signature block"
     if block.get("algorithm") != ALGORITHM:
-        return False, f"unsupported signature algorithm {block.get('algorithm')!r} (expected {ALGORITHM})"
+        return False, False, f"unsupported signature algorithm {block.get('algorithm')!r} (expected {ALGORITHM})"
     try:
         public = Ed25519PublicKey.from_public_bytes(base64.b64decode(block["public_key"], validate=True))
         signature = base64.b64decode(block["value"], validate=True)
     except (KeyError, ValueError, TypeError) as error:
-        return False, f"the signature block is malformed: {error}"
+        return False, False, f"the signature block is malformed: {error}"
     if block.get("key_id") != key_id(public):
-        return False, "the signature's key_id does not match its public key"
+        return False, False, "the signature's key_id does not match its public key"
     try:
         public.verify(signature, canonical_bytes(certificate))
     except InvalidSignature:
-        return False, "the signature does not match the content: the certificate was altered after signing"
+        return False, False, "the signature does not match the content: the certificate was altered after signing"
     except ValueError as error:  # NaN and the like cannot be canonicalised
-        return False, f"the certificate cannot be canonicalised: {error}"
+        return False, False, f"the certificate cannot be canonicalised: {error}"
     if trusted_public_keys is None:
-        return True, f"signature valid (key {block['key_id'][:16]}…, not checked against a list of trusted keys)"
+        return True, None, (f"signature valid (key {block['key_id'][:16]}…, "
+                            "not checked against a list of trusted keys)")
     try:
         trusted = {key_id(_as_public_key(key)) for key in trusted_public_keys}
     except (ValueError, TypeError) as error:
-        return False, f"a trusted key could not be read: {error}"
+        return True, False, f"a trusted key could not be read: {error}"
     if block["key_id"] not in trusted:
-        return False, f"the signature is intact but key {block['key_id'][:16]}… is not one of the trusted keys"
-    return True, f"signature valid, by trusted key {block['key_id'][:16]}…"
+        return True, False, f"the signature is intact but key {block['key_id'][:16]}… is not one of the trusted keys"
+    return True, True, f"signature valid, by trusted key {block['key_id'][:16]}…"
 
 
 def verify_file(path: str | os.PathLike, trusted_public_keys: Iterable | None = None) -> tuple[bool, str]:

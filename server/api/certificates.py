@@ -119,9 +119,8 @@ def export(certificate_id: str, request: Request, principal: Principal = Depends
 def verify(certificate_id: str, request: Request, principal: Principal = Depends(require(READ))) -> dict:
     with request_db(request) as db:
         row = fetch(db, certificate_id)
-        intact, _ = signing.verify(row["certificate"])
-        trusted, reason = signing.verify(row["certificate"], trusted_keys_for(db))
-    return {"id": row["id"], "number": row["number"], "valid_signature": intact, "trusted_key": trusted,
+        intact, trusted, reason = signing.check(row["certificate"], trusted_keys_for(db))
+    return {"id": row["id"], "number": row["number"], "valid_signature": intact, "trusted_key": bool(trusted),
             "reason": reason, "status": row["status"]}
 
 
