@@ -15,7 +15,7 @@ from fastapi.sse import EventSourceResponse
 
 from rig.runner import RunOptions, RunPlan
 from rig.sequences import SequenceError
-from rig.store import RUN_STATES, committed_readings, find_certificates, list_runs, open_db, run_state
+from rig.store import RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
@@ -90,7 +90,7 @@ def _plan(run: dict) -> list[dict]:
 def run(request: Request, run_id: int = RunId, principal: Principal = Depends(require(READ))) -> dict:
     with request_db(request) as db:
         row = run_state(db, run_id)
-        return {**row, "plan": _plan(row), "readings": committed_readings(db, run_id),
+        return {**row, "plan": _plan(row), "readings": committed_values(db, run_id),  # no JSON columns to decode
                 "certificates": find_certificates(db, run_id=run_id)}
 
 
