@@ -7,12 +7,18 @@ than the server's session_max_age_s is refused even if its cookie survives.
 
 `require(permission)` is the dependency every endpoint declares: no credentials -> 401, a role
 without the permission -> 403. Nothing under /api is anonymous except health and signing in.
+
+A request that changes something with the session cookie (or signs in) must come from this site: a
+browser names the page's origin in `Origin` (or says `Sec-Fetch-Site`) on every such request, and one
+from another site is refused with 403 (`refuse_cross_site`), in case a browser or proxy on the way does
+not honour SameSite. Bearer tokens are not sent by browsers on their own, so they need no such check.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime, timezone
+from urllib.parse import urlsplit
 
 from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
@@ -63,6 +69,8 @@ def current_principal(request: Request,
         token, via = credentials.credentials, "token"
     else:
         token, via = request.cookies.get(SESSION_COOKIE), "session"
+        if token and request.method not in SAFE_METHODS:
+            refuse_cross_site(request)
     if not token:
         raise HTTPException(401, "not signed in: sign in, or send `Authorization: Bearer TOKEN` "
                                  "(make one with `rig tokens create --user NAME`)",
@@ -74,6 +82,21 @@ def current_principal(request: Request,
         raise HTTPException(401, f"the {what}, or its user is disabled: sign in again or ask an admin for a token",
                             headers={"WWW-Authenticate": "Bearer"})
     return principal
+
+
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+
+def refuse_cross_site(request: Request) -> None:
+    """403 unless the request comes from a page of this site (or from no page: curl, scripts)."""
+    origin = request.headers.get("origin")
+    if origin is not None:
+        same = origin != "null" and urlsplit(origin).netloc.lower() == request.headers.get("host", "").lower()
+    else:
+        same = request.headers.get("sec-fetch-site", "same-origin") in ("same-origin", "none")
+    if not same:
+        raise HTTPException(403, f"a request from another site ({origin or 'cross-site'}) may not use the session "
+                                 "cookie: open the rig page itself, or send a bearer token")
 
 
 def require(permission: str):

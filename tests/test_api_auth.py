@@ -114,6 +114,27 @@ def test_session_cookie_sign_in_and_out(server):
     assert stale.status_code == 401
 
 
+def test_a_cookie_request_from_another_site_is_refused_and_a_token_is_not(server):
+    with httpx.Client(base_url=server.url) as browser:
+        signed_in = browser.post("/api/session", json={"name": "operator", "password": server.passwords["operator"]})
+        assert signed_in.status_code == 200
+        evil = {"Origin": "http://evil.example"}
+        abort = browser.post("/api/runs/999999/abort", headers=evil)
+        assert abort.status_code == 403 and "another site (http://evil.example)" in abort.json()["detail"]
+        assert browser.post("/api/runs/999999/abort", headers={"Sec-Fetch-Site": "cross-site"}).status_code == 403
+        assert browser.delete("/api/session", headers=evil).status_code == 403  # not signed out from elsewhere
+        assert browser.get("/api/session", headers=evil).status_code == 200  # reading is not changing
+        same = {"Origin": server.url}
+        assert browser.post("/api/runs/999999/abort", headers=same).status_code == 404  # through to the run
+        assert browser.post("/api/session", headers=evil,
+                            json={"name": "operator", "password": server.passwords["operator"]}).status_code == 403
+        assert browser.delete("/api/session", headers=same).status_code == 204
+    token = server.tokens["operator"]  # a token is never sent by a browser on its own: no origin check
+    response = httpx.post(server.url + "/api/runs/999999/abort",
+                          headers={"Authorization": f"Bearer {token}", "Origin": "http://evil.example"})
+    assert response.status_code == 404
+
+
 def test_wrong_password_is_401_and_failures_are_rate_limited(server):
     wrong = server.post("/api/session", json={"name": "nobody-here", "password": "wrong"})
     assert wrong.status_code == 401 and "wrong" in wrong.json()["detail"]

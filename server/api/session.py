@@ -12,7 +12,7 @@ import math
 from fastapi import APIRouter, Depends, HTTPException, Request, Response
 
 from rig.store import create_token, revoke_token, verify_password
-from server.auth import SESSION_COOKIE, SESSION_LABEL, Principal, current_principal, record
+from server.auth import SESSION_COOKIE, SESSION_LABEL, Principal, current_principal, record, refuse_cross_site
 from server.db import request_db
 from server.errors import declared
 from server.models import Me, SignIn
@@ -27,6 +27,7 @@ def _me(principal: Principal) -> Me:
 @router.post("/session", response_model=Me, responses=declared(401, 422, 429),
              summary="Sign in with name and password; sets the session cookie")
 def sign_in(body: SignIn, request: Request, response: Response) -> Me:
+    refuse_cross_site(request)  # no signing a browser in to someone else's account from another site
     runtime = request.app.state.runtime
     limits = request.app.state.login_limits
     address = request.client.host if request.client else "?"
