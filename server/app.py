@@ -7,7 +7,7 @@ server/static/ (HTML, ES modules, CSS): no build step.
 
 from __future__ import annotations
 
-from contextlib import asynccontextmanager
+from contextlib import asynccontextmanager, closing
 from pathlib import Path
 
 from fastapi import FastAPI
@@ -15,11 +15,12 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from rig import __version__
+from rig.store import open_db
 from server.api import router
 from server.body_limit import BodySizeLimit
 from server.config import ServerSettings
 from server.errors import install_error_handlers
-from server.rate_limit import LoginRateLimiter
+from server.rate_limit import LoginRateLimiter, restore_from_audit
 from server.runtime import Runtime
 
 STATIC_DIR = Path(__file__).parent / "static"
@@ -51,6 +52,8 @@ def create_app(settings: ServerSettings | None = None, runtime: Runtime | None =
         "name": LoginRateLimiter(settings.login_max_failures_per_name, settings.login_window_s),
         "address": LoginRateLimiter(settings.login_max_failures_per_address, settings.login_window_s),
     }
+    with closing(open_db(runtime.db_path)) as db:
+        restore_from_audit(app.state.login_limits, db, settings.login_window_s)
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.include_router(router)

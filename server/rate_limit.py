@@ -3,14 +3,17 @@
 Why both: per name stops many machines guessing one password; per address (with a higher limit,
 as a line's browsers may share one address) stops one machine guessing many names. Only failures
 count, and a success clears the name's record, so a person who mistypes once is not locked out.
-In memory: a restart forgets, which is fine for a line PC.
+The counts live in memory; at start the server replays the last window's sign-ins from the audit log
+(`restore_from_audit`), so restarting the server does not give a guesser a fresh allowance.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections import deque
+from datetime import datetime, timedelta, timezone
 
 
 class LoginRateLimiter:
@@ -34,11 +37,37 @@ class LoginRateLimiter:
             times = self._recent(key, now)
             return self.window_s - (now - times[0]) if len(times) >= self.max_failures else 0.0
 
-    def failed(self, key: str) -> None:
+    def failed(self, key: str, age_s: float = 0.0) -> None:
+        """Count a failure that happened ``age_s`` seconds ago (0: now; more for a replayed one)."""
         now = self._clock()
         with self._lock:
-            self._recent(key, now).append(now)
+            self._recent(key, now).append(now - max(0.0, age_s))
 
     def succeeded(self, key: str) -> None:
         with self._lock:
             self._failures.pop(key, None)
+
+
+def restore_from_audit(limits: dict[str, LoginRateLimiter], db, window_s: float) -> int:
+    """Replay the audit log's sign-ins of the last ``window_s`` into the "name" and "address" limiters.
+
+    Failures count at the time they happened (mapped onto each limiter's clock); a later success
+    clears its name as it did then. Returns how many failures were replayed.
+    """
+    now_wall = datetime.now(timezone.utc)
+    since = (now_wall - timedelta(seconds=window_s)).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    rows = db.execute("SELECT at, action, target, detail FROM audit_log WHERE at >= ? AND action IN "
+                      "('session.sign_in_failed', 'session.sign_in') ORDER BY id", [since]).fetchall()
+    replayed = 0
+    for at, action, target, detail in rows:
+        age_s = (now_wall - datetime.strptime(at, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc)).total_seconds()
+        if action == "session.sign_in":
+            limits["name"].succeeded(target or "")
+            continue
+        address = (json.loads(detail or "{}") or {}).get("address")
+        for kind, key in (("name", target), ("address", address)):
+            if key is not None:
+                limits[kind].failed(key, age_s)
+        replayed += 1
+    return replayed
+

@@ -222,6 +222,25 @@ def test_login_attempts_are_limited_as_documented(live):
                            json={"name": "load-operator", "password": "operator-password-1"}).status_code == 200
 
 
+def test_a_restart_does_not_reset_the_sign_in_limits(tmp_path):
+    """The limits are replayed from the audit log at start: restarting the server gives a guesser nothing."""
+    server = line_load.start_server(tmp_path, 1, 50, "modbus_tcp", seed=4)
+    try:
+        statuses = [httpx.post(server.url + "/api/session", json={"name": "admin", "password": f"guess-{i}"},
+                               timeout=10).status_code for i in range(6)]
+        assert statuses == [401] * 5 + [429], statuses
+    finally:
+        server.stop()
+    again = line_load.start_server(tmp_path, 1, 50, "modbus_tcp", seed=4, db=server.db)
+    try:
+        limited = httpx.post(again.url + "/api/session", json={"name": "admin", "password": "guess-6"}, timeout=10)
+        assert limited.status_code == 429 and int(limited.headers["retry-after"]) > 0, limited.text
+        other = httpx.post(again.url + "/api/session", json={"name": "someone-else", "password": "x"}, timeout=10)
+        assert other.status_code == 401  # only the guessed name is held, and the address is under its limit
+    finally:
+        again.stop()
+
+
 # ----- a certificate altered by one byte ---------------------------------------------------------------------------
 def test_a_certificate_altered_by_one_byte_fails_verification(live):
     headers = {"Authorization": f"Bearer {live.tokens['qa']}"}
