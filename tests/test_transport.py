@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import socket
+import termios
 import threading
 import time
 import tty
 
 import pytest
+import serial
 
 from rig.transport import DeviceTimeout, LinkLost, SerialLine
 from rig.transport.modbus import ModbusEndpoint, ModbusLink, modbus_link
@@ -110,3 +113,55 @@ def test_a_socket_line_whose_peer_closes_is_link_lost():
         line.read_line()
     line.close()
     server.close()
+
+
+class _InterruptedPort(serial.Serial):
+    """A real posix port on a pty whose termios calls fail with EINTR ``interruptions`` more times, as they do
+    when a signal reaches the process (a profiler attaching made a run fail this way)."""
+
+    interruptions = 0
+
+    def _interrupt(self):
+        if self.interruptions > 0:
+            self.interruptions -= 1
+            raise termios.error(errno.EINTR, "Interrupted system call")
+
+    def _reconfigure_port(self, force_update=False):
+        if self.is_open:
+            self._interrupt()
+        super()._reconfigure_port(force_update)
+
+    def reset_input_buffer(self):
+        self._interrupt()
+        super().reset_input_buffer()
+
+
+@pytest.fixture
+def interrupted_line():
+    peer, device = os.openpty()
+    tty.setraw(device)
+    port = _InterruptedPort(os.ttyname(device), timeout=0.2)
+    line = SerialLine(f"interrupted://{os.ttyname(device)}", "probe-1", timeout_s=0.5)
+    line._port = port  # the line's own port, as _open would have made it
+    yield line, peer, port
+    line.drop()
+    os.close(peer)
+    os.close(device)
+
+
+def test_an_interrupted_system_call_is_tried_again_and_the_line_goes_on(interrupted_line):
+    line, peer, port = interrupted_line
+    port.interruptions = 2  # the flush before the write, then the timeout change of the read
+    line.write_line("S 8")
+    assert os.read(peer, 64) == b"S 8\r\n"  # written once, not twice
+    os.write(peer, b"D,1\r\n")
+    assert line.read_line(0.3) == "D,1"
+    assert port.interruptions == 0 and line._port is port  # the same port: nothing dropped
+
+
+def test_a_port_that_keeps_failing_is_a_lost_link_not_a_crash(interrupted_line):
+    line, peer, port = interrupted_line
+    port.interruptions = 100
+    with pytest.raises(LinkLost, match=r"probe-1: write to interrupted://.* failed: .*Interrupted system call"):
+        line.write_line("S 8")
+    assert line._port is None  # dropped: the next exchange reopens it

@@ -7,6 +7,27 @@ or an operator's screen says enough without a traceback.
 
 from __future__ import annotations
 
+import errno
+
+try:
+    from termios import error as _TermiosError
+except ImportError:  # not a POSIX system: pyserial raises OSError there
+    class _TermiosError(Exception):
+        pass
+
+#: What a port itself can raise: OSError (pyserial's SerialException is one) and termios.error, which is
+#: not an OSError and comes from reconfiguring a posix port (a timeout change, a flush).
+PORT_ERRORS = (OSError, _TermiosError)
+
+
+def interrupted(error: BaseException) -> bool:
+    """A system call that a signal interrupted (EINTR): try it again, the port is fine.
+
+    Python retries most calls itself (PEP 475) but not termios' (tcsetattr, tcflush, tcdrain); a
+    signal to the process, or a debugger or profiler attaching, makes those fail once."""
+    code = error.errno if isinstance(error, OSError) else (error.args[0] if error.args else None)
+    return code == errno.EINTR
+
 
 class DeviceError(Exception):
     """A device failed; ``device`` names it (a stand or probe name, or its URL)."""

@@ -20,7 +20,7 @@ from pymodbus import FramerType
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
 
-from rig.transport.errors import DeviceError, DeviceTimeout, LinkLost
+from rig.transport.errors import PORT_ERRORS, DeviceError, DeviceTimeout, LinkLost
 
 DEFAULT_TIMEOUT_S = 0.5
 DEFAULT_RETRIES = 2
@@ -114,7 +114,7 @@ class ModbusLink:
                 lost = False
                 try:
                     response = operation(client)
-                except (ModbusIOException, ConnectionException, ModbusException, OSError) as error:
+                except (ModbusIOException, ConnectionException, ModbusException, *PORT_ERRORS) as error:
                     self.failures += 1
                     last_problem = f"no valid reply to {what} ({type(error).__name__})"
                     self._drop()  # discard late replies; reconnect on the next try

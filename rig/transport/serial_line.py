@@ -14,12 +14,14 @@ import time
 
 import serial
 
-from rig.transport.errors import DeviceTimeout, LinkLost
+from rig.transport.errors import PORT_ERRORS, DeviceTimeout, LinkLost, interrupted
 
 DEFAULT_TIMEOUT_S = 0.5
 #: Longest single blocking read: reads take whatever has arrived (a burst of frames in one call, not
 #: pyserial's byte-by-byte read_until), and the port's timeout changes only near a deadline.
 READ_SLICE_S = 0.05
+#: How many interrupted system calls (EINTR) in a row one read or write takes before the port counts as lost.
+INTERRUPTED_TRIES = 3
 
 
 class SerialLine:
@@ -61,17 +63,28 @@ class SerialLine:
 
     close = drop
 
+    def _port_call(self, what: str, call):
+        """``call()`` on the port, again after an interrupted system call; LinkLost (port dropped) on an error.
+
+        Each call is retried alone, so a line is never written twice: Python itself retries the
+        write's os.write on EINTR, and what fails with EINTR here (tcflush, tcdrain, tcsetattr) can be
+        repeated as it is."""
+        for attempt in range(1, INTERRUPTED_TRIES + 1):
+            try:
+                return call()
+            except PORT_ERRORS as error:
+                if interrupted(error) and attempt < INTERRUPTED_TRIES:
+                    continue
+                self.drop()
+                raise LinkLost(self.device, f"{what} {self.url} failed: {error}") from None
+
     def write_line(self, text: str) -> None:
         with self.lock:
             port = self._open()
-            try:
-                port.reset_input_buffer()  # a late reply to an earlier request is not ours
-                self._received = b""
-                port.write(text.encode("ascii") + self.terminator)
-                port.flush()
-            except (serial.SerialException, OSError) as error:
-                self.drop()
-                raise LinkLost(self.device, f"write to {self.url} failed: {error}") from None
+            self._port_call("write to", port.reset_input_buffer)  # a late reply to an earlier request is not ours
+            self._received = b""
+            self._port_call("write to", lambda: port.write(text.encode("ascii") + self.terminator))
+            self._port_call("write to", port.flush)
 
     def read_line(self, timeout_s: float | None = None) -> str:
         """One line without its terminator; DeviceTimeout if none completes within ``timeout_s``."""
@@ -79,23 +92,19 @@ class SerialLine:
         with self.lock:
             port = self._open()
             deadline = time.monotonic() + timeout_s
-            try:
-                while True:
-                    end = self._received.find(self.terminator)
-                    if end >= 0:
-                        line = self._received[:end]
-                        self._received = self._received[end + len(self.terminator):]
-                        return line.decode("ascii", errors="replace")
-                    remaining = deadline - time.monotonic()
-                    if remaining <= 0:
-                        break
-                    wait_s = min(remaining, READ_SLICE_S)
-                    if port.timeout != wait_s:  # changes only near the deadline: a posix port reconfigures on it
-                        port.timeout = wait_s
-                    self._received += port.read(max(1, port.in_waiting))
-            except (serial.SerialException, OSError) as error:
-                self.drop()
-                raise LinkLost(self.device, f"read from {self.url} failed: {error}") from None
+            while True:
+                end = self._received.find(self.terminator)
+                if end >= 0:
+                    line = self._received[:end]
+                    self._received = self._received[end + len(self.terminator):]
+                    return line.decode("ascii", errors="replace")
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                wait_s = min(remaining, READ_SLICE_S)
+                if port.timeout != wait_s:  # changes only near the deadline: a posix port reconfigures on it
+                    self._port_call("read from", lambda: setattr(port, "timeout", wait_s))
+                self._received += self._port_call("read from", lambda: port.read(max(1, port.in_waiting)))
             buffer = self._received
             detail = f" (partial: {buffer[:40]!r})" if buffer else ""
             raise DeviceTimeout(self.device, f"no reply line within {timeout_s:g} s on {self.url}{detail}")
