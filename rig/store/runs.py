@@ -210,17 +210,16 @@ def committed_readings(db: sqlite_utils.Database, run_id) -> list[dict]:
     return [_decode_reading(row) for row in rows]
 
 
-#: pose_readings' columns of plain numbers and names: everything but raw_samples and extra (JSON).
-VALUE_COLUMNS = ("id", "run_id", "pose_index", "attempt", "position", "inclination_deg", "toolface_deg", "azimuth_deg",
-                 "stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg", "ax", "ay", "az",
-                 "ax_std", "ay_std", "az_std", "bx", "by", "bz", "count", "rejected_count", "temperature_c", "at")
+#: pose_readings' JSON columns; every other column is a plain number or name.
+JSON_COLUMNS = ("raw_samples", "extra")
 
 
 def committed_values(db: sqlite_utils.Database, run_id) -> list[dict]:
     """committed_readings without the JSON columns: what a fit needs, without decoding every raw sample
     (that decoding was nine tenths of a 36-pose fit's time)."""
-    rows = db.query(f"SELECT {', '.join(VALUE_COLUMNS)} FROM committed_pose_readings WHERE run_id = ? "
-                    "ORDER BY pose_index", [_run_id(run_id)])
+    columns = ", ".join(c.name for c in db["pose_readings"].columns if c.name not in JSON_COLUMNS)
+    rows = db.query(f"SELECT {columns} FROM committed_pose_readings WHERE run_id = ? ORDER BY pose_index",
+                    [_run_id(run_id)])
     return list(rows)
 
 
