@@ -132,8 +132,28 @@ def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEF
                    *extra]
     process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                cwd=REPO)
+    lines = read_until_listening(process, timeout_s)
+    found = "".join(lines)
+    url = m.group(1) if (m := re.search(r"open (http://\S+?)/ ", found)) else None
+    control = m.group(1) if (m := re.search(r"simulator control (\S+)", found)) else None
+    if url is None:
+        for started in (process, sim_process):
+            if started is not None and started.poll() is None:
+                started.kill()
+                started.wait(5)
+        raise RuntimeError("rig serve did not start:\n" + "".join(lines))
+
+    drain(process, lines)
+    serials = {stand["id"]: stand["probe_serial"] for stand in endpoints["stands"]} if endpoints else {}
+    server = Server(process, url, db, env, endpoints["control"] if endpoints else control, lines, sim_process,
+                    serials)
+    wait_healthy(url)
+    return server
+
+
+def read_until_listening(process: subprocess.Popen, timeout_s: float) -> list[str]:
+    """`rig serve`'s output up to and including its "open http://..." line (or its exit, or the deadline)."""
     lines: list[str] = []
-    url = control = None
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         line = process.stdout.readline()
@@ -142,32 +162,27 @@ def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEF
                 break
             continue
         lines.append(line)
-        if m := re.search(r"simulator control (\S+)", line):
-            control = m.group(1)
-        if m := re.search(r"open (http://\S+?)/ ", line):
-            url = m.group(1)
+        if "rig serve: open http://" in line:
             break
-    if url is None:
-        for started in (process, sim_process):
-            if started is not None and started.poll() is None:
-                started.kill()
-                started.wait(5)
-        raise RuntimeError("rig serve did not start:\n" + "".join(lines))
+    return lines
 
-    def drain():
-        for rest in process.stdout:
-            lines.append(rest)
-    threading.Thread(target=drain, daemon=True).start()
-    serials = {stand["id"]: stand["probe_serial"] for stand in endpoints["stands"]} if endpoints else {}
-    server = Server(process, url, db, env, endpoints["control"] if endpoints else control, lines, sim_process,
-                    serials)
-    for _ in range(100):
+
+def drain(process: subprocess.Popen, lines: list[str]) -> None:
+    """Keep reading the server's output in the background, so its pipe never fills and blocks it."""
+    def read():
+        for line in process.stdout:
+            lines.append(line)
+    threading.Thread(target=read, daemon=True).start()
+
+
+def wait_healthy(url: str, tries: int = 100) -> None:
+    """Until GET /api/health answers 200, at most ``tries`` times 0.1 s."""
+    for _ in range(tries):
         try:
             if httpx.get(url + "/api/health", timeout=1).status_code == 200:
-                break
+                return
         except httpx.HTTPError:
             time.sleep(0.1)
-    return server
 
 
 def make_tokens(server: Server) -> dict[str, str]:

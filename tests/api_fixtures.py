@@ -28,6 +28,8 @@ import httpx
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+import line_load  # noqa: E402  - starting `rig serve` and reading its banner, shared with the benchmarks
 RIG = [sys.executable, "-m", "rig.cli.main"]
 TIME_SCALE = 50
 START_TIMEOUT_S = 20
@@ -99,35 +101,18 @@ def start_server(tmp: Path, stands: int = 2) -> LiveServer:
     command = [*RIG, "serve", "--host", "127.0.0.1", "--port", str(port), "--db", str(tmp / "rig.db"),
                "--simulate", str(stands), "--time-scale", str(TIME_SCALE)]
     process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO)
-    lines: list[str] = []
-    deadline = time.monotonic() + START_TIMEOUT_S
-    password = None
-    while time.monotonic() < deadline:
-        line = process.stdout.readline()
-        if not line:
-            if process.poll() is not None:
-                break
-            continue
-        lines.append(line)
-        match = re.search(r"first admin created .*user (\S+)\s+password (\S+)", line)
-        if match:
-            password = match.group(2)
-        if "rig serve: open http://" in line:
-            break
-    else:
+    lines = line_load.read_until_listening(process, START_TIMEOUT_S)
+    match = re.search(r"first admin created .*user (\S+)\s+password (\S+)", "".join(lines))
+    password = match.group(2) if match else None
+    if not any("rig serve: open http://" in line for line in lines) and process.poll() is None:
         process.kill()
         raise RuntimeError("rig serve did not start:\n" + "".join(lines))
     if process.poll() is not None or password is None:
         raise RuntimeError("rig serve failed:\n" + "".join(lines))
     url = f"http://127.0.0.1:{port}"
     server = LiveServer(url, tmp / "rig.db", env, process, password, output=lines)
-    _drain(process, lines)
-    for _ in range(50):
-        try:
-            if httpx.get(url + "/api/health", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            time.sleep(0.1)
+    line_load.drain(process, lines)
+    line_load.wait_healthy(url, tries=50)
     server.passwords["admin"] = password
     for role in ("operator", "qa"):
         server.passwords[role] = f"{role}-password-1"
@@ -138,16 +123,6 @@ def start_server(tmp: Path, stands: int = 2) -> LiveServer:
     for stand in server.get("/api/stands/status", "admin").json():
         server.probe_serials[stand["stand_id"]] = stand["probe_serial_hint"]
     return server
-
-
-def _drain(process: subprocess.Popen, lines: list[str]) -> None:
-    """Keep reading the server's output in the background, so its pipe never fills and blocks it."""
-    import threading
-
-    def read():
-        for line in process.stdout:
-            lines.append(line)
-    threading.Thread(target=read, daemon=True).start()
 
 
 _shared: dict = {}
