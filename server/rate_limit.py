@@ -13,7 +13,6 @@ import json
 import threading
 import time
 from collections import deque
-from datetime import datetime, timedelta, timezone
 
 
 class LoginRateLimiter:
@@ -54,13 +53,12 @@ def restore_from_audit(limits: dict[str, LoginRateLimiter], db, window_s: float)
     Failures count at the time they happened (mapped onto each limiter's clock); a later success
     clears its name as it did then. Returns how many failures were replayed.
     """
-    now_wall = datetime.now(timezone.utc)
-    since = (now_wall - timedelta(seconds=window_s)).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
-    rows = db.execute("SELECT at, action, target, detail FROM audit_log WHERE at >= ? AND action IN "
-                      "('session.sign_in_failed', 'session.sign_in') ORDER BY id", [since]).fetchall()
+    rows = db.execute(  # SQLite reads the log's ISO times itself: age in seconds, newest window only
+        "SELECT (julianday('now') - julianday(at)) * 86400.0, action, target, detail FROM audit_log "
+        "WHERE at >= strftime('%Y-%m-%dT%H:%M:%fZ', 'now', ?) AND action IN "
+        "('session.sign_in_failed', 'session.sign_in') ORDER BY id", [f"-{float(window_s)} seconds"]).fetchall()
     replayed = 0
-    for at, action, target, detail in rows:
-        age_s = (now_wall - datetime.strptime(at, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc)).total_seconds()
+    for age_s, action, target, detail in rows:
         if action == "session.sign_in":
             limits["name"].succeeded(target or "")
             continue
