@@ -16,6 +16,7 @@ import numpy as np
 from rig import __version__
 from rig.calibration.frames import gravity_vector
 from rig.calibration.models import AXES, SENSORS, ErrorModel, get_model
+from rig.calibration.outliers import AxisResiduals, standardized_residuals
 from rig.calibration.temperature import (
     DEGREES,
     REFERENCE_TEMPERATURE_C,
@@ -30,7 +31,8 @@ COEFFICIENT_FORMAT_VERSION = 1
 
 #: Relative singular value below which a scaled design matrix counts as rank deficient.
 RANK_TOLERANCE = 1e-9
-#: A pose is an outlier when its externally studentized residual exceeds this on any axis.
+#: A pose is an outlier when its residual exceeds this many of its expected standard deviations on any axis
+#: (rig.calibration.outliers: the probe's noise and the stand's pose error, both estimated from the fit).
 DEFAULT_OUTLIER_THRESHOLD = 4.5
 #: Residuals below this (units of G0) are never flagged: they are round-off, not a slip of the probe.
 OUTLIER_ABSOLUTE_FLOOR = 1e-9
@@ -244,6 +246,7 @@ def fit(
     standard_errors: dict[str, float | None] = {}
     axes: dict[str, dict] = {}
     outliers: list[dict] = []
+    fitted_axes: list[AxisResiduals] = []
     for axis, axis_name in enumerate(AXES):
         names = model.axis_coefficient_names(axis)
         design = model.design_matrix(true_normalised, axis)
@@ -253,23 +256,26 @@ def fit(
         result = _fit_axis(design, measured_normalised[:, axis], names, axis_name)
         coefficients.update(zip(names, result["values"]))
         standard_errors.update(zip(names, result["standard_errors"]))
-        studentized = result["studentized"]
-        flagged = np.flatnonzero(
-            (np.abs(studentized) > outlier_threshold) & (np.abs(result["residuals"]) > OUTLIER_ABSOLUTE_FLOOR)
-        )
-        outliers += [
-            {"pose_index": int(i), "position": positions[i], "axis": axis_name,
-             "studentized_residual": float(studentized[i])}
-            for i in flagged
-        ]
+        fitted_axes.append(AxisResiduals(result["residuals"], result["column_basis"], result["dof"]))
         axes[axis_name] = {
             "rank": result["rank"],
             "parameters": len(names),
             "condition_number": result["condition_number"],
             "rms_residual": g0 * result["rms"],
             "residuals": (g0 * result["residuals"]).tolist(),
-            "studentized_residuals": studentized.tolist(),
         }
+    standardized, spread = standardized_residuals(fitted_axes, true_normalised, outlier_threshold)
+    for axis, axis_name in enumerate(AXES):
+        residuals = fitted_axes[axis].residuals
+        flagged = np.flatnonzero(
+            (np.abs(standardized[:, axis]) > outlier_threshold) & (np.abs(residuals) > OUTLIER_ABSOLUTE_FLOOR)
+        )
+        outliers += [
+            {"pose_index": int(i), "position": positions[i], "axis": axis_name,
+             "studentized_residual": float(standardized[i, axis])}
+            for i in flagged
+        ]
+        axes[axis_name]["studentized_residuals"] = standardized[:, axis].tolist()
     diagnostics = {
         "poses": poses,
         "positions": positions,
@@ -278,6 +284,11 @@ def fit(
         "axes": axes,
         "outliers": sorted(outliers, key=lambda o: (o["pose_index"], o["axis"])),
     }
+    if spread is not None:
+        diagnostics["residual_spread"] = {
+            "probe_noise": g0 * spread.probe_noise,
+            "pose_error_deg": float(np.degrees(spread.pose_error_rad)),
+        }
     if temperatures is not None:
         diagnostics["temperature_c"] = {
             "min": float(temperatures.min()), "max": float(temperatures.max()),
@@ -341,15 +352,6 @@ def _fit_axis(design: np.ndarray, measured: np.ndarray, names: list[str], axis_n
         standard_errors = (np.sqrt(np.diag(covariance_scaled)) / scale).tolist()
     else:
         standard_errors = [None] * parameters
-    leverage = np.sum(u**2, axis=1)
-    studentized = np.zeros(poses)
-    if dof > 1:
-        free = 1.0 - leverage
-        testable = free > 1e-10
-        sigma2_without = (rss - np.where(testable, residuals**2 / np.where(testable, free, 1.0), 0.0)) / (dof - 1)
-        denominator = np.sqrt(np.clip(sigma2_without, 0.0, None) * np.where(testable, free, 1.0))
-        ok = testable & (denominator > 0)
-        studentized[ok] = residuals[ok] / denominator[ok]
     return {
         "values": values.tolist(),
         "standard_errors": standard_errors,
@@ -357,7 +359,8 @@ def _fit_axis(design: np.ndarray, measured: np.ndarray, names: list[str], axis_n
         "rms": float(np.sqrt(rss / poses)),
         "rank": rank,
         "condition_number": float(singular[0] / singular[-1]),
-        "studentized": studentized,
+        "column_basis": u,
+        "dof": dof,
     }
 
 

@@ -94,6 +94,7 @@ def _residuals(solution: dict) -> dict:
         "rms": {axis: axes[axis].get("rms_residual") for axis in axes},
         "poses": rows,
         "outliers": diagnostics.get("outliers", []),
+        **({"spread": diagnostics["residual_spread"]} if diagnostics.get("residual_spread") else {}),
     }
 
 

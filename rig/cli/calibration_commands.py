@@ -45,7 +45,8 @@ def register(subparsers) -> None:
     solve.add_argument("--g0", type=float, default=1.0, help="local gravity in the readings' unit (default 1: g)")
     solve.add_argument("--unit", default=None, help="name of the readings' unit (default: g when g0 is 1)")
     solve.add_argument("--outlier-threshold", type=float, default=DEFAULT_OUTLIER_THRESHOLD,
-                       help="flag poses whose studentized residual exceeds this (default %(default)s)")
+                       help="flag poses whose residual exceeds this many of its expected standard deviations "
+                            "(default %(default)s)")
     solve.add_argument("--field-nt", type=float, default=None,
                        help="local total magnetic field at the stand, nT: with --dip-deg, calibrates the magnetometer "
                             "from columns bx, by, bz (nT) and azimuth_deg")
@@ -182,7 +183,11 @@ def format_solution_summary(solution: Solution) -> str:
         lines.append(f"{axis:<5} {info['rank']:>3}/{info['parameters']:<2} {info['condition_number']:>10.1f} "
                      f"{info['rms_residual']:>14.3e}")
     flagged = ", ".join(f"position {o['position']} ({o['axis']}, {o['studentized_residual']:+.1f})" for o in d["outliers"])
-    lines.append(f"outliers (|studentized residual| > {d['outlier_threshold']:g}): {flagged or 'none'}")
+    lines.append(f"outliers (|residual| > {d['outlier_threshold']:g} x its expected spread): {flagged or 'none'}")
+    if "residual_spread" in d:
+        spread = d["residual_spread"]
+        lines.append(f"spread estimated from the residuals: probe noise {spread['probe_noise']:.3g} {d['residual_unit']}, "
+                     f"stand pose error {spread['pose_error_deg']:.4f}° (1 sigma)")
     if "alignment" in d:
         a = d["alignment"]
         lines.append(f"alignment to the accelerometer {a['rotation_angle_deg']:.3f}° (rotation vector mrad "
