@@ -15,6 +15,7 @@ in-process simulator's control socket is the address `rig serve` prints at start
 | flapping link | probe_disconnect on/off five times | completed; no pose measured twice |
 | cable flapping (ASCII) | stand_disconnect on 0.15 s / off 0.25 s, five times | completed; no pose measured twice |
 | cable pulled (RTU, TCP) | stand_disconnect for longer than timeout x tries | suspended (reason names the stand); plugged back: completed |
+| slip 1 | the probe slips 0.5° in its clamp on the next move | completed; the fit flags that pose, it is measured again |
 
 The protocols cycle TCP, ASCII, RTU: the cable of sim-8 is ASCII, of sim-9 RTU, of sim-10 TCP.
 """
@@ -65,12 +66,30 @@ def states_of(db: Path, run_id: int) -> list[tuple[str, str | None]]:
         conn.close()
 
 
+def assert_measured_once(db: Path, run_id: int, name: str) -> list[int]:
+    """Every pose has one first attempt, and a second only where the fit flagged it as an outlier (the
+    documented re-measurement, docs/runner.md); a fault's retry or a resume never adds one."""
+    conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=10)
+    try:
+        attempts = conn.execute("SELECT pose_index, attempt FROM pose_readings WHERE run_id = ? ORDER BY id",
+                                (run_id,)).fetchall()
+        flagged = {row[0] for row in conn.execute(
+            "SELECT pose_index FROM run_events WHERE run_id = ? AND kind = 'note' AND detail LIKE '%outlier%'",
+            (run_id,))}
+    finally:
+        conn.close()
+    assert sorted(index for index, attempt in attempts if attempt == 1) == list(range(POSES)), name
+    again = sorted(index for index, attempt in attempts if attempt > 1)
+    assert again == sorted(flagged) and all(attempt <= 2 for _, attempt in attempts), (name, again, flagged)
+    return again
+
+
 def finished(run):
     return run["state"] in ("completed", "failed", "aborted")
 
 
 SCENARIOS = ["drop", "corrupt", "delay", "stall", "estop", "probe_disconnect", "flapping",
-             "cable_flapping", "cable_pulled_rtu", "cable_pulled_tcp"]
+             "cable_flapping", "cable_pulled_rtu", "cable_pulled_tcp", "slip"]
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +118,9 @@ def scenario(server, stand_id, serial, name, outcome: dict) -> None:
 
         try:
             if name in ("drop", "corrupt"):
-                fault(name, 2)  # fewer than the driver's 3 tries: the retry gets through
+                fault(name, 2)
+            elif name == "slip":
+                fault("slip", 1)  # fewer than the driver's 3 tries: the retry gets through
             elif name == "delay":
                 fault("delay_s", 2.0)
                 outcome["while"] = wait_for(client, run_id, lambda r: r["state"] == "suspended" or finished(r), 40,
@@ -175,6 +196,7 @@ def test_each_fault_ends_in_its_documented_state(line):
     assert final["estop"]["state"] == "failed" and "estop" in final["estop"]["reason"], summary
     assert final["flapping"]["state"] == "completed", summary
     assert final["cable_flapping"]["state"] == "completed", summary
+    assert final["slip"]["state"] == "completed", summary
     for name, stand_id in (("cable_pulled_rtu", "sim-9"), ("cable_pulled_tcp", "sim-10")):
         assert stand_id in outcomes[name]["while"]["reason"], outcomes[name]["while"]  # names the stand
 
@@ -183,8 +205,10 @@ def test_each_fault_ends_in_its_documented_state(line):
             detail = client.get(f"/api/runs/{run['id']}").json()
             if run["state"] == "completed":
                 assert len(detail["certificates"]) == 1, name
-                firsts = sorted(r["pose_index"] for r in detail["readings"] if r["attempt"] == 1)
-                assert firsts == list(range(POSES)), name  # every pose once, none twice
+                assert sorted(r["pose_index"] for r in detail["readings"]) == list(range(POSES)), name
+                again = assert_measured_once(line.db, run["id"], name)
+                if name == "slip":
+                    assert len(again) == 1, again  # the slipped pose, measured once more
             else:
                 assert detail["certificates"] == [], name  # a failed run issues nothing
     conn = sqlite3.connect(f"file:{line.db}?mode=ro", uri=True)
