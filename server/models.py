@@ -274,7 +274,10 @@ class CertificateSummary(BaseModel):
 class RunDetail(Run):
     options: dict[str, Any]
     plan: list[PlannedPoseOut]
-    readings: list[Reading]
+    readings: list[Reading] = Field(description="the latest attempt of each measured pose: what the fit used")
+    superseded_readings: list[Reading] = Field(
+        default_factory=list, description="earlier attempts of poses measured again because the fit flagged them as "
+                                          "outliers (attempt 1 where `readings` holds attempt 2), kept for the record")
     certificates: list[CertificateSummary]
 
 

@@ -209,6 +209,12 @@ def test_each_fault_ends_in_its_documented_state(line):
                 again = assert_measured_once(line.db, run["id"], name)
                 if name == "slip":
                     assert len(again) == 1, again  # the slipped pose, measured once more
+                    [replaced] = detail["superseded_readings"]  # the slipped reading stays on the record
+                    assert (replaced["pose_index"], replaced["attempt"]) == (again[0], 1)
+                    used = {r["pose_index"]: r["attempt"] for r in detail["readings"]}
+                    assert used[again[0]] == 2
+                else:
+                    assert detail["superseded_readings"] == [], name
             else:
                 assert detail["certificates"] == [], name  # a failed run issues nothing
     conn = sqlite3.connect(f"file:{line.db}?mode=ro", uri=True)

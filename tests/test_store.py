@@ -135,6 +135,7 @@ def test_readings_latest_attempt_and_next_pose(db):
         [(r["pose_index"], r["attempt"], r["ax"]) for r in committed]
     assert "raw_samples" not in values[0] and "extra" not in values[0]
     assert store.attempts_by_pose(db, run) == {0: 1, 1: 2, 2: 1}
+    assert [(r["pose_index"], r["attempt"]) for r in store.superseded_values(db, run)] == [(1, 1)]
     assert store.run_state(db, run)["poses_done"] == 3
     assert len(store.all_readings(db, run)) == 4
     assert len(store.run_events(db, run, kind="pose")) == 4

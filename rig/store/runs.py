@@ -214,12 +214,25 @@ def committed_readings(db: sqlite_utils.Database, run_id) -> list[dict]:
 JSON_COLUMNS = ("raw_samples", "extra")
 
 
+def _value_columns(db: sqlite_utils.Database) -> str:
+    return ", ".join(c.name for c in db["pose_readings"].columns if c.name not in JSON_COLUMNS)
+
+
 def committed_values(db: sqlite_utils.Database, run_id) -> list[dict]:
     """committed_readings without the JSON columns: what a fit needs, without decoding every raw sample
     (that decoding was nine tenths of a 36-pose fit's time)."""
-    columns = ", ".join(c.name for c in db["pose_readings"].columns if c.name not in JSON_COLUMNS)
-    rows = db.query(f"SELECT {columns} FROM committed_pose_readings WHERE run_id = ? ORDER BY pose_index",
+    rows = db.query(f"SELECT {_value_columns(db)} FROM committed_pose_readings WHERE run_id = ? ORDER BY pose_index",
                     [_run_id(run_id)])
+    return list(rows)
+
+
+def superseded_values(db: sqlite_utils.Database, run_id) -> list[dict]:
+    """The earlier attempts of poses measured again (flagged outliers), without the JSON columns: no fit or
+    certificate uses them, but the record keeps them, so QA can see what the re-measurement replaced."""
+    rows = db.query(
+        f"SELECT {_value_columns(db)} FROM pose_readings p WHERE run_id = ? AND attempt < "
+        "(SELECT MAX(q.attempt) FROM pose_readings q WHERE q.run_id = p.run_id AND q.pose_index = p.pose_index) "
+        "ORDER BY pose_index, attempt", [_run_id(run_id)])
     return list(rows)
 
 

@@ -15,7 +15,8 @@ from fastapi.sse import EventSourceResponse
 
 from rig.runner import RunOptions, RunPlan
 from rig.sequences import SequenceError
-from rig.store import RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state
+from rig.store import (RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state,
+                       superseded_values)
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
@@ -91,6 +92,7 @@ def run(request: Request, run_id: int = RunId, principal: Principal = Depends(re
     with request_db(request) as db:
         row = run_state(db, run_id)
         return {**row, "plan": _plan(row), "readings": committed_values(db, run_id),  # no JSON columns to decode
+                "superseded_readings": superseded_values(db, run_id),
                 "certificates": find_certificates(db, run_id=run_id)}
 
 
