@@ -7,6 +7,7 @@ goes into every certificate, so a certificate names exactly the poses it was mad
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -91,7 +92,17 @@ def load(name_or_path: str | os.PathLike) -> Sequence:
 
 
 def parse(content: bytes, origin: str = "<sequence>") -> Sequence:
-    """Parse and validate a sequence file's bytes. Errors name the file and the position."""
+    """Parse and validate a sequence file's bytes. Errors name the file and the position.
+
+    Parsed sequences are kept by their bytes (a Sequence is immutable): the API builds a run's plan for
+    every GET of the run, and parsing the TOML again each time was most of that request's work. The file
+    is still read each time, so an edited file is parsed afresh.
+    """
+    return _parse_cached(bytes(content), origin)
+
+
+@functools.lru_cache(maxsize=64)
+def _parse_cached(content: bytes, origin: str) -> Sequence:
     try:
         data = tomllib.loads(content.decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
