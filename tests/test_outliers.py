@@ -69,3 +69,19 @@ def test_no_verdict_without_two_degrees_of_freedom_or_where_one_pose_fixes_a_ter
                                        np.tile([0.0, 0.0, 1.0], (5, 1)), 4.5)
     assert np.all(np.isfinite(z)) and np.all(z[0] == 0.0)
     assert spread is not None and spread.probe_noise > 0
+
+
+def test_the_two_variance_fit_is_scipys_nonnegative_least_squares():
+    # The server does not import scipy.optimize (50 MB, 0.5 s); its two-unknown solver must agree with it.
+    from scipy.optimize import nnls
+
+    from rig.calibration.outliers import _nonnegative_lstsq
+
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        design = np.abs(rng.normal(size=(30, 2))) * rng.uniform(0, 3, size=2)
+        target = design @ rng.normal(size=2) + rng.normal(size=30) * rng.uniform(0, 2)
+        ours, theirs = _nonnegative_lstsq(design, target), nnls(design, target)[0]
+        assert np.all(ours >= 0)
+        assert np.sum((design @ ours - target) ** 2) == pytest.approx(np.sum((design @ theirs - target) ** 2),
+                                                                     rel=1e-9, abs=1e-12)

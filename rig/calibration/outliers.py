@@ -9,8 +9,9 @@ one pooled spread, the poses whose axes lie across gravity looked like outliers:
 8-9 % of clean simulated 36-pose runs flagged a pose (and the runner measured it again for nothing).
 Here both parts are estimated from the run's own residuals (so a more or less accurate stand, or a
 noisier probe, needs no setting), and each residual is divided by its own expected spread
-(docs/benchmarks-outliers.md: no false flag in 1000 clean runs at any stand error up to ±0.1°, every
-0.5° slip of the probe found).
+(docs/benchmarks-outliers.md, 1000 runs a cell: no clean accelerometer run flagged at stand errors up
+to σ 0.05°, at most 3 in 1000 magnetometer runs; a 0.5° slip found as often as by the pooled spread,
+less a few percent, and no longer flagging its neighbours).
 
 The residual of pose i is r = M·e with M = I − H (H the hat matrix of the fit), so its variance is
 Σ_j M_ij² · Var(e_j) = σ_noise²·(1 − h_i) + σ_pose²·Σ_j M_ij²·(|v_j|² − v_jk²). The two variances
@@ -24,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import nnls
 
 #: Rounds of "estimate the spreads, flag, estimate again without the flagged": a bounded loop.
 MAX_ROUNDS = 8
@@ -68,11 +68,11 @@ def standardized_residuals(axes: list[AxisResiduals], true_normalised: np.ndarra
         residuals, shapes = _without(axes, pose_sensitivity, kept)
         judged = shapes[:, 0] > MIN_FREEDOM
         fitted = judged & np.tile(kept, len(axes))
-        components, _ = nnls(shapes[fitted], residuals[fitted] ** 2)  # a first, unweighted estimate
+        components = _nonnegative_lstsq(shapes[fitted], residuals[fitted] ** 2)  # a first, unweighted estimate
         for _ in range(2):  # then weighted by 1 / variance², as Var(r²) = 2·variance² for a normal r
             variance = shapes @ components
             weight = np.where(fitted & (variance > 0), 1.0 / np.where(variance > 0, variance, 1.0), 0.0)
-            components, _ = nnls(shapes * weight[:, None], residuals**2 * weight)
+            components = _nonnegative_lstsq(shapes * weight[:, None], residuals**2 * weight)
         variance = shapes @ components
         usable = judged & (variance > 0)
         flat = np.zeros_like(residuals)
@@ -107,3 +107,24 @@ def _without(axes: list[AxisResiduals], pose_sensitivity: list[np.ndarray], kept
         noise_shape.append(squared.sum(axis=1))
         pose_shape.append(squared @ sensitivity)
     return np.concatenate(residuals), np.column_stack([np.concatenate(noise_shape), np.concatenate(pose_shape)])
+
+
+def _nonnegative_lstsq(design: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """min |design·x − target| over x ≥ 0 for two unknowns (two variances): the unconstrained solution if it
+    is non-negative, else the better of the two one-variable fits with the other variance at zero.
+    (Exact for two unknowns; scipy.optimize.nnls would do the same, at 50 MB and half a second of import.)"""
+    solution, *_ = np.linalg.lstsq(design, target, rcond=None)
+    if np.all(solution >= 0):
+        return solution
+    best, best_cost = np.zeros(2), float(target @ target)
+    for k in range(2):
+        column = design[:, k]
+        norm_sq = float(column @ column)
+        if norm_sq <= 0:
+            continue
+        candidate = np.zeros(2)
+        candidate[k] = max(0.0, float(column @ target) / norm_sq)
+        cost = float(np.sum((design @ candidate - target) ** 2))
+        if cost < best_cost:
+            best, best_cost = candidate, cost
+    return best
