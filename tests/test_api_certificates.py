@@ -3,9 +3,13 @@ signature check, and reissue / revoke with a reason by QA (never by an operator)
 
 from __future__ import annotations
 
+import sqlite3
 import subprocess
+from contextlib import closing
 from datetime import date
 
+from rig.store import get_certificate, open_db
+from server.models import CertificateDetail
 from tests.api_fixtures import finished_run, server  # noqa: F401
 
 
@@ -30,6 +34,10 @@ def test_get_json_pdf_coefficients_export_verify(server, finished_run, tmp_path)
     assert row["number"] == summary["number"] and row["certificate"]["probe_serial"] == finished_run["probe_serial"]
     by_number = server.get(f"/api/certificates/{summary['number']}", "operator").json()
     assert by_number["id"] == summary["id"]
+    # The server splices the stored body into the answer; it must be what the response model gives.
+    with closing(open_db(server.db_path)) as db:
+        modelled = CertificateDetail.model_validate(get_certificate(db, summary["id"])).model_dump(mode="json")
+    assert row == modelled
     assert server.get("/api/certificates/999999", "qa").status_code == 404
     assert server.get("/api/certificates/99999999999999999999999", "qa").status_code == 404
 
@@ -80,3 +88,29 @@ def test_reissue_and_revoke_with_a_reason(server, finished_run):
     reissue_entry = next(e for e in audit if e["action"] == "certificate.reissue")
     assert reissue_entry["target"] == old["number"] and reissue_entry["detail"]["reason"] == "customer name corrected"
     assert any(e["action"] == "certificate.revoke" for e in audit)
+
+
+def test_a_stored_certificate_altered_in_the_database_fails_verification(server, finished_run):
+    # Someone edits the database by hand: drops the append-only trigger and changes one digit of the body.
+    # The server checks the stored text itself (signing.check_signed), so the one byte is enough.
+    certificate_id = finished_run["certificates"][0]["id"]
+    conn = sqlite3.connect(server.db_path, timeout=10)
+    try:
+        body = conn.execute("SELECT body FROM certificates WHERE id = ?", (certificate_id,)).fetchone()[0]
+        at = body.index('"probe_serial":"') + len('"probe_serial":"')
+        altered = body[:at] + ("X" if body[at] != "X" else "Y") + body[at + 1:]
+        trigger = conn.execute("SELECT sql FROM sqlite_master WHERE name = 'certificates_no_update'").fetchone()[0]
+        with conn:
+            conn.execute("DROP TRIGGER certificates_no_update")
+            conn.execute("UPDATE certificates SET body = ? WHERE id = ?", (altered, certificate_id))
+        try:
+            check = server.get(f"/api/certificates/{certificate_id}/verify", "qa").json()
+            assert check["valid_signature"] is False and check["trusted_key"] is False
+            assert "altered" in check["reason"]
+        finally:
+            with conn:
+                conn.execute("UPDATE certificates SET body = ? WHERE id = ?", (body, certificate_id))
+                conn.execute(trigger)
+        assert server.get(f"/api/certificates/{certificate_id}/verify", "qa").json()["valid_signature"] is True
+    finally:
+        conn.close()

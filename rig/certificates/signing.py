@@ -154,7 +154,16 @@ def check(certificate: dict, trusted_public_keys: Iterable | None = None) -> tup
     False for an intact certificate signed by another key (or one that is not intact)."""
     if not isinstance(certificate, dict):
         return False, False, "not a certificate: the JSON is not an object"
-    block = certificate.get("signature")
+    try:
+        signed = canonical_bytes(certificate)
+    except ValueError as error:  # NaN and the like cannot be canonicalised
+        return False, False, f"the certificate cannot be canonicalised: {error}"
+    return check_signed(signed, certificate.get("signature"), trusted_public_keys)
+
+
+def check_signed(signed: bytes, block, trusted_public_keys: Iterable | None = None) -> tuple[bool, bool | None, str]:
+    """check() of bytes that are already canonical, such as a certificate's body as the database keeps it:
+    the server verifies a stored certificate without parsing and re-serialising its 170 kB."""
     if not isinstance(block, dict):
         return False, False, "the certificate has no signature block"
     if block.get("algorithm") != ALGORITHM:
@@ -167,11 +176,9 @@ def check(certificate: dict, trusted_public_keys: Iterable | None = None) -> tup
     if block.get("key_id") != key_id(public):
         return False, False, "the signature's key_id does not match its public key"
     try:
-        public.verify(signature, canonical_bytes(certificate))
+        public.verify(signature, signed)
     except InvalidSignature:
         return False, False, "the signature does not match the content: the certificate was altered after signing"
-    except ValueError as error:  # NaN and the like cannot be canonicalised
-        return False, False, f"the certificate cannot be canonicalised: {error}"
     if trusted_public_keys is None:
         return True, None, (f"signature valid (key {block['key_id'][:16]}…, "
                             "not checked against a list of trusted keys)")

@@ -7,7 +7,7 @@ close it when done. Every write function commits by itself, or joins the caller'
 
 from rig.store.backup import backup
 from rig.store.certificates import (certificate_document, certificate_history, find_certificates,
-                                    get_certificate, latest_solution, next_certificate_number,
+                                    get_certificate, latest_solution, next_certificate_number, stored_certificate,
                                     revoke_certificate, store_certificate, store_solution)
 from rig.store.connection import open_db, resolve_db_path, utc_now, write_transaction
 from rig.store.errors import (CertificateConflict, DuplicateReading, NotFound, RunFinished, SchemaTooNew,

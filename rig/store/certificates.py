@@ -121,13 +121,20 @@ def _certificate_id(db, id_or_number) -> int:
 
 def get_certificate(db: sqlite_utils.Database, id_or_number) -> dict:
     """{"id", "status", ..., "certificate": the signed dict exactly as issued} by id or number."""
+    status, body, signature = stored_certificate(db, id_or_number)
+    certificate = json.loads(body)
+    certificate["signature"] = signature
+    status["certificate"] = certificate
+    return status
+
+
+def stored_certificate(db: sqlite_utils.Database, id_or_number) -> tuple[dict, str, dict]:
+    """(status row, body text, signature block) by id or number: the body as stored is the canonical text that
+    was signed, so it can be verified (signing.check_signed) or sent as it is, without parsing it."""
     cert_id = _certificate_id(db, id_or_number)
     status = list(db.query("SELECT * FROM certificate_status WHERE id = ?", [cert_id]))[0]
     body, signature = db.execute("SELECT body, signature FROM certificates WHERE id = ?", [cert_id]).fetchone()
-    certificate = json.loads(body)
-    certificate["signature"] = json.loads(signature)
-    status["certificate"] = certificate
-    return status
+    return status, body, json.loads(signature)
 
 
 def certificate_document(db: sqlite_utils.Database, id_or_number) -> dict:

@@ -8,6 +8,7 @@ request by rig.certificates.
 from __future__ import annotations
 
 import datetime as dt
+import json
 import re
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
@@ -18,7 +19,7 @@ from rig.certificates.firmware import certificate_coefficient_file
 from rig.certificates.issue import reissue_certificate, trusted_keys_for
 from rig.certificates.pdf import render_pdf
 from rig.certificates.render import to_json
-from rig.store import find_certificates, get_certificate, revoke_certificate
+from rig.store import find_certificates, get_certificate, revoke_certificate, stored_certificate
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
@@ -30,12 +31,17 @@ router = APIRouter(tags=["certificates"])
 CERTIFICATE_ID = "a certificate's id, or its number (RIG-2026-000001)"
 
 
-def fetch(db, certificate_id: str) -> dict:
-    """get_certificate, with ids SQLite cannot hold (too large, non-ASCII digits) answered as 404."""
+def _checked_id(certificate_id: str) -> str:
+    """The id or number as given; ids SQLite cannot hold (too large, non-ASCII digits) answered as 404."""
     ascii_number = re.fullmatch(r"[0-9]+", certificate_id) is not None
     if (ascii_number and int(certificate_id) >= 2**63) or (certificate_id.isdigit() and not ascii_number):
         raise HTTPException(404, f"no certificate {certificate_id!r}; GET /api/certificates searches them")
-    return get_certificate(db, certificate_id)
+    return certificate_id
+
+
+def fetch(db, certificate_id: str) -> dict:
+    """get_certificate of an id or number from a URL (404 for one that cannot exist)."""
+    return get_certificate(db, _checked_id(certificate_id))
 
 
 def _iso_date(value: str | None, name: str) -> str | None:
@@ -66,9 +72,22 @@ def search(request: Request,
 
 @router.get("/certificates/{certificate_id}", response_model=CertificateDetail, responses=declared(401, 403, 404),
             summary="A certificate as JSON: its status and the signed document")
-def certificate(certificate_id: str, request: Request, principal: Principal = Depends(require(READ))) -> dict:
+def certificate(certificate_id: str, request: Request, principal: Principal = Depends(require(READ))) -> Response:
     with request_db(request) as db:
-        return fetch(db, certificate_id)
+        status, body, signature = stored_certificate(db, _checked_id(certificate_id))
+    return Response(_detail_json(status, body, signature), media_type="application/json")
+
+
+def _detail_json(status: dict, body: str, signature: dict) -> str:
+    """CertificateDetail as JSON text, with the stored body put in as it is.
+
+    Why not return the dict: parsing the 170 kB body and serialising it again through the response model
+    was most of this request's time under load. The body is the canonical JSON of an object (never empty:
+    a certificate has its fields), so the signature goes in before its closing brace.
+    """
+    summary = CertificateSummary.model_validate(status).model_dump_json()
+    document = body[:-1] + ',"signature":' + json.dumps(signature, ensure_ascii=False) + "}"
+    return summary[:-1] + ',"certificate":' + document + "}"
 
 
 def _document(request: Request, certificate_id: str) -> dict:
@@ -118,8 +137,9 @@ def export(certificate_id: str, request: Request, principal: Principal = Depends
             summary="Check the certificate's signature against this installation's key")
 def verify(certificate_id: str, request: Request, principal: Principal = Depends(require(READ))) -> dict:
     with request_db(request) as db:
-        row = fetch(db, certificate_id)
-        intact, trusted, reason = signing.check(row["certificate"], trusted_keys_for(db))
+        row, body, signature = stored_certificate(db, _checked_id(certificate_id))
+        # The stored body is the canonical text that was signed: checked as it is, one byte changed fails.
+        intact, trusted, reason = signing.check_signed(body.encode("utf-8"), signature, trusted_keys_for(db))
     return {"id": row["id"], "number": row["number"], "valid_signature": intact, "trusted_key": bool(trusted),
             "reason": reason, "status": row["status"]}
 
