@@ -37,6 +37,8 @@ from benchmarks_index import rebuild  # noqa: E402
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 POSE_ERRORS_DEG = (0.0, 0.01, 0.025, 0.05)
 SLIPS_DEG = (0.0, 0.2, 0.5)
+#: Each sensor's calibration sequence, loaded once.
+SEQUENCES = {"accelerometer": sequences.load("yan2017-36"), "magnetometer": sequences.load("yan2017-36-mag")}
 
 
 def pooled_flags(model, true_normalised, solution, threshold: float) -> set[int]:
@@ -63,10 +65,7 @@ def one_run(sensor: str, seed: int, pose_error_deg: float, slip_deg: float) -> t
     """
     rng = np.random.default_rng([seed, 0x0071])
     probe = SimulatedProbe.random(seed)
-    if sensor == "accelerometer":
-        sequence = sequences.load("yan2017-36")
-    else:
-        sequence = sequences.load("yan2017-36-mag")
+    sequence = SEQUENCES[sensor]
     slipped = int(rng.integers(len(sequence.poses)))
     toolface_actual = np.array(sequence.toolfaces_deg, dtype=float)
     toolface_actual[slipped] += slip_deg

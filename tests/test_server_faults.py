@@ -57,27 +57,25 @@ def wait_for(client, run_id, predicate, timeout_s, what):
                          f"{run and run.get('reason')}")
 
 
-def states_of(db: Path, run_id: int) -> list[tuple[str, str | None]]:
+def query(db: Path, sql: str, *params) -> list[tuple]:
+    """Rows of one query on a read-only connection to the server's database (it keeps running meanwhile)."""
     conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=10)
     try:
-        return conn.execute("SELECT state, reason FROM run_events WHERE run_id = ? AND kind = 'state' ORDER BY id",
-                            (run_id,)).fetchall()
+        return conn.execute(sql, params).fetchall()
     finally:
         conn.close()
+
+
+def states_of(db: Path, run_id: int) -> list[tuple[str, str | None]]:
+    return query(db, "SELECT state, reason FROM run_events WHERE run_id = ? AND kind = 'state' ORDER BY id", run_id)
 
 
 def assert_measured_once(db: Path, run_id: int, name: str) -> list[int]:
     """Every pose has one first attempt, and a second only where the fit flagged it as an outlier (the
     documented re-measurement, docs/runner.md); a fault's retry or a resume never adds one."""
-    conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=10)
-    try:
-        attempts = conn.execute("SELECT pose_index, attempt FROM pose_readings WHERE run_id = ? ORDER BY id",
-                                (run_id,)).fetchall()
-        flagged = {row[0] for row in conn.execute(
-            "SELECT pose_index FROM run_events WHERE run_id = ? AND kind = 'note' AND detail LIKE '%outlier%'",
-            (run_id,))}
-    finally:
-        conn.close()
+    attempts = query(db, "SELECT pose_index, attempt FROM pose_readings WHERE run_id = ? ORDER BY id", run_id)
+    flagged = {row[0] for row in query(
+        db, "SELECT pose_index FROM run_events WHERE run_id = ? AND kind = 'note' AND detail LIKE '%outlier%'", run_id)}
     assert sorted(index for index, attempt in attempts if attempt == 1) == list(range(POSES)), name
     again = sorted(index for index, attempt in attempts if attempt > 1)
     assert again == sorted(flagged) and all(attempt <= 2 for _, attempt in attempts), (name, again, flagged)
@@ -187,9 +185,7 @@ def test_each_fault_ends_in_its_documented_state(line):
         states = [s for s, _ in journal[name]]
         assert states[states.index("suspended") + 1] == "running"
     assert "sim-3" in outcomes["delay"]["while"]["reason"] or "stand" in outcomes["delay"]["while"]["reason"].lower()
-    conn = sqlite3.connect(f"file:{line.db}?mode=ro", uri=True)
-    probe_url = conn.execute("SELECT probe_url FROM stands WHERE id = 'sim-6'").fetchone()[0]
-    conn.close()
+    [(probe_url,)] = query(line.db, "SELECT probe_url FROM stands WHERE id = 'sim-6'")
     assert probe_url in outcomes["probe_disconnect"]["while"]["reason"]  # names the probe's line
     assert outcomes["probe_disconnect"]["held"]
     assert final["stall"]["state"] == "failed" and "stall" in final["stall"]["reason"], summary
@@ -217,8 +213,4 @@ def test_each_fault_ends_in_its_documented_state(line):
                     assert detail["superseded_readings"] == [], name
             else:
                 assert detail["certificates"] == [], name  # a failed run issues nothing
-    conn = sqlite3.connect(f"file:{line.db}?mode=ro", uri=True)
-    try:
-        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-    finally:
-        conn.close()
+    assert query(line.db, "PRAGMA integrity_check") == [("ok",)]
