@@ -202,7 +202,8 @@ def make_tokens(server: Server) -> dict[str, str]:
 
 # ----- measuring the server process ---------------------------------------------------------------------
 class ProcSampler:
-    """Samples /proc/PID once a period: CPU seconds, RSS, threads, open file descriptors."""
+    """Samples /proc once a period for a process and its children (`rig serve` and its run-engine process):
+    CPU seconds, RSS, threads, open file descriptors, summed; and the CPU of the process itself apart."""
 
     def __init__(self, pid: int, period_s: float = 1.0):
         self.pid = pid
@@ -212,18 +213,37 @@ class ProcSampler:
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._tick = os.sysconf("SC_CLK_TCK")
 
-    def read(self) -> dict | None:
+    def _tree(self) -> list[int]:
+        pids, k = [self.pid], 0
+        while k < len(pids) and k < 100:
+            try:
+                for task in os.listdir(f"/proc/{pids[k]}/task"):
+                    pids += [int(c) for c in Path(f"/proc/{pids[k]}/task/{task}/children").read_text().split()]
+            except (FileNotFoundError, ProcessLookupError, PermissionError):
+                pass
+            k += 1
+        return pids
+
+    def _one(self, pid: int) -> dict | None:
         try:
-            stat = Path(f"/proc/{self.pid}/stat").read_text()
-            status = Path(f"/proc/{self.pid}/status").read_text()
-            fds = len(os.listdir(f"/proc/{self.pid}/fd"))
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            status = Path(f"/proc/{pid}/status").read_text()
+            fds = len(os.listdir(f"/proc/{pid}/fd"))
         except (FileNotFoundError, ProcessLookupError, PermissionError):
             return None
         fields = stat.rsplit(")", 1)[1].split()
         cpu_s = (int(fields[11]) + int(fields[12])) / self._tick  # utime, stime (fields 14, 15 of stat)
         values = dict(re.findall(r"^(VmRSS|VmHWM|Threads):\s+(\d+)", status, re.M))
-        return {"t": time.monotonic(), "cpu_s": cpu_s, "rss_mib": int(values.get("VmRSS", 0)) / 1024,
+        return {"cpu_s": cpu_s, "rss_mib": int(values.get("VmRSS", 0)) / 1024,
                 "hwm_mib": int(values.get("VmHWM", 0)) / 1024, "threads": int(values.get("Threads", 0)), "fds": fds}
+
+    def read(self) -> dict | None:
+        own = self._one(self.pid)
+        if own is None:
+            return None
+        parts = [own] + [part for part in map(self._one, self._tree()[1:]) if part]
+        total = {key: sum(part[key] for part in parts) for key in own}
+        return {"t": time.monotonic(), **total, "cpu_s_own": own["cpu_s"], "processes": len(parts)}
 
     def _loop(self) -> None:
         while not self._stop.wait(self.period_s):
@@ -462,6 +482,8 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
     samples = sampler.samples
     cpu_window = samples[-1]["t"] - samples[0]["t"] if len(samples) > 1 else float("nan")
     cpu_percent = 100 * (samples[-1]["cpu_s"] - samples[0]["cpu_s"]) / cpu_window if len(samples) > 1 else float("nan")
+    api_cpu_percent = (100 * (samples[-1]["cpu_s_own"] - samples[0]["cpu_s_own"]) / cpu_window
+                       if len(samples) > 1 else float("nan"))
     sim_samples = sim_sampler.samples if server.sim_process else []
     sim_cpu_percent = (100 * (sim_samples[-1]["cpu_s"] - sim_samples[0]["cpu_s"])
                        / (sim_samples[-1]["t"] - sim_samples[0]["t"])) if len(sim_samples) > 1 else None
@@ -493,7 +515,8 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
                                   if protocols.split(",")[k % len(protocols.split(","))] == protocol
                                   for p in overheads.get(run_id, [])], 99)
             for protocol in protocols.split(",")},
-        "cpu_percent": cpu_percent, "simulator": "own process" if separate_sim else "in the server",
+        "cpu_percent": cpu_percent, "api_cpu_percent": api_cpu_percent,
+        "processes": max(s["processes"] for s in samples) if samples else 0, "simulator": "own process" if separate_sim else "in the server",
         "sim_cpu_percent": sim_cpu_percent,
         "rss_mib_max": max(s["rss_mib"] for s in samples) if samples else float("nan"),
         "rss_mib_start": samples[0]["rss_mib"] if samples else float("nan"),
@@ -541,16 +564,24 @@ def plot(results: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _cpu(r: dict) -> str:
+    """Total, and its split when the result has one (results before the engine had its own process do not)."""
+    api = r.get("api_cpu_percent")
+    if api is None or r.get("processes", 1) < 2:
+        return f"{r['cpu_percent']:.0f}"
+    return f"{r['cpu_percent']:.0f} ({api:.0f} + {r['cpu_percent'] - api:.0f})"
+
+
 def table(results: list[dict]) -> str:
     head = ("| stands | runs completed | certificates | wall s | overhead p50 / p99 / max ms | worst run p99 ms | "
-            "API p50 / p99 / max ms | requests (rate/s) | server CPU % | RSS MiB (start → max) | threads | fds |")
+            "API p50 / p99 / max ms | requests (rate/s) | server CPU % (API + engine) | RSS MiB (start → max) | threads | fds |")
     rows = [head, "|" + "---|" * 12]
     for r in results:
         o, l = r["overhead_ms"], r["latency_ms"]
         rows.append(f"| {r['stands']} | {r['completed']}/{r['runs']} | {r['certificates']} | {r['elapsed_s']:.0f} | "
                     f"{o[50]:.1f} / {o[99]:.1f} / {r['overhead_max_ms']:.0f} | {r['worst_run_p99_ms']:.1f} | "
                     f"{l[50]:.1f} / {l[99]:.1f} / {r['latency_max_ms']:.0f} | {r['requests']} "
-                    f"({r['achieved_rate']:.1f}) | {r['cpu_percent']:.0f} | {r['rss_mib_start']:.0f} → "
+                    f"({r['achieved_rate']:.1f}) | {_cpu(r)} | {r['rss_mib_start']:.0f} → "
                     f"{r['rss_mib_max']:.0f} | {r['threads_max']} | {r['fds_max']} |")
     return "\n".join(rows)
 

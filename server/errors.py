@@ -17,6 +17,7 @@ from rig.runner import InvalidTransition, RunLocked
 from rig.sequences import SequenceError
 from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy,
                        StandCalibrationOverdue)
+from server.engine_wire import EngineUnavailable
 
 
 class ErrorBody(BaseModel):
@@ -53,6 +54,7 @@ _STATUS_OF = [
     (CertificateContentError, 422),
     (FirmwareFileError, 422),
     (SchemaTooNew, 503),
+    (EngineUnavailable, 503),
 ]
 
 

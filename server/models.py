@@ -14,11 +14,13 @@ RunStateName = Literal["queued", "running", "paused", "suspended", "aborted", "f
 
 
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"] = Field(description="degraded: the run-engine process is restarting")
     version: str
     stands: int
     simulated: bool
     active_runs: int
+    engine_pid: int | None = Field(default=None, description="process id of the runs' engine process")
+    engine_restarts: int = Field(default=0, description="times the engine process ended and was started again")
 
 
 # ----- people and machines -------------------------------------------------------------------------

@@ -1,30 +1,25 @@
-"""What one server process runs besides HTTP: the stations (simulated or real), the run engine, the monitor.
+"""What one server process runs besides HTTP: the stations, the run-engine process, the stand monitor.
 
-Started by the app's lifespan and stopped with it. With `simulate=N` it starts a SimulatedLine in
-this process and registers its stands; otherwise it loads the integrator's stations file. At start
-it resumes the runs that a crash left unfinished (the journal says where each one stopped).
+Started before uvicorn and stopped after it. With `simulate=N` it starts a SimulatedLine in this
+process (the simulated devices, as a real line's stands would be, are not part of the runs' process)
+and registers its stands; otherwise it loads the integrator's stations file. The runs execute in a
+child process (server.engine_process) that resumes, at start, the runs a crash left unfinished.
 """
 
 from __future__ import annotations
 
 import logging
-import threading
-import time
 from contextlib import closing
 from pathlib import Path
 
-from rig.runner import RunEngine
-from rig.stand import open_stand
-from rig.stations import Station, bindings, load_stations, register_stations, simulated_stations
+from rig.stations import Station, load_stations, register_stations, simulated_stations
 from rig.store import open_db, resolve_db_path
 from server.config import ServerSettings
+from server.engine_process import EngineProcess
+from server.engine_wire import EngineUnavailable
 from server.stand_monitor import StandMonitor
 
 log = logging.getLogger("rig.server")
-
-#: How long an idle stand's polled readback stays fresh, and how long a poll may take.
-IDLE_POLL_CACHE_S = 1.5
-IDLE_POLL_TIMEOUT_S = 0.5
 
 
 class Runtime:
@@ -34,11 +29,9 @@ class Runtime:
         self.line = None
         self.stations: dict[str, Station] = {}
         self.probe_hints: dict[str, str] = {}
-        self.engine: RunEngine | None = None
+        self.engine: EngineProcess | None = None
         self.monitor: StandMonitor | None = None
         self.resumed: list[int] = []
-        self._polls: dict[str, tuple[float, dict]] = {}
-        self._poll_lock = threading.Lock()
 
     @property
     def control_address(self) -> str | None:
@@ -56,12 +49,15 @@ class Runtime:
         self.stations = {station.id: station for station in stations}
         with closing(open_db(self.db_path)) as db:
             register_stations(db, stations)
-        self.engine = RunEngine(self.db_path, bindings(stations))
+        try:
+            self.engine = EngineProcess(self.db_path, stations, self.settings.resume_unfinished).start()
+        except Exception:
+            self.stop()
+            raise
         self.monitor = StandMonitor(self.engine).start()
-        if self.settings.resume_unfinished:
-            self.resumed = self.engine.resume_unfinished()
-            if self.resumed:
-                log.warning("resumed unfinished runs: %s", ", ".join(map(str, self.resumed)))
+        self.resumed = self.engine.resumed
+        if self.resumed:
+            log.warning("resumed unfinished runs: %s", ", ".join(map(str, self.resumed)))
         return self
 
     def _load_stations(self) -> list[Station]:
@@ -83,7 +79,7 @@ class Runtime:
         if monitor is not None:
             monitor.stop()
         if engine is not None:
-            engine.shutdown()
+            engine.stop()
         if line is not None:
             line.stop()
 
@@ -93,31 +89,8 @@ class Runtime:
         return {"time_scale": self.settings.time_scale} if self.settings.time_scale != 1.0 else {}
 
     def poll_idle_stand(self, stand_id: str) -> dict:
-        """The stand's readback, asked on a short-lived connection; only call it while no run owns the stand."""
-        now = time.monotonic()
-        with self._poll_lock:
-            cached = self._polls.get(stand_id)
-            if cached and now - cached[0] < IDLE_POLL_CACHE_S:
-                return cached[1]
-        station = self.stations[stand_id]
-        config = {"stands": {station.id: {"url": station.stand_url, **station.options}}}
-        # A Modbus port has ONE link object per process (rig.transport.modbus.modbus_link), and a timeout or
-        # retry count given when opening a stand reconfigures that shared link for good: a fast poll with
-        # retries=0 left the next run on the stand without retries, so one dropped reply suspended it.
-        # Modbus stands are therefore polled with the line's own policy; ASCII lines are per connection.
-        fast = {} if station.stand_url.startswith("modbus") else {"timeout_s": IDLE_POLL_TIMEOUT_S, "retries": 0}
+        """The stand's readback, asked by the engine process (it holds the device links); only for an idle stand."""
         try:
-            stand = open_stand(station.id, config, **fast)
-            try:
-                state = stand.read_state()
-            finally:
-                stand.close()
-            result = {"reachable": True, "angles": {"inclination_deg": state.inclination_deg,
-                                                     "toolface_deg": state.toolface_deg,
-                                                     "azimuth_deg": state.azimuth_deg},
-                      "moving": state.moving, "alarms": list(state.alarms), "error": None}
-        except Exception as error:  # noqa: BLE001 - any failure to reach the stand is shown, not raised
-            result = {"reachable": False, "angles": None, "moving": None, "alarms": [], "error": str(error)}
-        with self._poll_lock:
-            self._polls[stand_id] = (time.monotonic(), result)
-        return result
+            return self.engine.poll_idle_stand(stand_id)
+        except EngineUnavailable as error:
+            return {"reachable": None, "angles": None, "moving": None, "alarms": [], "error": str(error)}

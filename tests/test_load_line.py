@@ -29,6 +29,8 @@ def test_four_stands_under_queries_all_complete_with_certificates(tmp_path):
     assert result["requests"] > 20 and result["request_errors"] == 0
     assert set(result["statuses"]) == {200}, result["statuses"]
     assert result["cpu_percent"] > 0 and result["rss_mib_max"] > 10 and result["fds_max"] > 0
+    # the runs execute in the engine process, a child of rig serve's API process, and both are measured
+    assert result["processes"] == 2 and 0 < result["api_cpu_percent"] < result["cpu_percent"]
     assert result["server_exit"] in (0, 130) and not result["server_errors"], result["server_errors"]
 
 

@@ -8,6 +8,7 @@ at start (checked: the stands' stored URLs change) and the resumed runs reach th
 
 from __future__ import annotations
 
+import os
 import random
 import signal
 import sqlite3
@@ -53,6 +54,56 @@ def kill_9(server: line_load.Server) -> None:
     server.process.wait(10)
 
 
+def start_a_run_on_each_stand(server: line_load.Server) -> tuple[dict, dict, list[int]]:
+    """(operator auth header, stand id -> probe serial, run ids), one run started on each stand."""
+    tokens = line_load.make_tokens(server)
+    auth = {"Authorization": f"Bearer {tokens['operator']}"}
+    with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:
+        hints = {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()}
+        run_ids = [client.post("/api/runs", json={"stand_id": stand, "probe_serial": serial}).json()["id"]
+                   for stand, serial in sorted(hints.items())]
+    return auth, hints, run_ids
+
+
+def engine_pid(server: line_load.Server) -> int:
+    health = httpx.get(f"{server.url}/api/health", timeout=10).json()
+    assert health["status"] == "ok", health
+    return health["engine_pid"]
+
+
+def process_gone(pid: int) -> bool:
+    """No such process, or a zombie nobody reaped yet: it runs no more code either way."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+
+
+def wait_for_runs(client: httpx.Client, run_ids: list[int], timeout_s: float) -> dict:
+    deadline = time.monotonic() + timeout_s
+    runs = {}
+    while time.monotonic() < deadline:
+        runs = {r: client.get(f"/api/runs/{r}").json() for r in run_ids}
+        if all(run["state"] in ("completed", "failed", "aborted") for run in runs.values()):
+            break
+        time.sleep(0.3)
+    return runs
+
+
+def assert_each_pose_once(server: line_load.Server, client: httpx.Client, runs: dict) -> None:
+    assert all(run["state"] == "completed" for run in runs.values()), \
+        {r: (run["state"], run.get("reason")) for r, run in runs.items()}
+    for run_id, run in runs.items():
+        assert len(run["certificates"]) == 1
+        certificate = client.get(f"/api/certificates/{run['certificates'][0]['id']}").json()["certificate"]
+        assert sorted(r["pose_index"] for r in certificate["readings"]) == list(range(POSES))
+        firsts = [i for (i,) in query(server.db, "SELECT pose_index FROM pose_readings WHERE run_id = ? "
+                                                 "AND attempt = 1", run_id)]
+        assert sorted(firsts) == list(range(POSES))  # each pose once: none lost, none measured twice
+        verify = client.get(f"/api/certificates/{run['certificates'][0]['id']}/verify").json()
+        assert verify["valid_signature"] and verify["trusted_key"]
+
+
 #: seed -> the ranges of committed poses (of the first run) at which the server is killed, one kill each:
 #: in calibration, twice, and in verification (after the fit, before the certificate).
 KILL_WINDOWS = {1: [(2, 18)], 2: [(2, 18), (22, 34)], 3: [(40, 52)]}
@@ -63,18 +114,16 @@ def test_kill_9_mid_run_then_restart_resumes_every_run(tmp_path, seed):
     rng = random.Random(seed)
     server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=seed)
     try:
-        tokens = line_load.make_tokens(server)
-        auth = {"Authorization": f"Bearer {tokens['operator']}"}
-        with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:
-            hints = {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()}
-            run_ids = [client.post("/api/runs", json={"stand_id": stand, "probe_serial": serial}).json()["id"]
-                       for stand, serial in sorted(hints.items())]
+        auth, hints, run_ids = start_a_run_on_each_stand(server)
         urls_before = dict(query(server.db, "SELECT id, url FROM stands"))
         kills = len(KILL_WINDOWS[seed])
         for low, high in KILL_WINDOWS[seed]:
             kill_at = rng.randint(low, high)
             wait_until(lambda: committed(server.db, run_ids[0]) >= kill_at, 60, f"{kill_at} committed poses")
+            engine = engine_pid(server)
             kill_9(server)
+            # the runs' engine process dies with it (PR_SET_PDEATHSIG): nothing moves a stand meanwhile
+            wait_until(lambda: process_gone(engine), 5, f"the engine process {engine} to end with rig serve")
             assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
             done = [committed(server.db, r) for r in run_ids]
             assert all(n < POSES for n in done), done  # killed mid-run
@@ -89,27 +138,32 @@ def test_kill_9_mid_run_then_restart_resumes_every_run(tmp_path, seed):
             urls_before = urls_after
         with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:
             assert {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()} == hints
-            deadline = time.monotonic() + 60
-            runs = {}
-            while time.monotonic() < deadline:
-                runs = {r: client.get(f"/api/runs/{r}").json() for r in run_ids}
-                if all(run["state"] in ("completed", "failed", "aborted") for run in runs.values()):
-                    break
-                time.sleep(0.3)
-            assert all(run["state"] == "completed" for run in runs.values()), \
-                {r: (run["state"], run.get("reason")) for r, run in runs.items()}
-            for run_id, run in runs.items():
-                assert len(run["certificates"]) == 1
-                certificate = client.get(f"/api/certificates/{run['certificates'][0]['id']}").json()["certificate"]
-                assert sorted(r["pose_index"] for r in certificate["readings"]) == list(range(POSES))
-                firsts = [i for (i,) in query(server.db, "SELECT pose_index FROM pose_readings WHERE run_id = ? "
-                                                         "AND attempt = 1", run_id)]
-                assert sorted(firsts) == list(range(POSES))  # each pose once: none lost, none measured twice
-                verify = client.get(f"/api/certificates/{run['certificates'][0]['id']}/verify").json()
-                assert verify["valid_signature"] and verify["trusted_key"]
+            assert_each_pose_once(server, client, wait_for_runs(client, run_ids, 60))
         running = [s for (s,) in query(server.db, "SELECT state FROM run_events WHERE run_id = ? AND kind = 'state'",
                                        run_ids[0])]
         assert running.count("running") >= 1 + kills  # it was taken up again after each kill
+    finally:
+        server.stop()
+    assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
+
+
+def test_kill_9_of_the_engine_process_mid_run_restarts_it_and_resumes_every_run(tmp_path):
+    """The runs' process alone is killed: rig serve keeps serving, starts a new engine, and it resumes the runs."""
+    server = line_load.start_server(tmp_path, 2, TIME_SCALE, "modbus_rtu,ascii", seed=4)
+    try:
+        auth, _, run_ids = start_a_run_on_each_stand(server)
+        with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:
+            first = engine_pid(server)
+            wait_until(lambda: committed(server.db, run_ids[0]) >= 10, 60, "10 committed poses")
+            os.kill(first, signal.SIGKILL)
+            assert client.get("/api/runs").status_code == 200  # the API does not wait for the engine
+            wait_until(lambda: httpx.get(f"{server.url}/api/health", timeout=10).json()["engine_pid"] not in
+                       (first, None) and httpx.get(f"{server.url}/api/health").json()["status"] == "ok",
+                       30, "a new engine process")
+            health = client.get("/api/health").json()
+            assert health["engine_restarts"] == 1 and health["active_runs"] == 2, health
+            assert_each_pose_once(server, client, wait_for_runs(client, run_ids, 60))
+        assert any("the run engine process ended (exit code -9)" in line for line in server.output), server.output
     finally:
         server.stop()
     assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"

@@ -3,6 +3,7 @@
 from fastapi import APIRouter, Request
 
 from rig import __version__
+from server.engine_wire import EngineUnavailable
 from server.models import Health
 
 router = APIRouter(tags=["health"])
@@ -10,6 +11,13 @@ router = APIRouter(tags=["health"])
 
 @router.get("/health", response_model=Health, summary="Service health (no sign-in needed)")
 def health(request: Request) -> Health:
+    """'degraded' while the run-engine process restarts (it ended; its runs resume when it is back)."""
     runtime = request.app.state.runtime
-    return Health(status="ok", version=__version__, stands=len(runtime.stations), simulated=runtime.simulated,
-                  active_runs=len(runtime.engine.active_runs()) if runtime.engine else 0)
+    engine = runtime.engine
+    try:
+        active, status = (len(engine.active_runs()), "ok") if engine else (0, "degraded")
+    except EngineUnavailable:
+        active, status = 0, "degraded"
+    return Health(status=status, version=__version__, stands=len(runtime.stations), simulated=runtime.simulated,
+                  active_runs=active, engine_pid=engine.pid if engine else None,
+                  engine_restarts=engine.restarts if engine else 0)

@@ -1,0 +1,201 @@
+"""The run-engine process of `rig serve`: the runs' threads, their devices and the idle-stand polls.
+
+Started by server.engine_process with one end of a socket pair as file descriptor --fd; it takes
+its configuration as the first message, answers the API's requests and forwards every live event
+(messages: server.engine_wire). It holds no state the database does not: killing it loses nothing,
+and the next one resumes the runs from their journals.
+
+It dies with the API process: the kernel kills it when its parent ends (PR_SET_PDEATHSIG), so a
+`kill -9` of `rig serve` stops the runs at once, as it did when they shared a process, and a
+restart resumes them. SIGINT and SIGTERM are ignored: they reach the whole process group (Ctrl-C,
+a service manager), and the API process then stops this one with a shutdown message. A closed
+socket stops it the same way: its runs stay unfinished, to resume.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import logging
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import closing
+
+from rig.gc_pauses import freeze_startup_objects
+from rig.runner import RunEngine
+from rig.stand import open_stand
+from rig.stations import Station, bindings
+from server.engine_wire import decode, encode, error_payload
+
+log = logging.getLogger("rig.engine")
+
+#: How long an idle stand's polled readback stays fresh, and how long a poll may take.
+IDLE_POLL_CACHE_S = 1.5
+IDLE_POLL_TIMEOUT_S = 0.5
+#: Requests handled at once; the API's own thread pool bounds how many arrive.
+REQUEST_WORKERS = 8
+PR_SET_PDEATHSIG = 1
+
+
+class IdleStandPoller:
+    """An idle stand's readback for the stand cards, asked on a short-lived connection and cached briefly.
+
+    Why here and not in the API process: a Modbus port has ONE link object per process
+    (rig.transport.modbus.modbus_link), and an RTU line is a serial port only one process may hold.
+    """
+
+    def __init__(self, stations: dict[str, Station]):
+        self.stations = stations
+        self._polls: dict[str, tuple[float, dict]] = {}
+        self._lock = threading.Lock()
+
+    def poll(self, stand_id: str) -> dict:
+        now = time.monotonic()
+        with self._lock:
+            cached = self._polls.get(stand_id)
+            if cached and now - cached[0] < IDLE_POLL_CACHE_S:
+                return cached[1]
+        station = self.stations[stand_id]
+        config = {"stands": {station.id: {"url": station.stand_url, **station.options}}}
+        # A timeout or retry count given when opening a Modbus stand reconfigures the port's shared link for
+        # good: a fast poll with retries=0 left the next run on the stand without retries, so one dropped
+        # reply suspended it. Modbus stands are therefore polled with the line's own policy.
+        fast = {} if station.stand_url.startswith("modbus") else {"timeout_s": IDLE_POLL_TIMEOUT_S, "retries": 0}
+        try:
+            stand = open_stand(station.id, config, **fast)
+            try:
+                state = stand.read_state()
+            finally:
+                stand.close()
+            result = {"reachable": True, "angles": {"inclination_deg": state.inclination_deg,
+                                                     "toolface_deg": state.toolface_deg,
+                                                     "azimuth_deg": state.azimuth_deg},
+                      "moving": state.moving, "alarms": list(state.alarms), "error": None}
+        except Exception as error:  # noqa: BLE001 - any failure to reach the stand is shown, not raised
+            result = {"reachable": False, "angles": None, "moving": None, "alarms": [], "error": str(error)}
+        with self._lock:
+            self._polls[stand_id] = (time.monotonic(), result)
+        return result
+
+
+class EngineHost:
+    def __init__(self, sock: socket.socket):
+        self._sock = sock
+        self._send_lock = threading.Lock()
+        self._stopping = threading.Event()
+        self.engine: RunEngine | None = None
+        self.poller: IdleStandPoller | None = None
+
+    def send(self, message: dict) -> None:
+        data = encode(message)
+        with self._send_lock:
+            self._sock.sendall(data)
+
+    def serve(self) -> int:
+        reader = self._sock.makefile("rb")
+        first = reader.readline()
+        if not first:
+            return 0  # the API process went away before it configured us
+        try:
+            self._start(decode(first))
+        except Exception as error:  # noqa: BLE001 - the API prints it and exits: say what failed
+            log.exception("the run engine could not start")
+            self.send({"fatal": f"{type(error).__name__}: {error}"})
+            return 1
+        workers = ThreadPoolExecutor(REQUEST_WORKERS, thread_name_prefix="engine-request")
+        try:
+            for line in reader:
+                message = decode(line)
+                if message.get("op") == "shutdown":
+                    break
+                workers.submit(self._answer, message)
+        finally:
+            self._stopping.set()
+            self.engine.shutdown()  # runs stay unfinished and resume in the next engine
+            workers.shutdown(wait=True, cancel_futures=True)
+        return 0
+
+    def _start(self, config: dict) -> None:
+        stations = [Station(**station) for station in config["stations"]]
+        self.poller = IdleStandPoller({station.id: station for station in stations})
+        self.engine = RunEngine(config["db_path"], bindings(stations))
+        subscription = self.engine.subscribe(None)  # before any run starts, so no event falls outside it
+        threading.Thread(target=self._forward_events, args=(subscription,), name="engine-events",
+                         daemon=True).start()
+        resumed = self.engine.resume_unfinished() if config.get("resume_unfinished", True) else []
+        freeze_startup_objects()
+        self.send({"ready": {"resumed": resumed, "pid": os.getpid()}})
+
+    def _forward_events(self, subscription) -> None:
+        while not self._stopping.is_set():
+            event = subscription.get(0.5)
+            if event is not None:
+                try:
+                    self.send({"event": event})
+                except OSError:
+                    return  # the API process is gone; serve() ends on the closed socket
+
+    def _answer(self, message: dict) -> None:
+        request_id = message.get("id")
+        try:
+            reply = {"id": request_id, "result": self._call(message.get("op"), message.get("args") or {})}
+        except Exception as error:  # noqa: BLE001 - every failure goes back to the request that caused it
+            if error_payload(error)["type"] == "EngineError":
+                log.exception("engine request %s failed", message.get("op"))
+            reply = {"id": request_id, "error": error_payload(error)}
+        try:
+            self.send(reply)
+        except OSError:
+            pass
+
+    def _call(self, op: str, args: dict):
+        engine = self.engine
+        if op == "start_run":
+            return engine.start_run(args["stand_id"], args["probe_serial"], args["sequence"],
+                                    operator=args.get("operator", ""), options=args.get("options"))
+        if op == "pause":
+            return engine.pause(int(args["run_id"]))
+        if op == "resume":
+            return engine.resume(int(args["run_id"]))
+        if op == "abort":
+            return engine.abort(int(args["run_id"]), by=args.get("by", ""))
+        if op == "active_runs":
+            return engine.active_runs()
+        if op == "poll_idle_stand":
+            return self.poller.poll(args["stand_id"])
+        raise ValueError(f"unknown engine request {op!r}")
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask the kernel to SIGKILL this process when its parent ends; a parent already gone: exit now."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the closed socket still ends this process
+        pass
+    if os.getppid() != parent_pid:
+        os._exit(0)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="the run-engine process of rig serve (started by it)")
+    parser.add_argument("--fd", type=int, required=True, help="this end of the socket pair")
+    parser.add_argument("--parent-pid", type=int, required=True)
+    args = parser.parse_args(argv)
+    _die_with_parent(args.parent_pid)
+    # Ctrl-C, and a service manager's SIGTERM, reach the whole process group: the API process stops its
+    # engine itself (a shutdown message), after its last request, so this one waits for that.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    logging.basicConfig(level=logging.WARNING, format="rig serve (engine): %(levelname)s %(message)s",
+                        stream=sys.stderr)
+    with closing(socket.socket(fileno=args.fd)) as sock:
+        return EngineHost(sock).serve()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

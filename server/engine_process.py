@@ -1,0 +1,214 @@
+"""The API side of the run-engine process: starts it, asks it, relays its events, restarts it if it ends.
+
+`EngineProcess` offers the run engine's operator commands (start_run, pause, resume, abort,
+active_runs, subscribe) to the API as rig.runner.RunEngine does, but the runs execute in a child
+process (server.engine_host) with an interpreter lock of its own: the API's load no longer delays
+a pose. Live events arrive on the socket and are published on a local EventBus, so SSE streams and
+the stand monitor subscribe exactly as before.
+
+If the engine process ends while the server runs (killed, crashed), pending requests fail with
+EngineUnavailable (503: try again), and a new one starts after a short backoff and resumes the runs
+from their journals, as a restart of `rig serve` would.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import os
+import socket
+import subprocess
+import sys
+import threading
+from dataclasses import asdict
+from pathlib import Path
+
+from rig.runner import EventBus, Subscription
+from rig.stations import Station
+from server.engine_wire import EngineUnavailable, decode, encode, error_from_payload
+
+log = logging.getLogger("rig.server")
+
+START_TIMEOUT_S = 60.0
+REQUEST_TIMEOUT_S = 30.0
+STOP_TIMEOUT_S = 20.0  # the engine's own shutdown waits up to 10 s for its runs' threads
+RESTART_BACKOFF_S = (0.5, 1.0, 2.0, 5.0, 10.0)
+
+
+class EngineStartError(RuntimeError):
+    """The engine process could not start: the message says why (its stderr says more)."""
+
+
+class _Pending:
+    def __init__(self):
+        self.done = threading.Event()
+        self.message: dict | None = None
+
+
+class EngineProcess:
+    def __init__(self, db_path: Path, stations: list[Station], resume_unfinished: bool = True,
+                 bus: EventBus | None = None):
+        self.db_path = db_path
+        self.stations = stations
+        self.resume_unfinished = resume_unfinished
+        self.bus = bus or EventBus()
+        self.resumed: list[int] = []
+        self.pid: int | None = None
+        self.restarts = 0
+        self._process: subprocess.Popen | None = None
+        self._sock: socket.socket | None = None
+        self._send_lock = threading.Lock()
+        self._pending: dict[int, _Pending] = {}
+        self._pending_lock = threading.Lock()
+        self._ids = itertools.count(1)
+        self._stopping = threading.Event()
+        self._ready = threading.Event()
+        self._fatal: str | None = None
+        self._supervisor: threading.Thread | None = None
+
+    # ----- the RunEngine interface the API uses ------------------------------------------------------
+    def start_run(self, stand_id: str, probe_serial: str, sequence: str = "yan2017-36", operator: str = "",
+                  options: dict | None = None) -> int:
+        return self.request("start_run", stand_id=stand_id, probe_serial=probe_serial, sequence=sequence,
+                            operator=operator, options=options)
+
+    def pause(self, run_id: int) -> str:
+        return self.request("pause", run_id=run_id)
+
+    def resume(self, run_id: int) -> str:
+        return self.request("resume", run_id=run_id)
+
+    def abort(self, run_id: int, by: str = "") -> str:
+        return self.request("abort", run_id=run_id, by=by)
+
+    def active_runs(self) -> list[int]:
+        return self.request("active_runs")
+
+    def poll_idle_stand(self, stand_id: str) -> dict:
+        return self.request("poll_idle_stand", stand_id=stand_id)
+
+    def subscribe(self, run_id: int | None = None) -> Subscription:
+        return self.bus.subscribe(run_id)
+
+    @property
+    def alive(self) -> bool:
+        return self._ready.is_set()
+
+    # ----- lifetime ----------------------------------------------------------------------------------
+    def start(self) -> "EngineProcess":
+        """Start the engine process and wait until it has resumed the unfinished runs."""
+        self._supervisor = threading.Thread(target=self._supervise, name="engine-supervisor", daemon=True)
+        self._supervisor.start()
+        # The supervisor thread forks the engine: PR_SET_PDEATHSIG fires when the forking THREAD ends,
+        # so it must be the thread that lives as long as the server does.
+        if not self._ready.wait(START_TIMEOUT_S) or self._fatal:
+            reason = self._fatal or f"no answer in {START_TIMEOUT_S:g} s"
+            self.stop()
+            raise EngineStartError(f"the run engine process did not start: {reason}")
+        return self
+
+    def stop(self) -> None:
+        """Ask the engine to stop its runs (they stay unfinished, to resume) and wait for it; idempotent."""
+        self._stopping.set()
+        try:
+            self._send({"op": "shutdown"})
+        except (OSError, EngineUnavailable):
+            pass
+        if self._supervisor is not None and self._supervisor is not threading.current_thread():
+            self._supervisor.join(STOP_TIMEOUT_S + 5.0)
+
+    def request(self, op: str, **args):
+        """Ask the engine process; raises the engine's own error, or EngineUnavailable."""
+        if not self._ready.is_set():
+            raise EngineUnavailable("the run engine is restarting; try again in a few seconds")
+        request_id = next(self._ids)
+        pending = _Pending()
+        with self._pending_lock:
+            self._pending[request_id] = pending
+        try:
+            self._send({"id": request_id, "op": op, "args": args})
+            if not pending.done.wait(REQUEST_TIMEOUT_S):
+                raise EngineUnavailable(f"the run engine did not answer {op} in {REQUEST_TIMEOUT_S:g} s; "
+                                        "try again, and if it persists restart rig serve")
+        finally:
+            with self._pending_lock:
+                self._pending.pop(request_id, None)
+        message = pending.message
+        if "error" in message:
+            raise error_from_payload(message["error"])
+        return message["result"]
+
+    def _send(self, message: dict) -> None:
+        sock = self._sock
+        if sock is None:
+            raise EngineUnavailable("the run engine is not running; try again in a few seconds")
+        with self._send_lock:
+            sock.sendall(encode(message))
+
+    # ----- the supervisor: one engine process at a time, restarted if it ends ---------------------------
+    def _supervise(self) -> None:
+        for attempt in itertools.count():
+            code = self._run_one()
+            if self._stopping.is_set() or self._fatal:
+                return
+            self.restarts += 1
+            delay = RESTART_BACKOFF_S[min(attempt, len(RESTART_BACKOFF_S) - 1)]
+            log.error("the run engine process ended (exit code %s); starting a new one in %.1f s, "
+                      "which resumes the runs", code, delay)
+            if self._stopping.wait(delay):
+                return
+
+    def _run_one(self) -> int | None:
+        """Start one engine process, relay its messages until it ends; returns its exit code."""
+        mine, theirs = socket.socketpair()
+        try:
+            process = subprocess.Popen(
+                [sys.executable, "-m", "server.engine_host", "--fd", str(theirs.fileno()),
+                 "--parent-pid", str(os.getpid())],
+                pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL)
+        finally:
+            theirs.close()
+        self._process, self._sock, self.pid = process, mine, process.pid
+        try:
+            mine.sendall(encode({"db_path": str(self.db_path), "stations": [asdict(s) for s in self.stations],
+                                 "resume_unfinished": self.resume_unfinished}))
+            self._relay(mine.makefile("rb"))
+        except OSError:
+            pass
+        finally:
+            self._ready.clear()
+            self._sock = None
+            self._fail_pending()
+            mine.close()
+        try:
+            return process.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            return process.wait(5.0)
+
+    def _relay(self, reader) -> None:
+        for line in reader:
+            message = decode(line)
+            if "event" in message:
+                self.bus.publish(message["event"])
+            elif "id" in message:
+                with self._pending_lock:
+                    pending = self._pending.get(message["id"])
+                if pending is not None:
+                    pending.message = message
+                    pending.done.set()
+            elif "ready" in message:
+                self.resumed = list(message["ready"].get("resumed", []))
+                self._ready.set()
+            elif "fatal" in message:
+                self._fatal = str(message["fatal"])
+                self._ready.set()  # start() sees _fatal and raises
+
+    def _fail_pending(self) -> None:
+        with self._pending_lock:
+            pending = list(self._pending.values())
+        for item in pending:
+            item.message = {"error": {"type": "EngineUnavailable",
+                                      "message": "the run engine process ended during the request; its runs "
+                                                 "resume when it restarts (in a few seconds): try again"}}
+            item.done.set()
