@@ -17,10 +17,11 @@ import time
 from dataclasses import dataclass
 
 from pymodbus import FramerType
-from pymodbus.client import ModbusSerialClient, ModbusTcpClient
+from pymodbus.client import ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
 
 from rig.transport.errors import PORT_ERRORS, DeviceError, DeviceTimeout, LinkLost
+from rig.transport.rtu_reply import RtuClient
 
 DEFAULT_TIMEOUT_S = 0.5
 DEFAULT_RETRIES = 2
@@ -64,7 +65,7 @@ class ModbusLink:
         if self.endpoint.kind == "tcp":
             return ModbusTcpClient(self.endpoint.address, port=self.endpoint.port, timeout=self.timeout_s,
                                    retries=0, reconnect_delay=0, reconnect_delay_max=0)
-        return ModbusSerialClient(self.endpoint.address, framer=FramerType.RTU, baudrate=self.endpoint.baud,
+        return RtuClient(self.endpoint.address, framer=FramerType.RTU, baudrate=self.endpoint.baud,
                                   timeout=self.timeout_s, retries=0, reconnect_delay=0, reconnect_delay_max=0)
 
     def _connected_client(self, device: str):
