@@ -1,6 +1,6 @@
 """docs/benchmarks.md: every benchmark's last results in one page, made from docs/benchmarks-*.md.
 
-Each benchmark script keeps its own file (docs/benchmarks-paper.md, -drivers, -magnetic, -load, -soak, -outliers)
+Each benchmark script keeps its own file (docs/benchmarks-paper.md, -drivers, -magnetic, -load, -soak, -soak-server, -outliers)
 and calls rebuild() after writing it, so docs/benchmarks.md always holds the latest of each, in the
 order below, with links to the scripts that made them.
 
@@ -19,6 +19,8 @@ SECTIONS = [
     ("benchmarks-magnetic", "benchmarks/magnetic_temperature.py", "azimuth, field and dip; temperature compensation"),
     ("benchmarks-load", "benchmarks/line_load.py", "one rig serve driving 1 to 32 stands under API load"),
     ("benchmarks-soak", "benchmarks/soak.py", "200 consecutive runs: memory, files, threads"),
+    ("benchmarks-soak-server", "benchmarks/soak_server.py",
+     "200 consecutive runs through rig serve: both processes' memory, files, threads"),
     ("benchmarks-outliers", "benchmarks/outliers.py", "outlier flags on clean runs and on a slipped probe"),
 ]
 

@@ -116,9 +116,10 @@ def start_sim(stands: int, time_scale: float, protocols: str, seed: int, tmp: Pa
 
 def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEFAULT_PROTOCOLS, seed: int = 1,
                  db: Path | None = None, extra: tuple[str, ...] = (), timeout_s: float = 30.0,
-                 separate_sim: bool = False) -> Server:
+                 separate_sim: bool = False, new_session: bool = False) -> Server:
     """`rig serve` on a free 127.0.0.1 port, with N simulated stands in its own process (`--simulate N`) or,
-    with ``separate_sim``, in a `rig sim` process reached through a stations file as real stands are."""
+    with ``separate_sim``, in a `rig sim` process reached through a stations file as real stands are.
+    ``new_session``: in a process group of its own, as a terminal or a service manager starts it."""
     db = db or tmp / "rig.db"
     env = {**os.environ, "RIG_KEY_DIR": str(tmp / "keys"), "RIG_DB": str(db), "PYTHONUNBUFFERED": "1"}
     sim_process = endpoints = None
@@ -131,7 +132,7 @@ def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEF
                    "--time-scale", format(time_scale, "g"), "--sim-protocols", protocols, "--seed", str(seed),
                    *extra]
     process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                               cwd=REPO)
+                               cwd=REPO, start_new_session=new_session)
     lines = read_until_listening(process, timeout_s)
     found = "".join(lines)
     url = m.group(1) if (m := re.search(r"open (http://\S+?)/ ", found)) else None

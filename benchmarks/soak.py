@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks_index, also when loaded from a test
 
 from rig import store  # noqa: E402
 from rig.runner import RunEngine  # noqa: E402
@@ -146,21 +147,25 @@ open descriptors and threads after the last round are those after the first.
 """
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def run_cli(argv, description: str, soak_runs, render, doc: Path) -> int:
+    """The command line of a soak script (this one and soak_server.py): run, print, write its docs page."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--runs", type=int, default=200)
     parser.add_argument("--stands", type=int, default=4)
     parser.add_argument("--time-scale", type=float, default=200.0)
-    parser.add_argument("--no-write", action="store_true", help="print, do not write docs/benchmarks-soak.md")
+    parser.add_argument("--no-write", action="store_true", help=f"print, do not write {doc.name}")
     args = parser.parse_args(argv)
-    result = soak(args.runs, args.stands, args.time_scale)
-    text = markdown(result)
+    text = render(soak_runs(args.runs, args.stands, args.time_scale))
     print(text)
     if not args.no_write:
-        DOC.write_text(text)
+        doc.write_text(text)
         rebuild()
-        print(f"wrote {DOC}")
+        print(f"wrote {doc}")
     return 0
+
+
+def main(argv=None) -> int:
+    return run_cli(argv, __doc__.splitlines()[0], soak, markdown, DOC)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -33,6 +34,7 @@ START_TIMEOUT_S = 60.0
 REQUEST_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 20.0  # the engine's own shutdown waits up to 10 s for its runs' threads
 RESTART_BACKOFF_S = (0.5, 1.0, 2.0, 5.0, 10.0)
+STABLE_RUN_S = 60.0
 
 
 class EngineStartError(RuntimeError):
@@ -90,10 +92,6 @@ class EngineProcess:
     def subscribe(self, run_id: int | None = None) -> Subscription:
         return self.bus.subscribe(run_id)
 
-    @property
-    def alive(self) -> bool:
-        return self._ready.is_set()
-
     # ----- lifetime ----------------------------------------------------------------------------------
     def start(self) -> "EngineProcess":
         """Start the engine process and wait until it has resumed the unfinished runs."""
@@ -126,7 +124,10 @@ class EngineProcess:
         with self._pending_lock:
             self._pending[request_id] = pending
         try:
-            self._send({"id": request_id, "op": op, "args": args})
+            try:
+                self._send({"id": request_id, "op": op, "args": args})
+            except OSError:  # it ended between the check above and the send
+                raise EngineUnavailable("the run engine is restarting; try again in a few seconds") from None
             if not pending.done.wait(REQUEST_TIMEOUT_S):
                 raise EngineUnavailable(f"the run engine did not answer {op} in {REQUEST_TIMEOUT_S:g} s; "
                                         "try again, and if it persists restart rig serve")
@@ -147,14 +148,23 @@ class EngineProcess:
 
     # ----- the supervisor: one engine process at a time, restarted if it ends ---------------------------
     def _supervise(self) -> None:
-        for attempt in itertools.count():
+        failures = 0  # in a row: an engine that ran a while starts the backoff over
+        while True:
+            started = time.monotonic()
             code = self._run_one()
+            if self._fatal and self.restarts:
+                log.error("the run engine process could not start again: %s; runs cannot be started or resumed "
+                          "until rig serve is restarted (reads still work)", self._fatal)
             if self._stopping.is_set() or self._fatal:
                 return
             self.restarts += 1
-            delay = RESTART_BACKOFF_S[min(attempt, len(RESTART_BACKOFF_S) - 1)]
-            log.error("the run engine process ended (exit code %s); starting a new one in %.1f s, "
-                      "which resumes the runs", code, delay)
+            if time.monotonic() - started > STABLE_RUN_S:
+                failures = 0
+            delay = RESTART_BACKOFF_S[min(failures, len(RESTART_BACKOFF_S) - 1)]
+            failures += 1
+            log.error("the run engine process ended (exit code %s); starting a new one in %.1f s, %s", code, delay,
+                      "which resumes the runs" if self.resume_unfinished else "which leaves its runs as they are "
+                      "(--no-resume: resume them one by one)")
             if self._stopping.wait(delay):
                 return
 

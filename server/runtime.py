@@ -49,12 +49,13 @@ class Runtime:
         self.stations = {station.id: station for station in stations}
         with closing(open_db(self.db_path)) as db:
             register_stations(db, stations)
+        engine = EngineProcess(self.db_path, stations, self.settings.resume_unfinished)
+        self.monitor = StandMonitor(engine).start()  # subscribed before the resumed runs send their first event
         try:
-            self.engine = EngineProcess(self.db_path, stations, self.settings.resume_unfinished).start()
+            self.engine = engine.start()
         except Exception:
             self.stop()
             raise
-        self.monitor = StandMonitor(self.engine).start()
         self.resumed = self.engine.resumed
         if self.resumed:
             log.warning("resumed unfinished runs: %s", ", ".join(map(str, self.resumed)))

@@ -167,3 +167,27 @@ def test_kill_9_of_the_engine_process_mid_run_restarts_it_and_resumes_every_run(
     finally:
         server.stop()
     assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_to_the_whole_process_group_stops_both_processes_in_order(tmp_path, signal_number):
+    """Ctrl-C in a terminal (SIGINT) and a service manager's stop (SIGTERM) reach every process of the group: the
+    engine ignores them and is stopped by rig serve, so its runs stay unfinished and resume at the next start."""
+    server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=5, new_session=True)
+    try:
+        auth, _, run_ids = start_a_run_on_each_stand(server)
+        engine = engine_pid(server)
+        wait_until(lambda: committed(server.db, run_ids[0]) >= 5, 60, "5 committed poses")
+        os.killpg(server.process.pid, signal_number)
+        server.process.wait(30)
+        wait_until(lambda: process_gone(engine), 5, "the engine process to end")
+        assert not any("engine process ended" in line for line in server.output), server.output
+        states = dict(query(server.db, "SELECT run_id, state FROM run_events WHERE id IN (SELECT max(id) FROM "
+                                       "run_events WHERE kind = 'state' GROUP BY run_id)"))
+        assert all(states[r] in ("running", "queued") for r in run_ids), states  # left to resume, not ended
+        server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=5, db=server.db)
+        with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:
+            assert_each_pose_once(server, client, wait_for_runs(client, run_ids, 60))
+    finally:
+        server.stop()
+    assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
