@@ -32,6 +32,7 @@ import sys
 import tempfile
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -90,11 +91,12 @@ class Server:
         return self.process.returncode
 
 
-def start_sim(stands: int, time_scale: float, protocols: str, seed: int, tmp: Path) -> tuple:
-    """`rig sim` in a process of its own and a stations file for its stands: (process, endpoints, path)."""
+def start_sim(stands: int, time_scale: float, protocols: str, seed: int, tmp: Path, nice: int = 0) -> tuple:
+    """`rig sim` in a process of its own and a stations file for its stands: (process, endpoints, path).
+    ``nice``: its scheduling priority (negative needs root): real stands have CPUs of their own."""
     from rig.stations import simulated_stations
 
-    process = subprocess.Popen([*RIG, "sim", "--stands", str(stands), "--modbus-port", "0", "--time-scale",
+    process = subprocess.Popen([*(["nice", "-n", str(nice)] if nice else []), *RIG, "sim", "--stands", str(stands), "--modbus-port", "0", "--time-scale",
                                 format(time_scale, "g"), "--seed", str(seed)],
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO)
     line = process.stdout.readline()
@@ -116,7 +118,7 @@ def start_sim(stands: int, time_scale: float, protocols: str, seed: int, tmp: Pa
 
 def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEFAULT_PROTOCOLS, seed: int = 1,
                  db: Path | None = None, extra: tuple[str, ...] = (), timeout_s: float = 30.0,
-                 separate_sim: bool = False, new_session: bool = False) -> Server:
+                 separate_sim: bool = False, new_session: bool = False, sim_nice: int = 0) -> Server:
     """`rig serve` on a free 127.0.0.1 port, with N simulated stands in its own process (`--simulate N`) or,
     with ``separate_sim``, in a `rig sim` process reached through a stations file as real stands are.
     ``new_session``: in a process group of its own, as a terminal or a service manager starts it."""
@@ -124,7 +126,7 @@ def start_server(tmp: Path, stands: int, time_scale: float, protocols: str = DEF
     env = {**os.environ, "RIG_KEY_DIR": str(tmp / "keys"), "RIG_DB": str(db), "PYTHONUNBUFFERED": "1"}
     sim_process = endpoints = None
     if separate_sim:
-        sim_process, endpoints, stations_path = start_sim(stands, time_scale, protocols, seed, tmp)
+        sim_process, endpoints, stations_path = start_sim(stands, time_scale, protocols, seed, tmp, sim_nice)
         command = [*RIG, "serve", "--host", "127.0.0.1", "--port", "0", "--db", str(db), "--stations",
                    str(stations_path), "--time-scale", format(time_scale, "g"), *extra]
     else:
@@ -426,12 +428,14 @@ def percentile(values, q) -> float:
 
 def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: float = DEFAULT_RATE,
                  protocols: str = DEFAULT_PROTOCOLS, sequence: str = "yan2017-36", options: dict | None = None,
-                 timeout_s: float = 300.0, tmp: Path | None = None, log=print, separate_sim: bool = False) -> dict:
-    """Start a server with ``stands`` simulated stands, one run on each at once, the client loop meanwhile."""
+                 timeout_s: float = 300.0, tmp: Path | None = None, log=print, separate_sim: bool = False,
+                 sim_nice: int = 0) -> dict:
+    """Start a server with ``stands`` simulated stands, one run on each at once, the client loop meanwhile.
+    sim_nice: the separate simulator's priority (start_sim)."""
     own_tmp = tmp is None
     tmp = tmp or Path(tempfile.mkdtemp(prefix="rig-load-"))
     load_before = Path("/proc/loadavg").read_text().split()[0]
-    server = start_server(tmp, stands, time_scale, protocols, separate_sim=separate_sim)
+    server = start_server(tmp, stands, time_scale, protocols, separate_sim=separate_sim, sim_nice=sim_nice)
     try:
         tokens = make_tokens(server)
         headers = {"Authorization": f"Bearer {tokens['operator']}"}
@@ -523,7 +527,7 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
         "rss_mib_start": samples[0]["rss_mib"] if samples else float("nan"),
         "threads_max": max(s["threads"] for s in samples) if samples else 0,
         "fds_max": max(s["fds"] for s in samples) if samples else 0,
-        "server_exit": exit_code, "loadavg_1min": f"{load_before} → {Path('/proc/loadavg').read_text().split()[0]}",
+        "sim_nice": sim_nice, "server_exit": exit_code, "loadavg_1min": f"{load_before} → {Path('/proc/loadavg').read_text().split()[0]}",
         "server_errors": [line for line in server.output if "Traceback" in line or "ERROR" in line][:5],
     }
     log(f"  {stands:>2} stands: {result['completed']}/{result['runs']} completed, {result['certificates']} "
@@ -627,6 +631,19 @@ def write_results(results: list[dict], page: Path) -> None:
     page.write_text(text[:begin] + results_block(results) + text[end + len(RESULTS_END):], encoding="utf-8")
 
 
+@contextmanager
+def busy_loops(count: int, limit_s: float = 3600.0):
+    """``count`` processes spinning at normal priority meanwhile: a machine busy with something else."""
+    code = f"import time\nend = time.monotonic() + {limit_s}\nwhile time.monotonic() < end: pass"
+    loops = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for loop in loops:
+            loop.kill()
+            loop.wait(5)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--stands", type=int, nargs="*", default=list(TICKS))
@@ -635,6 +652,12 @@ def main(argv=None) -> int:
     parser.add_argument("--protocols", default=DEFAULT_PROTOCOLS)
     parser.add_argument("--in-process-sim", action="store_true",
                         help="run the simulator inside rig serve (--simulate) instead of in its own process")
+    parser.add_argument("--busy-cores", type=int, default=0, metavar="N",
+                        help="N busy loops at normal priority throughout: a machine busy with something else "
+                             "(prints only: the page's table is of an otherwise idle machine)")
+    parser.add_argument("--sim-nice", type=int, default=0, metavar="N",
+                        help="run rig sim at nice N (negative needs root): with --busy-cores, the simulated "
+                             "stands keep their CPU, as real ones have their own (prints only)")
     parser.add_argument("--json", default=str(REPO / "benchmarks" / "line_load_results.json"))
     parser.add_argument("--no-write", action="store_true", help="print only; leave docs/ alone")
     parser.add_argument("--replot", action="store_true", help="only redraw the PNG and tables from --json")
@@ -650,12 +673,13 @@ def main(argv=None) -> int:
         print(results_block(results))
         return 0
     results = []
-    for n in args.stands:
-        results.append(run_scenario(n, args.time_scale, args.rate, args.protocols,
-                                    separate_sim=not args.in_process_sim))
+    with busy_loops(args.busy_cores):
+        for n in args.stands:
+            results.append(run_scenario(n, args.time_scale, args.rate, args.protocols,
+                                        separate_sim=not args.in_process_sim, sim_nice=args.sim_nice))
     print(table(results))
     print(split_table(results))
-    if not args.no_write:
+    if not (args.no_write or args.busy_cores or args.sim_nice):
         Path(args.json).write_text(json.dumps(results, indent=1, default=str))
         plot(results, REPO / "docs" / "benchmarks-load.png")
         write_results(results, REPO / "docs" / "benchmarks-load.md")
