@@ -57,7 +57,6 @@ class EngineProcess:
         self.resumed: list[int] = []
         self.pid: int | None = None
         self.restarts = 0
-        self._process: subprocess.Popen | None = None
         self._sock: socket.socket | None = None
         self._send_lock = threading.Lock()
         self._pending: dict[int, _Pending] = {}
@@ -178,7 +177,7 @@ class EngineProcess:
                 pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL)
         finally:
             theirs.close()
-        self._process, self._sock, self.pid = process, mine, process.pid
+        self._sock, self.pid = mine, process.pid
         try:
             mine.sendall(encode({"db_path": str(self.db_path), "stations": [asdict(s) for s in self.stations],
                                  "resume_unfinished": self.resume_unfinished}))

@@ -1,4 +1,4 @@
-"""The messages between rig serve's API process and its engine process (server.engine_wire)."""
+"""The messages between rig serve's API process and its engine process (server.engine_wire), and its start."""
 
 from __future__ import annotations
 
@@ -46,3 +46,15 @@ def test_events_with_numpy_values_tuples_and_non_finite_floats_encode_as_plain_j
 def test_a_line_that_is_not_an_object_is_refused():
     with pytest.raises(ValueError, match="not an object"):
         decode(b"[1, 2]\n")
+
+
+def test_an_engine_process_that_cannot_start_says_why(tmp_path):
+    """A real child process whose database path is a folder: it reports the failure, and start() raises it."""
+    from server.engine_process import EngineProcess, EngineStartError
+
+    engine = EngineProcess(tmp_path, stations=[])
+    with pytest.raises(EngineStartError, match="the run engine process did not start: OperationalError"):
+        engine.start()
+    assert engine.restarts == 0  # a process that could not start is not started again and again
+    with pytest.raises(EngineUnavailable):
+        engine.active_runs()

@@ -166,6 +166,7 @@ def run_serve(args) -> int:
 
     from server.app import create_app
     from server.config import ServerSettings
+    from server.engine_process import EngineStartError
     from server.runtime import Runtime
 
     from rig.gc_pauses import freeze_startup_objects
@@ -189,7 +190,11 @@ def run_serve(args) -> int:
     sock = _listen(args.host, args.port)
     runtime = Runtime(settings)
     first_admin = ensure_first_admin(runtime.db_path)
-    runtime.start()
+    try:
+        runtime.start()
+    except EngineStartError as error:
+        sock.close()
+        raise CommandError(f"{error} (its messages are above)") from None
     host, port = sock.getsockname()[:2]
     shown_host = f"[{host}]" if ":" in host else host
     print(f"rig serve: {len(runtime.stations)} stand(s)"
