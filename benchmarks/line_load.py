@@ -96,7 +96,8 @@ def start_sim(stands: int, time_scale: float, protocols: str, seed: int, tmp: Pa
     ``nice``: its scheduling priority (negative needs root): real stands have CPUs of their own."""
     from rig.stations import simulated_stations
 
-    process = subprocess.Popen([*(["nice", "-n", str(nice)] if nice else []), *RIG, "sim", "--stands", str(stands), "--modbus-port", "0", "--time-scale",
+    niced = ["nice", "-n", str(nice)] if nice else []
+    process = subprocess.Popen([*niced, *RIG, "sim", "--stands", str(stands), "--modbus-port", "0", "--time-scale",
                                 format(time_scale, "g"), "--seed", str(seed)],
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO)
     line = process.stdout.readline()
@@ -204,6 +205,21 @@ def make_tokens(server: Server) -> dict[str, str]:
 
 
 # ----- measuring the server process ---------------------------------------------------------------------
+def process_stats(pid: int) -> dict | None:
+    """CPU seconds (utime + stime), RSS and its high-water mark (MiB), threads and open fds of one process."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        status = Path(f"/proc/{pid}/status").read_text()
+        fds = len(os.listdir(f"/proc/{pid}/fd"))
+    except (FileNotFoundError, ProcessLookupError, PermissionError):
+        return None
+    fields = stat.rsplit(")", 1)[1].split()
+    cpu_s = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # fields 14, 15 of stat
+    values = dict(re.findall(r"^(VmRSS|VmHWM|Threads):\s+(\d+)", status, re.M))
+    return {"cpu_s": cpu_s, "rss_mib": int(values.get("VmRSS", 0)) / 1024,
+            "hwm_mib": int(values.get("VmHWM", 0)) / 1024, "threads": int(values.get("Threads", 0)), "fds": fds}
+
+
 class ProcSampler:
     """Samples /proc once a period for a process and its children (`rig serve` and its run-engine process):
     CPU seconds, RSS, threads, open file descriptors, summed; and the CPU of the process itself apart."""
@@ -214,7 +230,6 @@ class ProcSampler:
         self.samples: list[dict] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
-        self._tick = os.sysconf("SC_CLK_TCK")
 
     def _tree(self) -> list[int]:
         pids, k = [self.pid], 0
@@ -227,24 +242,11 @@ class ProcSampler:
             k += 1
         return pids
 
-    def _one(self, pid: int) -> dict | None:
-        try:
-            stat = Path(f"/proc/{pid}/stat").read_text()
-            status = Path(f"/proc/{pid}/status").read_text()
-            fds = len(os.listdir(f"/proc/{pid}/fd"))
-        except (FileNotFoundError, ProcessLookupError, PermissionError):
-            return None
-        fields = stat.rsplit(")", 1)[1].split()
-        cpu_s = (int(fields[11]) + int(fields[12])) / self._tick  # utime, stime (fields 14, 15 of stat)
-        values = dict(re.findall(r"^(VmRSS|VmHWM|Threads):\s+(\d+)", status, re.M))
-        return {"cpu_s": cpu_s, "rss_mib": int(values.get("VmRSS", 0)) / 1024,
-                "hwm_mib": int(values.get("VmHWM", 0)) / 1024, "threads": int(values.get("Threads", 0)), "fds": fds}
-
     def read(self) -> dict | None:
-        own = self._one(self.pid)
+        own = process_stats(self.pid)
         if own is None:
             return None
-        parts = [own] + [part for part in map(self._one, self._tree()[1:]) if part]
+        parts = [own] + [part for part in map(process_stats, self._tree()[1:]) if part]
         total = {key: sum(part[key] for part in parts) for key in own}
         return {"t": time.monotonic(), **total, "cpu_s_own": own["cpu_s"], "processes": len(parts)}
 
@@ -521,7 +523,8 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
                                   for p in overheads.get(run_id, [])], 99)
             for protocol in protocols.split(",")},
         "cpu_percent": cpu_percent, "api_cpu_percent": api_cpu_percent,
-        "processes": max(s["processes"] for s in samples) if samples else 0, "simulator": "own process" if separate_sim else "in the server",
+        "processes": max(s["processes"] for s in samples) if samples else 0,
+        "simulator": "own process" if separate_sim else "in the server",
         "sim_cpu_percent": sim_cpu_percent,
         "rss_mib_max": max(s["rss_mib"] for s in samples) if samples else float("nan"),
         "rss_mib_start": samples[0]["rss_mib"] if samples else float("nan"),

@@ -7,7 +7,7 @@ followed by a GET /api/stands/status. After every round (no run in flight) the A
 engine process are sampled apart from /proc: RSS, open file descriptors, threads. The requests are
 made one at a time, so neither process's worker pool has a reason to grow after the first round.
 
-    .venv/bin/python benchmarks/soak_server.py              # 200 runs on 4 stands, writes docs/benchmarks-soak-server.md
+    .venv/bin/python benchmarks/soak_server.py           # 200 runs on 4 stands; docs/benchmarks-soak-server.md
     .venv/bin/python benchmarks/soak_server.py --runs 20 --no-write
 """
 
@@ -37,12 +37,25 @@ ENDED = ("completed", "failed", "aborted")
 PROCESSES = ("api", "engine")
 
 
+def settled_sample(pids: dict[str, int], tries: int = 20, period_s: float = 0.05) -> dict:
+    """sample() once two reads in a row agree on fds and threads (at most tries reads): `--simulate`'s stands
+    live in the API process and close their side of a connection a moment after the run closed its own."""
+    previous = sample(pids)
+    for _ in range(tries):
+        time.sleep(period_s)
+        current = sample(pids)
+        if all(current[r]["fds"] == previous[r]["fds"] and current[r]["threads"] == previous[r]["threads"]
+               for r in pids):
+            return current
+        previous = current
+    return previous
+
+
 def sample(pids: dict[str, int]) -> dict:
     """RSS (KiB), fds and threads of each process, from /proc."""
-    sampler = line_load.ProcSampler(0)
     result = {}
     for role, pid in pids.items():
-        one = sampler._one(pid)
+        one = line_load.process_stats(pid)
         if one is None:
             raise RuntimeError(f"the {role} process {pid} is gone")
         result[role] = {"rss_kib": round(one["rss_mib"] * 1024), "fds": one["fds"], "threads": one["threads"]}
@@ -71,7 +84,7 @@ def soak(runs: int = 200, stands: int = 4, time_scale: float = 200.0, timeout_s:
             health = client.get("/api/health").json()
             pids = {"api": server.process.pid, "engine": health["engine_pid"]}
             serials = {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()}
-            baseline = sample(pids)
+            baseline = settled_sample(pids)
             samples, states = [], {}
             started = time.monotonic()
             deadline = started + timeout_s
@@ -87,7 +100,7 @@ def soak(runs: int = 200, stands: int = 4, time_scale: float = 200.0, timeout_s:
                     states[state] = states.get(state, 0) + 1
                 client.get("/api/stands/status").raise_for_status()
                 samples.append({"run": (len(samples) + 1) * stands, "at_s": time.monotonic() - started,
-                                **sample(pids)})
+                                **settled_sample(pids)})
             elapsed = time.monotonic() - started
             restarts = client.get("/api/health").json()["engine_restarts"]
     finally:
@@ -117,8 +130,8 @@ def summarise(baseline, samples, states, certificates, integrity, elapsed, stand
 def markdown(result: dict) -> str:
     rows = result["samples"]
     picks = sorted({0, len(rows) // 4, len(rows) // 2, 3 * len(rows) // 4, len(rows) - 1})
-    table = ["| after run | wall s | API RSS MiB | API fds | API threads | engine RSS MiB | engine fds | engine threads |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    table = ["| after run | wall s | API RSS MiB | API fds | API threads | engine RSS MiB | engine fds "
+             "| engine threads |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
 
     def cells(s: dict) -> str:
         return " | ".join(f"{s[r]['rss_kib'] / 1024:.1f} | {s[r]['fds']} | {s[r]['threads']}" for r in PROCESSES)

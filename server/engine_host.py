@@ -18,12 +18,12 @@ import argparse
 import ctypes
 import logging
 import os
+import queue
 import signal
 import socket
 import sys
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import closing
 
 from rig.gc_pauses import freeze_startup_objects
@@ -107,18 +107,32 @@ class EngineHost:
             log.exception("the run engine could not start")
             self.send({"fatal": f"{type(error).__name__}: {error}"})
             return 1
-        workers = ThreadPoolExecutor(REQUEST_WORKERS, thread_name_prefix="engine-request")
+        # A fixed pool, started now: a pool that grows on demand (ThreadPoolExecutor) adds a thread whenever
+        # a request arrives before the last worker has marked itself idle, so the count would drift to its
+        # maximum over a shift and a soak could not tell that from a leak.
+        requests: queue.Queue = queue.Queue()
+        workers = [threading.Thread(target=self._work, args=(requests,), name=f"engine-request-{k}", daemon=True)
+                   for k in range(REQUEST_WORKERS)]
+        for worker in workers:
+            worker.start()
         try:
             for line in reader:
                 message = decode(line)
                 if message.get("op") == "shutdown":
                     break
-                workers.submit(self._answer, message)
+                requests.put(message)
         finally:
             self._stopping.set()
             self.engine.shutdown()  # runs stay unfinished and resume in the next engine
-            workers.shutdown(wait=True, cancel_futures=True)
+            for _ in workers:
+                requests.put(None)
+            for worker in workers:
+                worker.join(5.0)
         return 0
+
+    def _work(self, requests: queue.Queue) -> None:
+        while (message := requests.get()) is not None:
+            self._answer(message)
 
     def _start(self, config: dict) -> None:
         stations = [Station(**station) for station in config["stations"]]

@@ -66,7 +66,7 @@ class ModbusLink:
             return ModbusTcpClient(self.endpoint.address, port=self.endpoint.port, timeout=self.timeout_s,
                                    retries=0, reconnect_delay=0, reconnect_delay_max=0)
         return RtuClient(self.endpoint.address, framer=FramerType.RTU, baudrate=self.endpoint.baud,
-                                  timeout=self.timeout_s, retries=0, reconnect_delay=0, reconnect_delay_max=0)
+                         timeout=self.timeout_s, retries=0, reconnect_delay=0, reconnect_delay_max=0)
 
     def _connected_client(self, device: str):
         if self._client is not None and self._client.connected:
