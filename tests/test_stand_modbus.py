@@ -162,11 +162,11 @@ def test_a_stalled_axis_ends_in_a_stall_alarm_naming_it(sim):
         assert (caught.value.alarm, caught.value.axis) == ("stall", "toolface")
 
 
-def test_a_stalled_axis_with_a_short_wait_is_a_timeout_naming_the_axis(sim):
-    with tcp_stand(sim) as stand:
-        stand.move_to(0.0, 0.0)
-        stand.wait_in_position(timeout_s=5, dwell_s=0)
-        sim.stands[0].faults.set("stall", "azimuth")
+def test_a_stalled_axis_with_a_short_wait_is_a_timeout_naming_the_axis():
+    # At real speed (time scale 1) the stall alarm comes 0.5 s after the move: the 5 ms wait ends well before it.
+    # (At the module's time scale 50 it came after 10 ms, and a busy CI machine's first poll was sometimes later.)
+    with SimulatedLine(stands=1, time_scale=1.0) as line, tcp_stand(line) as stand:
+        line.stands[0].faults.set("stall", "azimuth")
         stand.move_to(0.0, 0.0, 90.0)
         with pytest.raises(DeviceTimeout, match=r"not in position after 0.005 s: azimuth at"):
             stand.wait_in_position(timeout_s=0.005)
