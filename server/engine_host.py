@@ -92,7 +92,9 @@ class EngineHost:
         self.poller: IdleStandPoller | None = None
 
     def send(self, message: dict) -> None:
-        data = encode(message)
+        self._send_bytes(encode(message))
+
+    def _send_bytes(self, data: bytes) -> None:
         with self._send_lock:
             self._sock.sendall(data)
 
@@ -148,24 +150,27 @@ class EngineHost:
     def _forward_events(self, subscription) -> None:
         while not self._stopping.is_set():
             event = subscription.get(0.5)
-            if event is not None:
-                try:
-                    self.send({"event": event})
-                except OSError:
-                    return  # the API process is gone; serve() ends on the closed socket
+            if event is None:
+                continue
+            try:
+                self.send({"event": event})
+            except OSError:
+                return  # the API process is gone; serve() ends on the closed socket
+            except (TypeError, ValueError):  # a value JSON cannot hold: the live view loses it, the journal has it
+                log.exception("a live %s event could not be sent to the API process", event.get("type"))
 
     def _answer(self, message: dict) -> None:
         request_id = message.get("id")
-        try:
-            reply = {"id": request_id, "result": self._call(message.get("op"), message.get("args") or {})}
+        try:  # encoded here, so that an answer JSON cannot hold is an error answer too
+            data = encode({"id": request_id, "result": self._call(message.get("op"), message.get("args") or {})})
         except Exception as error:  # noqa: BLE001 - every failure goes back to the request that caused it
             if error_payload(error)["type"] == "EngineError":
                 log.exception("engine request %s failed", message.get("op"))
-            reply = {"id": request_id, "error": error_payload(error)}
+            data = encode({"id": request_id, "error": error_payload(error)})
         try:
-            self.send(reply)
+            self._send_bytes(data)
         except OSError:
-            pass
+            pass  # the API process is gone
 
     def _call(self, op: str, args: dict):
         engine = self.engine

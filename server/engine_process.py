@@ -35,6 +35,7 @@ REQUEST_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 20.0  # the engine's own shutdown waits up to 10 s for its runs' threads
 RESTART_BACKOFF_S = (0.5, 1.0, 2.0, 5.0, 10.0)
 STABLE_RUN_S = 60.0
+RESTARTING = "the run engine is restarting; try again in a few seconds"
 
 
 class EngineStartError(RuntimeError):
@@ -117,7 +118,7 @@ class EngineProcess:
     def request(self, op: str, **args):
         """Ask the engine process; raises the engine's own error, or EngineUnavailable."""
         if not self._ready.is_set():
-            raise EngineUnavailable("the run engine is restarting; try again in a few seconds")
+            raise EngineUnavailable(RESTARTING)
         request_id = next(self._ids)
         pending = _Pending()
         with self._pending_lock:
@@ -126,7 +127,7 @@ class EngineProcess:
             try:
                 self._send({"id": request_id, "op": op, "args": args})
             except OSError:  # it ended between the check above and the send
-                raise EngineUnavailable("the run engine is restarting; try again in a few seconds") from None
+                raise EngineUnavailable(RESTARTING) from None
             if not pending.done.wait(REQUEST_TIMEOUT_S):
                 raise EngineUnavailable(f"the run engine did not answer {op} in {REQUEST_TIMEOUT_S:g} s; "
                                         "try again, and if it persists restart rig serve")

@@ -17,12 +17,12 @@ An error keeps its class across the wire when it is one the API answers with a s
 from __future__ import annotations
 
 import json
-import math
 
 from rig.runner import InvalidTransition, RunLocked
 from rig.sequences import SequenceError
 from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy, StandCalibrationOverdue,
                        StoreError)
+from rig.store._json import plain
 
 
 class EngineError(RuntimeError):
@@ -39,23 +39,10 @@ _CARRIED = {cls.__name__: cls for cls in (
     CertificateConflict, SchemaTooNew, StoreError, ValueError, TypeError, EngineUnavailable)}
 
 
-def _plain(value):
-    """JSON has no numpy scalars, tuples or non-finite floats: runner events may carry all three."""
-    if isinstance(value, dict):
-        return {str(key): _plain(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(item) for item in value]
-    if isinstance(value, (str, int, bool)) or value is None:
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if hasattr(value, "tolist"):  # numpy scalar or array
-        return _plain(value.tolist())
-    return str(value)
-
-
 def encode(message: dict) -> bytes:
-    return json.dumps(_plain(message), separators=(",", ":"), allow_nan=False).encode() + b"\n"
+    """One line of JSON. Runner events carry numpy scalars, tuples and NaN (a missing number): rig.store's
+    plain() turns them into JSON, NaN into null; a value it cannot turn raises TypeError."""
+    return json.dumps(plain(message, non_finite="null"), separators=(",", ":"), allow_nan=False).encode() + b"\n"
 
 
 def decode(line: bytes) -> dict:
