@@ -91,6 +91,20 @@ def load(name_or_path: str | os.PathLike) -> Sequence:
     return parse(path.read_bytes(), str(path))
 
 
+def load_named(name: str) -> Sequence:
+    """A sequence by its bare name only, never a path: what a request from the network may name.
+
+    Anything that is not a name on the search path is "unknown sequence", whether or not some file of
+    that name exists, so no answer tells a caller about the server's files.
+    """
+    from rig.procedures import is_name
+
+    path = available().get(name) if is_name(name) else None
+    if path is None:
+        raise SequenceError(f"unknown sequence {str(name)[:100]!r}; known sequences: {', '.join(available())}")
+    return parse(path.read_bytes(), path.stem)
+
+
 def parse(content: bytes, origin: str = "<sequence>") -> Sequence:
     """Parse and validate a sequence file's bytes. Errors name the file and the position.
 

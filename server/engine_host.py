@@ -176,7 +176,8 @@ class EngineHost:
         engine = self.engine
         if op == "start_run":
             return engine.start_run(args["stand_id"], args["probe_serial"], args["sequence"],
-                                    operator=args.get("operator", ""), options=args.get("options"))
+                                    operator=args.get("operator", ""), options=args.get("options"),
+                                    procedure=args.get("procedure"), operator_user=args.get("operator_user"))
         if op == "pause":
             return engine.pause(int(args["run_id"]))
         if op == "resume":

@@ -70,9 +70,10 @@ class EngineProcess:
 
     # ----- the RunEngine interface the API uses ------------------------------------------------------
     def start_run(self, stand_id: str, probe_serial: str, sequence: str = "yan2017-36", operator: str = "",
-                  options: dict | None = None) -> int:
+                  options: dict | None = None, procedure: dict | None = None,
+                  operator_user: str | None = None) -> int:
         return self.request("start_run", stand_id=stand_id, probe_serial=probe_serial, sequence=sequence,
-                            operator=operator, options=options)
+                            operator=operator, options=options, procedure=procedure, operator_user=operator_user)
 
     def pause(self, run_id: int) -> str:
         return self.request("pause", run_id=run_id)

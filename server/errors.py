@@ -13,10 +13,12 @@ from pydantic import BaseModel
 
 from rig.certificates.content import CertificateContentError
 from rig.certificates.firmware import FirmwareFileError
+from rig.procedures import ProcedureError
 from rig.runner import InvalidTransition, RunLocked
 from rig.sequences import SequenceError
 from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy,
                        StandCalibrationOverdue)
+from rig.store.procedures import ProcedureVersionConflict
 from server.engine_wire import EngineUnavailable
 
 
@@ -50,6 +52,8 @@ _STATUS_OF = [
     (CertificateConflict, 409),
     (RunFinished, 409),
     (RunLocked, 409),
+    (ProcedureVersionConflict, 409),
+    (ProcedureError, 422),
     (SequenceError, 422),
     (CertificateContentError, 422),
     (FirmwareFileError, 422),

@@ -10,7 +10,8 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 Role = Literal["operator", "qa", "admin"]
-RunStateName = Literal["queued", "running", "paused", "suspended", "aborted", "failed", "completed"]
+RunStateName = Literal["queued", "running", "paused", "suspended", "awaiting_release", "aborted", "failed",
+                       "rejected", "completed"]
 
 
 class Health(BaseModel):
@@ -174,35 +175,58 @@ class Probe(BaseModel):
 
 # ----- runs ------------------------------------------------------------------------------------------
 class RunOptionsIn(BaseModel):
-    """The run options an operator may choose (docs/runner.md); the rest are the line's defaults.
+    """Run options in a request. Only `probe_model` is the operator's: every other one decides the result,
+    so the procedure sets it and a request that sends it is refused (403, "set by the procedure").
 
     Unknown names are refused (422), never dropped: a run must not start without an option it was given.
     """
 
     model_config = ConfigDict(extra="forbid")
 
-    model: Literal["yan2017", "linear12", "linear6"] | None = Field(default=None, description="error model")
-    field_nT: float | None = Field(default=None, gt=1000, lt=100000,
-                                   description="the site's total field, nT; with dip_deg the magnetometer is calibrated")
-    dip_deg: float | None = Field(default=None, gt=-90, lt=90, description="the site's magnetic dip, degrees")
-    max_azimuth_error_deg: float | None = Field(default=None, gt=0, le=10)
-    probe_model: str | None = Field(default=None, max_length=100)
-
-    verification: str | None = Field(default=None, max_length=100,
-                                     description="verification sequence, '' for none")
-    qualification: bool | None = Field(default=None, description="verify over the Fig. 4 sweeps")
-    samples_per_pose: int | None = Field(default=None, ge=2, le=2000)
-    max_inclination_error_deg: float | None = Field(default=None, gt=0, le=10)
-    max_toolface_error_deg: float | None = Field(default=None, gt=0, le=10)
+    probe_model: str | None = Field(default=None, max_length=100, description="the probe's model, for the record")
+    model: str | None = Field(default=None, max_length=100, description="set by the procedure (403)")
+    field_nT: float | None = Field(default=None, description="set by the procedure (403)")
+    dip_deg: float | None = Field(default=None, description="set by the procedure (403)")
+    max_azimuth_error_deg: float | None = Field(default=None, description="set by the procedure (403)")
+    verification: str | list[str] | None = Field(default=None, description="set by the procedure (403)")
+    qualification: bool | None = Field(default=None, description="set by the procedure (403)")
+    samples_per_pose: int | None = Field(default=None, description="set by the procedure (403)")
+    max_inclination_error_deg: float | None = Field(default=None, description="set by the procedure (403)")
+    max_toolface_error_deg: float | None = Field(default=None, description="set by the procedure (403)")
 
 
 class RunStart(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     stand_id: str = Field(min_length=1, max_length=100)
     probe_serial: str = Field(min_length=1, max_length=64, description="as scanned from the probe's label")
-    sequence: str = Field(default="yan2017-36", min_length=1, max_length=100)
+    procedure: str | None = Field(default=None, min_length=1, max_length=100,
+                                  description="the procedure to follow (GET /api/procedures); default "
+                                              "yan2017-production, or the one whose calibration is `sequence`")
+    sequence: str | None = Field(default=None, min_length=1, max_length=100,
+                                 description="a calibration sequence: picks the procedure that uses it")
     operator: str | None = Field(default=None, max_length=100,
-                                 description="who runs it; defaults to the signed-in user")
+                                 description="must be the signed-in user if given (the certificate names them)")
     options: RunOptionsIn | None = None
+
+
+class RunRelease(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    comment: str | None = Field(default=None, max_length=1000, description="goes into the record")
+
+
+class RunReject(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    reason: str = Field(min_length=3, max_length=1000, description="why the run is rejected: goes into the record")
+
+
+class ProcedureRef(BaseModel):
+    name: str
+    version: int
+    sha256: str
+    overrides: dict[str, Any] = {}
 
 
 class RunStarted(BaseModel):
@@ -219,6 +243,8 @@ class Run(BaseModel):
     id: int
     stand_id: str
     probe_serial: str
+    procedure_name: str | None = None
+    procedure_version: int | None = None
     sequence_name: str
     model: str
     operator: str
@@ -275,6 +301,11 @@ class CertificateSummary(BaseModel):
 
 class RunDetail(Run):
     options: dict[str, Any]
+    procedure: ProcedureRef | None = Field(default=None, description="the procedure the run follows (None: an "
+                                                                     "engineering run of the runner alone)")
+    operator_user: str | None = Field(default=None, description="the signed-in user who started it")
+    instructions: dict[str, str] = Field(default_factory=dict, description="the procedure's texts: what the "
+                                                                           "operator does after a pass or a fail")
     plan: list[PlannedPoseOut]
     readings: list[Reading] = Field(description="the latest attempt of each measured pose: what the fit used")
     superseded_readings: list[Reading] = Field(
@@ -312,3 +343,47 @@ class Verification(BaseModel):
     trusted_key: bool
     reason: str
     status: Literal["valid", "superseded", "revoked"]
+
+
+# ----- procedures ----------------------------------------------------------------------------------------
+class ProcedureSummary(BaseModel):
+    name: str
+    version: int
+    sha256: str
+    description: str | None = None
+    calibration: str | None = None
+    verification: list[str] = []
+    model: str | None = None
+    release: Literal["automatic", "qa"] | None = None
+    samples_per_pose: int | None = None
+    decision: dict[str, float] = {}
+    field_reference: dict[str, float] | None = None
+    allow_unreferenced_stand: bool = False
+    block_on_out_of_control: bool = False
+    instructions: dict[str, str] = {}
+    run_options: dict[str, Any] = {}
+    versions: int | None = None
+    source: str | None = None
+    created_by: str | None = None
+    created_at: str | None = None
+    problem: str | None = Field(default=None, description="why it cannot be used now (a sequence it names is gone)")
+
+
+class ProcedureVersion(BaseModel):
+    name: str
+    version: int
+    sha256: str
+    source: str
+    created_by: str
+    created_at: str
+
+
+class ProcedureDetail(ProcedureSummary):
+    toml: str = Field(description="the procedure's text exactly as hashed")
+    versions: list[ProcedureVersion]  # type: ignore[assignment]
+
+
+class NewProcedure(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    toml: str = Field(min_length=1, max_length=100_000, description="the procedure file's text (TOML)")

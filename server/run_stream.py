@@ -10,7 +10,8 @@ Two kinds of event reach a browser:
 Why the journal is re-read on each live state or reading event (and once a second when quiet):
 the runner publishes only after it has committed the row, so the read finds it; and a run that
 another process executes (or whose live events were dropped) is still followed, one second behind.
-When the journal shows a terminal state the stream sends "end" and closes.
+When the journal shows a terminal state, or awaiting_release (the measuring is over and the stand is
+free; QA's release comes later, and GET /api/runs/{id} shows it), the stream sends "end" and closes.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import AsyncIterator
 from anyio import to_thread
 from fastapi.sse import ServerSentEvent
 
-from rig.store import TERMINAL_STATES, all_readings, open_db, run_events
+from rig.store import STANDLESS_STATES, all_readings, open_db, run_events
 
 QUIET_POLL_S = 1.0
 #: Live pose stages shown as progress; a committed pose arrives from the journal as a "reading".
@@ -54,7 +55,7 @@ class _Journal:
         data = {"run_id": self.run_id, "journal_id": row["id"], "at": row["at"]}
         if row["kind"] == "state":
             data.update(state=row["state"], reason=row["reason"], detail=detail)
-            if row["state"] in TERMINAL_STATES:
+            if row["state"] in STANDLESS_STATES:  # ended, or waiting for QA with the stand free
                 self.finished = {"state": row["state"], "reason": row["reason"], **detail}
             return ServerSentEvent(event="state", id=str(row["id"]), data=data)
         if row["kind"] == "pose":

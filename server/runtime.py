@@ -14,6 +14,7 @@ from pathlib import Path
 
 from rig.stations import Station, load_stations, register_stations, simulated_stations
 from rig.store import open_db, resolve_db_path
+from rig.store.procedures import sync_shipped
 from server.config import ServerSettings
 from server.engine_process import EngineProcess
 from server.engine_wire import EngineUnavailable
@@ -43,8 +44,9 @@ class Runtime:
         return self.line is not None
 
     def start(self) -> "Runtime":
-        with closing(open_db(self.db_path)):
-            pass  # create and migrate before anything else touches it
+        with closing(open_db(self.db_path)) as db:  # create and migrate before anything else touches it
+            for problem in sync_shipped(db):  # the shipped procedures' versions, on record before any run
+                log.error("procedure file refused: %s", problem)
         stations = self._load_stations()
         self.stations = {station.id: station for station in stations}
         with closing(open_db(self.db_path)) as db:

@@ -152,8 +152,7 @@ def finished_run(server) -> dict:
     """A completed run on sim-1 with its certificate (made once per session)."""
     if "finished_run" not in _shared:
         response = server.post("/api/runs", "operator", json={
-            "stand_id": "sim-1", "probe_serial": server.probe_serials["sim-1"], "sequence": "yan2017-36",
-            "operator": "ana"})
+            "stand_id": "sim-1", "probe_serial": server.probe_serials["sim-1"], "sequence": "yan2017-36"})
         assert response.status_code == 201, response.text
         _shared["finished_run"] = server.wait_for_run(response.json()["id"])
     return _shared["finished_run"]

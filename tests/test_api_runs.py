@@ -44,7 +44,7 @@ def start(server, stand="sim-2", role="operator", **body):
 
 def test_sse_follows_a_whole_run_to_its_certificate(server):
     started = time.monotonic()
-    response = start(server, operator="li.na", sequence="yan2017-36")
+    response = start(server, sequence="yan2017-36")
     assert response.status_code == 201, response.text
     body = response.json()
     assert set(body) == {"id", "state"} and body["state"] in ("queued", "running")
@@ -65,6 +65,9 @@ def test_sse_follows_a_whole_run_to_its_certificate(server):
     assert kinds[-1] == "end" and end["state"] == "completed" and end["result"] in ("pass", "fail")
     certificate = server.get(f"/api/certificates/{end['certificate_id']}", "qa").json()
     assert certificate["run_id"] == body["id"] and certificate["number"] == end["number"]
+    assert certificate["certificate"]["operator"] == "operator"  # the signed-in user
+    assert certificate["certificate"]["procedure"]["name"] == "yan2017-production"
+    assert certificate["certificate"]["engineering_run"] is None
     assert len(certificate["certificate"]["verification"]["points"]) == 18
     assert elapsed < 30, f"a 54-pose run at time scale 50 took {elapsed:.1f} s"
 
@@ -80,7 +83,7 @@ def test_start_errors_say_what_to_do(server, finished_run):
     unknown = start(server, stand="nowhere")
     assert unknown.status_code == 404 and "sim-1" in unknown.json()["detail"]
     bad_sequence = start(server, stand="sim-1", sequence="no-such-sequence")
-    assert bad_sequence.status_code == 422 and "no sequence" in bad_sequence.json()["detail"]
+    assert bad_sequence.status_code == 422 and "unknown sequence" in bad_sequence.json()["detail"]
     verification_only = start(server, stand="sim-1", sequence="verify-production")
     assert verification_only.status_code == 422
     missing = server.post("/api/runs", "operator", json={"probe_serial": "X"})
@@ -169,7 +172,7 @@ def test_sequences(server):
 def test_run_options_are_checked_never_dropped(server):
     unknown = start(server, stand="sim-1", options={"speed": 3})
     assert unknown.status_code == 422 and "speed" in unknown.text
-    half = start(server, stand="sim-1", options={"field_nT": 50000})
-    assert half.status_code in (400, 422) and "dip_deg" in half.json()["detail"]
+    field = start(server, stand="sim-1", options={"field_nT": 50000})
+    assert field.status_code == 403 and "set by the procedure" in field.json()["detail"]
     bad_model = start(server, stand="sim-1", options={"model": "cubic"})
-    assert bad_model.status_code == 422
+    assert bad_model.status_code == 403

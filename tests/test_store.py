@@ -35,17 +35,18 @@ def reading(i: int, **extra) -> dict:
 
 def test_schema_from_empty_has_every_table_and_view(tmp_path):
     db = store.open_db(tmp_path / "new.db")
-    assert store.schema_version(db) == store.LATEST_VERSION == 1
+    assert store.schema_version(db) == store.LATEST_VERSION == store.MIGRATIONS[-1].version
     tables = set(db.table_names())
     assert {"stands", "probes", "runs", "run_events", "pose_readings", "solutions", "certificates",
-            "revocations", "users", "tokens", "audit_log", "stand_leases", "schema_version"} <= tables
+            "revocations", "users", "tokens", "audit_log", "stand_leases", "schema_version", "procedures"} <= tables
     assert {"run_status", "certificate_status", "committed_pose_readings", "stand_status"} <= set(db.view_names())
     assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     assert db.execute("PRAGMA foreign_keys").fetchone()[0] == 1
     assert db.execute("PRAGMA busy_timeout").fetchone()[0] >= 1000
     db.close()
     again = store.open_db(tmp_path / "new.db")  # a second open migrates nothing
-    assert [r["version"] for r in again.query("SELECT version FROM schema_version")] == [1]
+    assert [r["version"] for r in again.query("SELECT version FROM schema_version")] == \
+        [m.version for m in store.MIGRATIONS]
     again.close()
 
 

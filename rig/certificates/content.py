@@ -115,6 +115,21 @@ def _validity(solution: dict, conditions: dict) -> dict:
             "basis": "not temperature compensated: the results hold at the temperatures of the calibration"}
 
 
+def _procedure(run: dict) -> dict | None:
+    procedure = run.get("procedure")
+    return None if not procedure else {key: procedure.get(key) for key in ("name", "version", "sha256")}
+
+
+def _engineering_run(run: dict) -> dict | None:
+    """Why this certificate is not a production procedure's: no procedure, or one overridden (CLI runs)."""
+    procedure = run.get("procedure")
+    if not procedure:
+        return {"note": "engineering run: no procedure", "overrides": {}}
+    if procedure.get("overrides"):
+        return {"note": "engineering run: procedure overridden", "overrides": dict(procedure["overrides"])}
+    return None
+
+
 def _day(timestamp: str | None) -> str | None:
     return None if not timestamp else str(timestamp)[:10]
 
@@ -191,6 +206,9 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
                 "first_reading_at": min(times) if times else None, "last_reading_at": max(times) if times else None,
                 "options": run.get("options") or {}},
         "operator": run.get("operator"),
+        "operator_user": run.get("operator_user"),
+        "procedure": _procedure(run),
+        "engineering_run": _engineering_run(run),
         "authorised_by": authoriser,
         "conditions": _conditions(readings, conditions),
         "units": {"angles": "deg", "acceleration": solution.get("unit", "g"), "g0": solution.get("g0"),

@@ -17,6 +17,7 @@ from rig.cli.errors import CommandError
 COMMAND_MODULES = [
     "rig.cli.calibration_commands",
     "rig.cli.run_commands",
+    "rig.cli.procedure_commands",
     "rig.cli.device_commands",
     "rig.cli.serve_commands",
     "rig.cli.db_commands",
@@ -27,6 +28,7 @@ __all__ = ["CommandError", "main", "build_parser"]
 
 def expected_errors() -> tuple[type[BaseException], ...]:
     """Errors that are the user's to fix: printed as one line, never as a traceback."""
+    from rig.procedures import ProcedureError
     from rig.runner.lock import RunLocked
     from rig.store.errors import StoreError
     from rig.transport.errors import DeviceError

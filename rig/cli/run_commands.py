@@ -3,7 +3,12 @@
 STAND and PROBE are URLs (modbus-tcp://HOST:PORT, modbus-rtu:///dev/ttyUSB0?unit=1, ascii:///dev/ttyS0,
 serial:///dev/pts/9, socket://HOST:PORT) or, for STAND, a name from the stations file (--stations or
 $RIG_STATIONS), which also names the probe's line. Exit status of calibrate and resume: 0 completed
-and passed, 3 completed and failed its decision rule, 1 failed or aborted (the reason is printed).
+and passed, 3 completed and failed its decision rule, 4 measured and decided but awaiting QA's release
+(a procedure with release = "qa"), 1 failed, aborted or rejected (the reason is printed).
+
+A run follows a procedure (--procedure, default yan2017-production). --sequence and --option override
+it for local engineering work; such a certificate says "engineering run: procedure overridden" and
+lists the overrides.
 """
 
 from __future__ import annotations
@@ -20,10 +25,13 @@ from pathlib import Path
 from rig import readings_csv, store
 from rig.cli.main import CommandError
 from rig.runner import RunEngine, RunOptions
+from rig.cli.printing import escape
+from rig.procedures import DEFAULT_PROCEDURE, overrides
 from rig.runner.events import Subscription
+from rig.store.procedures import get_procedure, sync_shipped
 from rig.stations import Station, bindings, load_stations, register_stations
 
-EXIT_PASS, EXIT_ERROR, EXIT_RESULT_FAIL = 0, 1, 3
+EXIT_PASS, EXIT_ERROR, EXIT_RESULT_FAIL, EXIT_AWAITING_RELEASE = 0, 1, 3, 4
 
 
 def _db_parent() -> argparse.ArgumentParser:
@@ -38,12 +46,16 @@ def register(subparsers) -> None:
     calibrate.add_argument("--stand", required=True, help="stand URL or name from the stations file")
     calibrate.add_argument("--probe", default=None, help="probe URL (default: the station's probe)")
     calibrate.add_argument("--serial", required=True, help="the probe's serial (from its label or a scanner)")
-    calibrate.add_argument("--sequence", default="yan2017-36")
-    calibrate.add_argument("--operator", default=os.environ.get("USER", ""), help="who runs it (default: $USER)")
+    calibrate.add_argument("--procedure", default=DEFAULT_PROCEDURE,
+                           help=f"the procedure to follow (default {DEFAULT_PROCEDURE}; `rig procedures` lists them)")
+    calibrate.add_argument("--sequence", default=None,
+                           help="calibration sequence instead of the procedure's (an engineering run)")
+    calibrate.add_argument("--operator", default=os.environ.get("USER", ""),
+                           help="who runs it, as printed on the certificate (default: $USER; printable, at most 64)")
     calibrate.add_argument("--stations", default=os.environ.get("RIG_STATIONS"), help="stations file (TOML)")
     calibrate.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
-                           help="a run option (repeatable), e.g. samples_per_pose=32, verification=verify-fig4a, "
-                                "qualification=true; see docs/runner.md")
+                           help="a run option (repeatable), e.g. samples_per_pose=32, verification=verify-fig4a; "
+                                "one the procedure fixes makes it an engineering run; see docs/runner.md")
     calibrate.add_argument("--quiet", action="store_true", help="no progress bar; print only the result")
     calibrate.set_defaults(handler=run_calibrate)
 
@@ -143,18 +155,35 @@ def _station_for(args) -> Station:
     return Station(args.stand, args.stand, args.probe, {"name": args.stand})
 
 
+def _operator(text: str) -> str:
+    operator = (text or "").strip()
+    if not operator or len(operator) > 64 or not operator.isprintable():
+        raise CommandError("--operator must be a name of 1 to 64 printable characters (no control characters)")
+    return operator
+
+
 def run_calibrate(args) -> int:
-    options = _parse_options(args.option)
+    cli_options = _parse_options(args.option)
+    operator = _operator(args.operator)
     station = _station_for(args)
     with closing(store.open_db(args.db)) as db:
+        sync_shipped(db)
+        procedure = get_procedure(db, args.procedure)
         known = {row["id"]: row for row in store.list_stands(db)}
         if station.id not in known or "://" not in args.stand:
             register_stations(db, [station])
         elif known[station.id].get("probe_url") != station.probe_url:
             store.upsert_stand(db, station.id, probe_url=station.probe_url)
+    sequence = args.sequence or procedure.calibration
+    changed = overrides(procedure, cli_options, args.sequence)
+    options = {**procedure.options(), **cli_options}
     engine = RunEngine(args.db, bindings([station]))
-    run_id = engine.start_run(station.id, args.serial, args.sequence, args.operator, options)
-    print(f"run {run_id}: {args.sequence} on {station.id}, probe {args.serial}, operator {args.operator}")
+    run_id = engine.start_run(station.id, args.serial, sequence, operator, options,
+                              procedure={**procedure.reference(), "overrides": changed})
+    print(f"run {run_id}: {procedure.name} v{procedure.version} ({sequence}) on {station.id}, probe {args.serial}, "
+          f"operator {escape(operator)}")
+    if changed:
+        print("engineering run: procedure overridden: " + ", ".join(f"{k}={v!r}" for k, v in changed.items()))
     return _follow(engine, run_id, args.db, quiet=args.quiet)
 
 
@@ -204,6 +233,11 @@ def _follow(engine: RunEngine, run_id: int, db_path, quiet: bool) -> int:
     with closing(store.open_db(db_path)) as db:
         state = store.run_state(db, run_id)
         certificates = store.find_certificates(db, run_id=run_id)
+    if state["state"] == "awaiting_release":
+        result = (_last_state_detail(db_path, run_id) or {}).get("result", "?")
+        print(f"run {run_id} measured: {str(result).upper()} by the decision rule; awaiting QA's release "
+              "(a QA user releases or rejects it in the browser or over the API)")
+        return EXIT_AWAITING_RELEASE
     if state["state"] == "completed":
         number = certificates[0]["number"] if certificates else "(none)"
         result = certificates[0]["result"] if certificates else "fail"
@@ -211,6 +245,12 @@ def _follow(engine: RunEngine, run_id: int, db_path, quiet: bool) -> int:
         return EXIT_PASS if result == "pass" else EXIT_RESULT_FAIL
     print(f"run {run_id} {state['state']}: {state.get('reason') or ''}".rstrip(": "))
     return EXIT_ERROR
+
+
+def _last_state_detail(db_path, run_id: int) -> dict | None:
+    with closing(store.open_db(db_path)) as db:
+        states = store.run_events(db, run_id, kind="state")
+    return states[-1]["detail"] if states else None
 
 
 class _Progress:

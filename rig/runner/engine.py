@@ -31,9 +31,10 @@ from rig.runner.finish import finish_run, fit_calibration, outliers
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan
+from rig.runner.transitions import InvalidTransition
 from rig.stand.base import Stand, WaitCancelled
 from rig.store import (
-    TERMINAL_STATES,
+    STANDLESS_STATES,
     append_event,
     attempts_by_pose,
     create_run,
@@ -57,10 +58,6 @@ OPEN_RETRY_S, OPEN_RETRY_MAX_S = 0.2, 5.0
 
 class Aborted(Exception):
     """An operator aborted the run."""
-
-
-class InvalidTransition(ValueError):
-    """The operator's command does not apply to the run's state (pause a completed run, say)."""
 
 
 @dataclass
@@ -104,11 +101,13 @@ class RunEngine:
 
     # ----- operator commands -------------------------------------------------------------------
     def start_run(self, stand_id: str, probe_serial: str, sequence: str = "yan2017-36", operator: str = "",
-                  options: dict | None = None) -> int:
+                  options: dict | None = None, procedure: dict | None = None,
+                  operator_user: str | None = None) -> int:
         """Create the run (queued, holding the stand) and start it in its own thread; returns its id.
 
         Raises StandBusy, StandCalibrationOverdue, NotFound (stand), SequenceError, or ValueError for
-        a bad serial, operator or option, before anything moves.
+        a bad serial, operator or option, before anything moves. procedure ({"name", "version", "sha256",
+        "overrides"}) and operator_user are recorded with the run (rig.store.create_run).
         """
         if stand_id not in self.stands:
             raise ValueError(f"stand {stand_id!r} is not configured here; known stands: {', '.join(self.stands)}")
@@ -120,7 +119,8 @@ class RunEngine:
         with closing(open_db(self.db_path)) as db:
             run_id = create_run(db, stand_id, serial, plan.calibration.name, plan.calibration.sha256,
                                 run_options.model, operator, run_options.to_dict(),
-                                poses_total=len(plan.poses), probe_model=run_options.probe_model or None)
+                                poses_total=len(plan.poses), probe_model=run_options.probe_model or None,
+                                procedure=procedure, operator_user=operator_user)
         self.bus.publish({"type": "state", "run_id": run_id, "stand_id": stand_id, "state": "queued"})
         self._spawn(run_id)
         return run_id
@@ -128,7 +128,7 @@ class RunEngine:
     def resume(self, run_id: int) -> str:
         """Resume a paused run, retry a suspended one now, or take up a run a crash left unfinished."""
         state = self._state(run_id)
-        if state in TERMINAL_STATES:
+        if state in STANDLESS_STATES:
             raise InvalidTransition(f"run {run_id} is {state}; it cannot be resumed")
         with self._lock:
             control = self._controls.get(run_id)
@@ -151,8 +151,9 @@ class RunEngine:
 
     def abort(self, run_id: int, by: str = "") -> str:
         state = self._state(run_id)
-        if state in TERMINAL_STATES:
-            raise InvalidTransition(f"run {run_id} is already {state}")
+        if state in STANDLESS_STATES:
+            raise InvalidTransition(f"run {run_id} is already {state}"
+                                    + ("; QA releases or rejects it" if state == "awaiting_release" else ""))
         with self._lock:
             alive = run_id in self._threads and self._threads[run_id].is_alive()
         if not alive:  # a crashed run nobody executes: end it here, and stop its stand
@@ -303,7 +304,7 @@ class _RunExecution:
 
     def run(self) -> None:
         run = run_state(self.db, self.run_id)
-        if run["state"] in TERMINAL_STATES:
+        if run["state"] in STANDLESS_STATES:
             return
         self.stand_id = run["stand_id"]
         self.probe_serial = run["probe_serial"]
@@ -349,7 +350,8 @@ class _RunExecution:
         self._measure_from(next_pose_index(self.db, self.run_id), len(self.plan.poses))
         self._checkpoint()
         result = finish_run(self.db, self.run_id, self.plan, self.options)
-        self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": "completed", **result})
+        state = "awaiting_release" if result.get("awaiting_release") else "completed"
+        self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": state, **result})
 
     def _measure_from(self, start: int, stop: int) -> None:
         for index in range(start, stop):

@@ -21,7 +21,8 @@ from rig.calibration.verification import DecisionRule, verify
 from rig.certificates.issue import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
-from rig.store import append_event, committed_values, store_solution, write_transaction
+from rig.runner.transitions import InvalidTransition
+from rig.store import append_event, committed_values, run_state, store_solution, write_transaction
 
 
 @dataclass
@@ -107,23 +108,82 @@ def verification_record(db, run_id: int, plan: RunPlan, options: RunOptions,
     return record
 
 
-def finish_run(db, run_id: int, plan: RunPlan, options: RunOptions, authorised_by: str = "") -> dict:
-    """Fit, verify and certify; returns {"result", "certificate_id", "number", ...error summaries}."""
+def _decide(db, run_id: int, plan: RunPlan, options: RunOptions) -> tuple[ProbeCalibration, dict | None, str]:
+    """Fit, verify and apply the decision rule, from the committed readings alone (the same answer every time)."""
     calibration = fit_calibration(db, run_id, plan, options)
     record = verification_record(db, run_id, plan, options, calibration)
     result = record["result"] if record else ("pass" if not outliers(calibration) else "fail")
+    return calibration, record, result
+
+
+def _summary(result: str, record: dict | None) -> dict:
+    return {"result": result, **{key: (record or {}).get(key) for key in (
+        "inclination_error_deg", "toolface_error_deg", "azimuth_error_deg") if key in (record or {})}}
+
+
+def finish_run(db, run_id: int, plan: RunPlan, options: RunOptions, authorised_by: str = "") -> dict:
+    """Fit, verify and certify; returns {"result", "certificate_id", "number", ...error summaries}.
+
+    A run whose procedure wants QA's release (options.release == "qa") stores its solution and ends
+    awaiting_release instead, with the decision in the journal; `release_run` signs it later.
+    """
+    calibration, record, result = _decide(db, run_id, plan, options)
     solution_dict = calibration.to_dict()
-    prepared = prepare_certificate(db, run_id, record, authorised_by or "rig (automatic decision rule)",
-                                   solution=solution_dict, result=None if record else result)
+    if options.release == "qa":
+        summary = {**_summary(result, record), "awaiting_release": True}
+        with write_transaction(db):
+            store_solution(db, run_id, solution_dict)
+            append_event(db, run_id, "state", "awaiting_release", detail=summary,
+                         reason="measured and decided; a QA user releases or rejects the certificate")
+        return summary
+    return _certify(db, run_id, record, result, solution_dict, authorised_by or "rig (automatic decision rule)")
+
+
+def _certify(db, run_id: int, record: dict | None, result: str, solution_dict: dict, authorised_by,
+             *, store: bool = True, expected_state: str | None = None) -> dict:
+    prepared = prepare_certificate(db, run_id, record, authorised_by, solution=solution_dict,
+                                   result=None if record else result)
     with write_transaction(db):  # short: the body is built; number, signature, rows and state commit together
-        store_solution(db, run_id, solution_dict)
+        if expected_state is not None:
+            state = run_state(db, run_id)["state"]
+            if state != expected_state:
+                raise InvalidTransition(f"run {run_id} is {state}, not {expected_state}")
+        if store:
+            store_solution(db, run_id, solution_dict)
         issued = commit_certificate(db, prepared)
-        summary = {
-            "result": result,
-            "certificate_id": issued["id"],
-            "number": issued["number"],
-            **{key: (record or {}).get(key) for key in ("inclination_error_deg", "toolface_error_deg",
-                                                         "azimuth_error_deg") if key in (record or {})},
-        }
+        summary = {**_summary(result, record), "certificate_id": issued["id"], "number": issued["number"]}
         append_event(db, run_id, "state", "completed", detail=summary)
     return summary
+
+
+def _awaiting(db, run_id: int) -> dict:
+    run = run_state(db, run_id)
+    if run["state"] != "awaiting_release":
+        raise InvalidTransition(f"run {run_id} is {run['state']}; only a run awaiting release can be released or "
+                                "rejected")
+    return run
+
+
+def release_run(db, run_id: int, authorised_by: dict) -> dict:
+    """QA's release of a run awaiting it: the certificate is signed now, naming them in authorised_by.
+
+    The decision is made again from the committed readings (it is deterministic), so what is signed is
+    exactly what the readings say, not a copy kept aside.
+    """
+    run = _awaiting(db, run_id)
+    options = RunOptions.from_dict(run["options"])
+    plan = RunPlan.make(run["sequence_name"], options, run["sequence_sha256"])
+    calibration, record, result = _decide(db, run_id, plan, options)
+    return _certify(db, run_id, record, result, calibration.to_dict(), authorised_by, store=False,
+                    expected_state="awaiting_release")
+
+
+def reject_run(db, run_id: int, by: str, reason: str) -> str:
+    """QA's rejection of a run awaiting release: no certificate; the run ends rejected with the reason."""
+    if not reason or not reason.strip():
+        raise ValueError("a rejection needs a reason; say what is wrong with the run")
+    with write_transaction(db):
+        _awaiting(db, run_id)
+        append_event(db, run_id, "state", "rejected", reason=f"rejected by {by}: {reason.strip()}",
+                     detail={"by": by, "reason": reason.strip()})
+    return "rejected"

@@ -15,7 +15,7 @@ from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD
 @dataclass(frozen=True)
 class RunOptions:
     model: str = DEFAULT_MODEL
-    verification: str = "verify-production"  # a verification sequence, or "" for none
+    verification: str | tuple[str, ...] = "verify-production"  # verification sequence(s); "" or () for none
     qualification: bool = False  # True: verify over the Fig. 4 sweeps (verify-fig4a + verify-fig4b)
     samples_per_pose: int = 64
     g0: float = 1.0
@@ -35,9 +35,18 @@ class RunOptions:
     field_nT: float | None = None  # the site's total field: with dip_deg, the magnetometer is calibrated too
     dip_deg: float | None = None
     max_azimuth_error_deg: float = 0.3  # the decision rule's azimuth limit, with a magnetometer
+    release: str = "automatic"  # "automatic": the decision rule signs; "qa": the run awaits a QA user's release
 
     def __post_init__(self):
         get_model(self.model)
+        if isinstance(self.verification, list):  # JSON gives a list back: keep the options hashable and equal
+            object.__setattr__(self, "verification", tuple(self.verification))
+        if not isinstance(self.verification, (str, tuple)) or \
+                not all(isinstance(name, str) for name in (self.verification if isinstance(self.verification, tuple)
+                                                           else [self.verification])):
+            raise ValueError("verification must be a verification sequence name or a list of them")
+        if self.release not in ("automatic", "qa"):
+            raise ValueError(f"release must be 'automatic' or 'qa', not {self.release!r}")
         if self.samples_per_pose < 2:
             raise ValueError("samples_per_pose must be at least 2 (the spread needs two samples)")
         for name in ("move_timeout_s", "time_scale", "g0", "max_inclination_error_deg", "max_toolface_error_deg"):
@@ -62,11 +71,16 @@ class RunOptions:
         return cls(**data)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        data = asdict(self)
+        if isinstance(self.verification, tuple):
+            data["verification"] = list(self.verification)
+        return data
 
     def verification_sequences(self) -> list[str]:
         if self.qualification:
             return ["verify-fig4a", "verify-fig4b"]
+        if isinstance(self.verification, tuple):
+            return list(self.verification)
         return [self.verification] if self.verification else []
 
     def scaled(self, seconds: float) -> float:

@@ -16,7 +16,7 @@ from rig.store.migrations import LATEST_VERSION, MIGRATIONS, migrate, schema_ver
 from rig.store.runs import (all_readings, append_event, attempts_by_pose, committed_readings, committed_values,
                             create_run, get_run, list_runs, next_pose_index, record_reading, release_stand,
                             run_events, run_state, superseded_values, unfinished_runs)
-from rig.store.schema import ACTIVE_STATES, ROLES, RUN_STATES, TERMINAL_STATES
+from rig.store.schema import ACTIVE_STATES, ROLES, RUN_STATES, STANDLESS_STATES, TERMINAL_STATES
 from rig.store.stands import ensure_probe, get_probe, get_stand, list_probes, list_stands, upsert_stand
 from rig.store.users import (add_user, audit, audit_entries, count_users, create_token, get_user, list_tokens,
                              list_users, revoke_token, set_disabled, set_password, user_for_token,

@@ -14,7 +14,7 @@ import sqlite_utils
 
 from rig.store.connection import utc_now
 from rig.store.errors import SchemaTooNew
-from rig.store.schema import SCHEMA_V1
+from rig.store.schema import SCHEMA_V1, SCHEMA_V4
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,8 @@ class Migration:
 MIGRATIONS: list[Migration] = [
     Migration(1, "initial schema: stands, probes, runs, journal, readings, solutions, certificates, users, audit",
               SCHEMA_V1),
+    Migration(4, "procedures (versioned), each run's procedure and signed-in operator, release states "
+                 "awaiting_release and rejected", SCHEMA_V4),
 ]
 LATEST_VERSION = MIGRATIONS[-1].version
 

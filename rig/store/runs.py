@@ -44,12 +44,16 @@ def _run_id(run_id) -> int:
 def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequence_name: str,
                sequence_sha256: str, model: str, operator: str, options: dict | None = None, *,
                poses_total: int | None = None, probe_model: str | None = None,
+               procedure: dict | None = None, operator_user: str | None = None,
                today: date | None = None) -> int:
     """Create a queued run holding the stand's lease; returns its id.
 
     Raises StandBusy when the stand has an active run (the stand_leases primary key decides, so two
     threads or processes racing for one stand cannot both win), StandCalibrationOverdue when the
     stand's reference_due_date is before today, NotFound for an unknown stand.
+
+    procedure: {"name", "version", "sha256", "overrides"} of the procedure the run follows (None: an
+    engineering run of the runner alone); operator_user: the signed-in user who started it (API runs).
     """
     today = today or date.today()
     if not operator or not str(operator).strip():
@@ -66,9 +70,12 @@ def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequ
         now = utc_now()
         cursor = db.execute(
             "INSERT INTO runs (stand_id, probe_serial, sequence_name, sequence_sha256, model, operator, "
-            "poses_total, software_version, created_at, options) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "poses_total, software_version, created_at, options, procedure_name, procedure_version, "
+            "procedure_sha256, procedure_overrides, operator_user) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             [stand_id, str(probe_serial).strip(), sequence_name, sequence_sha256, model, operator,
-             poses_total, __version__, now, _json.dumps(options or {})],
+             poses_total, __version__, now, _json.dumps(options or {}),
+             (procedure or {}).get("name"), (procedure or {}).get("version"), (procedure or {}).get("sha256"),
+             None if procedure is None else _json.dumps(procedure.get("overrides") or {}), operator_user],
         )
         run_id = cursor.lastrowid
         try:
@@ -123,12 +130,17 @@ def run_state(db: sqlite_utils.Database, run_id) -> dict:
     """The run with its derived state: state, reason, state_at, poses_done, poses_total, holds_stand..."""
     run_id = _run_id(run_id)
     rows = list(db.query(
-        "SELECT s.*, r.sequence_sha256, r.options, r.software_version FROM run_status s "
+        "SELECT s.*, r.sequence_sha256, r.options, r.software_version, r.procedure_sha256, r.procedure_overrides "
+        "FROM run_status s "
         "JOIN runs r ON r.id = s.run_id WHERE s.run_id = ?", [run_id]))
     if not rows:
         raise NotFound(f"no run {run_id}; `rig runs list` shows the runs")
     row = rows[0]
     row["options"] = _json.loads(row["options"], {})
+    overrides = row.pop("procedure_overrides")
+    row["procedure"] = None if row["procedure_name"] is None else {
+        "name": row["procedure_name"], "version": row["procedure_version"], "sha256": row["procedure_sha256"],
+        "overrides": _json.loads(overrides, {})}
     row["holds_stand"] = bool(row["holds_stand"])
     row["id"] = row["run_id"]
     return row

@@ -17,9 +17,15 @@ history (the journal is): it is deleted when its run reaches a terminal state (t
 
 from __future__ import annotations
 
-RUN_STATES = ("queued", "running", "paused", "suspended", "aborted", "failed", "completed")
-TERMINAL_STATES = ("aborted", "failed", "completed")
+RUN_STATES = ("queued", "running", "paused", "suspended", "awaiting_release", "aborted", "failed", "rejected",
+              "completed")
+TERMINAL_STATES = ("aborted", "failed", "rejected", "completed")
 ACTIVE_STATES = ("queued", "running", "paused", "suspended")
+#: States in which a run holds no stand: the probe is off the stand (awaiting_release waits for QA, not for it).
+STANDLESS_STATES = ("awaiting_release", *TERMINAL_STATES)
+#: The states and terminal states as schema version 1 wrote them into its CHECK and trigger (never edited).
+_V1_RUN_STATES = ("queued", "running", "paused", "suspended", "aborted", "failed", "completed")
+_V1_TERMINAL_STATES = ("aborted", "failed", "completed")
 ROLES = ("operator", "qa", "admin")
 
 
@@ -78,7 +84,7 @@ CREATE TABLE run_events (
     run_id INTEGER NOT NULL REFERENCES runs(id),
     at TEXT NOT NULL,
     kind TEXT NOT NULL,
-    state TEXT CHECK (state IS NULL OR state IN ({_sql_list(RUN_STATES)})),
+    state TEXT CHECK (state IS NULL OR state IN ({_sql_list(_V1_RUN_STATES)})),
     reason TEXT,
     pose_index INTEGER,
     detail TEXT NOT NULL DEFAULT '{{}}' CHECK (json_valid(detail)),
@@ -94,7 +100,7 @@ CREATE TABLE stand_leases (
 );
 
 CREATE TRIGGER run_events_release_lease AFTER INSERT ON run_events
-WHEN NEW.kind = 'state' AND NEW.state IN ({_sql_list(TERMINAL_STATES)})
+WHEN NEW.kind = 'state' AND NEW.state IN ({_sql_list(_V1_TERMINAL_STATES)})
 BEGIN DELETE FROM stand_leases WHERE run_id = NEW.run_id; END;
 
 CREATE TABLE pose_readings (
@@ -247,4 +253,79 @@ SELECT
     l.run_id AS active_run_id
 FROM stands s
 LEFT JOIN stand_leases l ON l.stand_id = s.id;
+"""
+
+
+# Version 4: procedures (versioned, append-only), the procedure each run followed, who ran it, and the
+# release states: a run of a procedure with release = "qa" ends awaiting_release (the stand is free),
+# then completed when QA releases it or rejected when QA rejects it. SQLite cannot change a CHECK in
+# place, so run_events is rebuilt with the new state list (rows copied as they are).
+SCHEMA_V4 = f"""
+CREATE TABLE procedures (
+    name TEXT NOT NULL,
+    version INTEGER NOT NULL CHECK (version >= 1),
+    sha256 TEXT NOT NULL,
+    toml TEXT NOT NULL,                   -- the procedure's text, exactly as hashed
+    source TEXT NOT NULL,                 -- where it came from: a shipped file's name, or 'api'
+    created_by TEXT NOT NULL,
+    created_at TEXT NOT NULL,
+    PRIMARY KEY (name, version)
+);
+{_append_only("procedures")}
+
+ALTER TABLE runs ADD COLUMN procedure_name TEXT;
+ALTER TABLE runs ADD COLUMN procedure_version INTEGER;
+ALTER TABLE runs ADD COLUMN procedure_sha256 TEXT;
+ALTER TABLE runs ADD COLUMN procedure_overrides TEXT CHECK (procedure_overrides IS NULL OR json_valid(procedure_overrides));
+ALTER TABLE runs ADD COLUMN operator_user TEXT;
+
+DROP VIEW run_status;
+DROP TRIGGER run_events_release_lease;
+DROP TRIGGER run_events_no_update;
+DROP TRIGGER run_events_no_delete;
+CREATE TABLE run_events_v4 (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    at TEXT NOT NULL,
+    kind TEXT NOT NULL,
+    state TEXT CHECK (state IS NULL OR state IN ({_sql_list(RUN_STATES)})),
+    reason TEXT,
+    pose_index INTEGER,
+    detail TEXT NOT NULL DEFAULT '{{}}' CHECK (json_valid(detail)),
+    CHECK (kind <> 'state' OR state IS NOT NULL)
+);
+INSERT INTO run_events_v4 (id, run_id, at, kind, state, reason, pose_index, detail)
+    SELECT id, run_id, at, kind, state, reason, pose_index, detail FROM run_events;
+DROP TABLE run_events;
+ALTER TABLE run_events_v4 RENAME TO run_events;
+CREATE INDEX run_events_run ON run_events(run_id, kind, id);
+{_append_only("run_events")}
+
+CREATE TRIGGER run_events_release_lease AFTER INSERT ON run_events
+WHEN NEW.kind = 'state' AND NEW.state IN ({_sql_list(STANDLESS_STATES)})
+BEGIN DELETE FROM stand_leases WHERE run_id = NEW.run_id; END;
+
+CREATE VIEW run_status AS
+SELECT
+    r.id AS run_id,
+    r.stand_id,
+    r.probe_serial,
+    r.sequence_name,
+    r.model,
+    r.operator,
+    r.created_at,
+    e.state,
+    e.reason,
+    e.at AS state_at,
+    (SELECT COUNT(DISTINCT p.pose_index) FROM pose_readings p WHERE p.run_id = r.id) AS poses_done,
+    r.poses_total,
+    (SELECT COUNT(*) FROM pose_readings p WHERE p.run_id = r.id) AS readings_total,
+    (SELECT l.stand_id FROM stand_leases l WHERE l.run_id = r.id) IS NOT NULL AS holds_stand,
+    r.procedure_name,
+    r.procedure_version,
+    r.operator_user
+FROM runs r
+LEFT JOIN run_events e ON e.id = (
+    SELECT MAX(x.id) FROM run_events x WHERE x.run_id = r.id AND x.kind = 'state'
+);
 """

@@ -13,15 +13,18 @@ from anyio import to_thread
 from fastapi import APIRouter, Depends, Header, HTTPException, Path, Query, Request
 from fastapi.sse import EventSourceResponse
 
+from rig.procedures import DECISION_OPTIONS
 from rig.runner import RunOptions, RunPlan
+from rig.runner.finish import reject_run, release_run
 from rig.sequences import SequenceError
 from rig.store import (RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state,
                        superseded_values)
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
-from server.models import Run, RunCommandResult, RunDetail, RunStart, RunStarted
-from server.permissions import READ, RUN
+from server.api.run_procedure import check_stand_for, choose_procedure, instructions_of, printed_name
+from server.models import Run, RunCommandResult, RunDetail, RunReject, RunRelease, RunStart, RunStarted
+from server.permissions import READ, RELEASE, RUN
 from server.run_stream import run_event_stream
 
 router = APIRouter(tags=["runs"])
@@ -37,25 +40,36 @@ def _engine(request: Request):
 
 
 @router.post("/runs", response_model=RunStarted, status_code=201, responses=declared(401, 403, 404, 409, 422),
-             summary="Start a run on a stand with a probe (operator, admin)")
+             summary="Start a run of a procedure on a stand with a probe (operator, admin)")
 def start(body: RunStart, request: Request, principal: Principal = Depends(require(RUN))) -> dict:
     runtime = request.app.state.runtime
     engine = _engine(request)
     if body.stand_id not in runtime.stations:
         raise HTTPException(404, f"stand {body.stand_id!r} is not connected to this server; "
                                  f"its stands: {', '.join(runtime.stations) or 'none'}")
-    options = {**runtime.run_defaults(), **(body.options.model_dump(exclude_none=True) if body.options else {})}
-    operator = (body.operator or "").strip() or principal.name
+    requested = body.options.model_dump(exclude_none=True) if body.options else {}
+    decided = sorted(set(requested) & set(DECISION_OPTIONS))
+    if decided:
+        raise HTTPException(403, f"{', '.join(decided)}: set by the procedure; ask QA for a procedure version")
+    if body.operator not in (None, "") and body.operator.strip() != principal.name:
+        raise HTTPException(403, f"a run is started in the name of the signed-in user ({principal.name}); "
+                                 "sign in as the person who runs the calibration")
+    with request_db(request) as db:
+        procedure = choose_procedure(db, body.procedure, body.sequence)
+        check_stand_for(db, body.stand_id, procedure)
+        operator = printed_name(db, principal.name)
+    options = {**runtime.run_defaults(), **procedure.options(), **requested}
     try:
-        run_id = engine.start_run(body.stand_id, body.probe_serial.strip(), body.sequence, operator=operator,
-                                  options=options)
+        run_id = engine.start_run(body.stand_id, body.probe_serial.strip(), procedure.calibration, operator=operator,
+                                  options=options, procedure={**procedure.reference(), "overrides": {}},
+                                  operator_user=principal.name)
     except SequenceError:
         raise  # 422 with the sequence's own message (server.errors)
-    except ValueError as error:  # a bad serial, operator or option: the runner's message says which
+    except ValueError as error:  # a bad serial: the runner's message says what to do
         raise HTTPException(422, str(error)) from None
     with request_db(request) as db:
         record(db, principal, "run.start", run_id, stand_id=body.stand_id, probe_serial=body.probe_serial,
-               sequence=body.sequence, operator=operator, options=options)
+               procedure=procedure.reference(), operator=operator, options=requested)
         return {"id": run_id, "state": run_state(db, run_id)["state"]}
 
 
@@ -93,7 +107,7 @@ def run(request: Request, run_id: int = RunId, principal: Principal = Depends(re
         row = run_state(db, run_id)
         return {**row, "plan": _plan(row), "readings": committed_values(db, run_id),  # no JSON columns to decode
                 "superseded_readings": superseded_values(db, run_id),
-                "certificates": find_certificates(db, run_id=run_id)}
+                "certificates": find_certificates(db, run_id=run_id), "instructions": instructions_of(db, row)}
 
 
 def _command(request: Request, principal: Principal, run_id: int, action: str) -> dict:
@@ -130,6 +144,37 @@ def resume(request: Request, run_id: int = RunId, principal: Principal = Depends
              summary="Abort a run; the stand is commanded to stop (operator, admin)")
 def abort(request: Request, run_id: int = RunId, principal: Principal = Depends(require(RUN))) -> dict:
     return _command(request, principal, run_id, "abort")
+
+
+@router.post("/runs/{run_id}/release", response_model=RunCommandResult, responses=_COMMAND_ERRORS,
+             summary="Release a run awaiting QA: its certificate is signed now, naming you (qa, admin)")
+def release(request: Request, body: RunRelease | None = None, run_id: int = RunId,
+            principal: Principal = Depends(require(RELEASE))) -> dict:
+    with request_db(request) as db:
+        _refuse_own_run(db, run_id, principal)
+        authoriser = {"name": printed_name(db, principal.name), "user": principal.name, "role": principal.role}
+        if body is not None and body.comment:
+            authoriser["comment"] = body.comment.strip()
+        summary = release_run(db, run_id, authoriser)
+        record(db, principal, "run.release", run_id, certificate=summary["number"], result=summary["result"])
+    return {"id": run_id, "state": "completed"}
+
+
+@router.post("/runs/{run_id}/reject", response_model=RunCommandResult, responses=_COMMAND_ERRORS,
+             summary="Reject a run awaiting QA, with a reason: no certificate is issued (qa, admin)")
+def reject(body: RunReject, request: Request, run_id: int = RunId,
+           principal: Principal = Depends(require(RELEASE))) -> dict:
+    with request_db(request) as db:
+        _refuse_own_run(db, run_id, principal)
+        state = reject_run(db, run_id, printed_name(db, principal.name), body.reason)
+        record(db, principal, "run.reject", run_id, reason=body.reason.strip())
+    return {"id": run_id, "state": state}
+
+
+def _refuse_own_run(db, run_id: int, principal: Principal) -> None:
+    """Separation of duties: whoever started a run does not release or reject it."""
+    if run_state(db, run_id).get("operator_user") == principal.name:
+        raise HTTPException(403, "you started this run; another QA user releases or rejects it")
 
 
 async def existing_run(request: Request, run_id: int = RunId) -> int:

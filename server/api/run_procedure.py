@@ -1,0 +1,78 @@
+"""Which procedure a run request follows, and whether the stand may run it: the checks before a run exists.
+
+A request names a procedure (or a calibration sequence that picks one) by a bare name only: anything
+else is "unknown", whether or not a file of that name exists, so no answer describes the server's files.
+"""
+
+from __future__ import annotations
+
+from fastapi import HTTPException
+
+from rig import procedures as procedure_files
+from rig.procedures import DEFAULT_PROCEDURE, Procedure
+from rig.store import NotFound, get_stand, get_user
+from rig.store.procedures import get_procedure, list_procedures
+
+
+def choose_procedure(db, procedure: str | None, sequence: str | None) -> Procedure:
+    """The procedure by name; else the one whose calibration is `sequence`; else the default."""
+    if procedure is not None:
+        found = _named(db, procedure)
+        if sequence is not None and sequence != found.calibration:
+            raise HTTPException(422, f"procedure {found.name} calibrates with {found.calibration}, not "
+                                     f"{_shown(sequence)}; send the procedure alone")
+        return found
+    if sequence is None:
+        return _named(db, DEFAULT_PROCEDURE)
+    if not procedure_files.is_name(sequence):
+        raise HTTPException(422, f"unknown sequence {_shown(sequence)}")
+    using = [row["name"] for row in list_procedures(db) if row.get("calibration") == sequence]
+    if not using:
+        raise HTTPException(422, f"unknown sequence {_shown(sequence)}, or no procedure calibrates with it; "
+                                 "choose a procedure (GET /api/procedures)")
+    if DEFAULT_PROCEDURE in using or len(using) == 1:
+        return _named(db, DEFAULT_PROCEDURE if DEFAULT_PROCEDURE in using else using[0])
+    raise HTTPException(422, f"several procedures calibrate with {sequence} ({', '.join(using)}); name one")
+
+
+def _named(db, name: str) -> Procedure:
+    if not procedure_files.is_name(name):
+        raise HTTPException(422, f"unknown procedure {_shown(name)}")
+    try:
+        return get_procedure(db, name)
+    except NotFound:
+        raise HTTPException(422, f"unknown procedure {_shown(name)}; GET /api/procedures lists them") from None
+
+
+def _shown(text: str) -> str:
+    """A name from a request as it may be echoed: printable, short."""
+    cleaned = "".join(ch if ch.isprintable() else "?" for ch in str(text))[:64]
+    return repr(cleaned)
+
+
+def check_stand_for(db, stand_id: str, procedure: Procedure) -> None:
+    """Refuse a stand the procedure may not use: no reference calibration on record (unless allowed)."""
+    stand = get_stand(db, stand_id)
+    if not procedure.allow_unreferenced_stand and not stand.get("reference_certificate"):
+        raise HTTPException(409, f"stand {stand_id} has no reference calibration on record, and procedure "
+                                 f"{procedure.name} needs one: an admin records the stand's reference certificate")
+
+
+def printed_name(db, user: str) -> str:
+    """The name a certificate prints for a signed-in user: their full name where one is recorded."""
+    try:
+        row = get_user(db, user)
+    except NotFound:
+        return user
+    return (row.get("full_name") or "").strip() or user
+
+
+def instructions_of(db, run: dict) -> dict:
+    """The run's procedure's texts for the operator (what to do after a pass or a fail), where it has one."""
+    reference = run.get("procedure")
+    if not reference:
+        return {}
+    try:
+        return dict(get_procedure(db, reference["name"], reference["version"]).instructions)
+    except (NotFound, ValueError):
+        return {}
