@@ -248,9 +248,10 @@ def overrides(procedure: Procedure, options: dict, sequence: str | None = None) 
     for key, value in options.items():
         if key in DECISION_OPTIONS or key in fixed:
             expected = fixed.get(key, _default_option(key))
+            given = value
             if key == "verification":
-                value, expected = _as_list(value), _as_list(expected)
-            if _normalise(value) != _normalise(expected):
+                given, expected = _as_list(value), _as_list(expected)
+            if _normalise(given) != _normalise(expected):
                 changed[key] = value
     if sequence is not None and sequence != procedure.calibration:
         changed["sequence"] = sequence

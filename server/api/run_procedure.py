@@ -25,7 +25,7 @@ def choose_procedure(db, procedure: str | None, sequence: str | None) -> Procedu
     if sequence is None:
         return _named(db, DEFAULT_PROCEDURE)
     if not procedure_files.is_name(sequence):
-        raise HTTPException(422, f"unknown sequence {_shown(sequence)}")
+        raise HTTPException(422, f"unknown sequence: {NOT_A_NAME}")
     using = [row["name"] for row in list_procedures(db) if row.get("calibration") == sequence]
     if not using:
         raise HTTPException(422, f"unknown sequence {_shown(sequence)}, or no procedure calibrates with it; "
@@ -35,9 +35,12 @@ def choose_procedure(db, procedure: str | None, sequence: str | None) -> Procedu
     raise HTTPException(422, f"several procedures calibrate with {sequence} ({', '.join(using)}); name one")
 
 
+NOT_A_NAME = "give its name, letters, digits, '-' and '_' only (GET /api/procedures lists the procedures)"
+
+
 def _named(db, name: str) -> Procedure:
     if not procedure_files.is_name(name):
-        raise HTTPException(422, f"unknown procedure {_shown(name)}")
+        raise HTTPException(422, f"unknown procedure: {NOT_A_NAME}")
     try:
         return get_procedure(db, name)
     except NotFound:

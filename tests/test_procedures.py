@@ -1,0 +1,296 @@
+"""Procedures owned by QA: an operator picks one and can decide nothing; QA releases what a procedure holds back.
+
+Every attack of the certificate-trust issue's point 2 and 3 is here, through the real API of a `rig serve`
+with simulated stands, and through the CLI.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sqlite3
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from rig import procedures
+from rig.procedures import ProcedureError
+from tests.api_fixtures import server, start_server  # noqa: F401
+from tests.runner_fixtures import calibrate_args, rig, sim_process
+
+REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.timeout(180)
+
+#: A quick procedure QA adds over the API: 12 calibration poses, 18 verification poses, QA releases.
+QUICK_QA = """
+name = "quick-qa-release"
+version = 1
+description = "test: a short calibration whose certificate QA releases"
+calibration = "yan2017-sphere-12"
+verification = ["verify-production"]
+model = "yan2017"
+samples_per_pose = 16
+release = "qa"
+
+[decision]
+max_inclination_error_deg = 0.2
+max_toolface_error_deg = 0.2
+
+[instructions]
+fail = "Remount and run again; call QA after a second fail."
+"""
+
+
+def start(server, stand="sim-1", role="operator", **body):
+    payload = {"stand_id": stand, "probe_serial": server.probe_serials.get(stand, "X"), **body}
+    return server.post("/api/runs", role, json=payload)
+
+
+def run_count(server) -> int:
+    with sqlite3.connect(f"file:{server.db_path}?mode=ro", uri=True) as conn:
+        return conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+
+
+# ----- the file format ---------------------------------------------------------------------------------
+def test_shipped_procedures_parse_and_fix_the_decision():
+    shipped = {p.stem: procedures.parse(p.read_bytes(), p.name) for p in procedures.shipped_files()}
+    production = shipped["yan2017-production"]
+    assert production.calibration == "yan2017-36" and production.verification == ("verify-production",)
+    assert production.decision["max_inclination_error_deg"] == 0.2 and production.release == "automatic"
+    assert shipped["yan2017-qualification"].verification == ("verify-fig4a", "verify-fig4b")
+    assert shipped["yan2017-qualification"].release == "qa"
+    assert len(production.sha256) == 64
+
+
+@pytest.mark.parametrize("change, message", [
+    (("release = \"qa\"", "release = \"operator\""), "release must be one of"),
+    (("verification = [\"verify-production\"]", "verification = [\"verify-smoke\"]"), "at least 9"),
+    (("verification = [\"verify-production\"]", "verification = []"), "at least 9"),
+    (("model = \"yan2017\"", "model = \"cubic\""), "model 'cubic'"),
+    (("samples_per_pose = 16", "samples_per_pose = 16\nspeed = 3"), "unknown key(s) speed"),
+    (("max_toolface_error_deg = 0.2", "max_toolface_error_deg = 0.2\nmax_bias = 1"), "[decision] has unknown"),
+    (("max_inclination_error_deg = 0.2", "max_inclination_error_deg = 0"), "above 0"),
+    (("calibration = \"yan2017-sphere-12\"", "calibration = \"../sequences/yan2017-36\""), "unknown sequence"),
+    (("calibration = \"yan2017-sphere-12\"", "calibration = \"verify-production\""), "is a verification sequence"),
+    (("version = 1", "version = 0"), "version must be"),
+])
+def test_a_procedure_that_cannot_decide_is_refused_by_name(change, message):
+    old, new = change
+    assert old in QUICK_QA
+    with pytest.raises(ProcedureError, match=None) as caught:
+        procedures.parse(QUICK_QA.replace(old, new), "quick.toml")
+    assert message in str(caught.value) and "quick.toml" in str(caught.value)
+
+
+# ----- what an operator may not decide (API) -------------------------------------------------------------
+@pytest.mark.parametrize("options", [{"verification": ""}, {"max_inclination_error_deg": 10}, {"model": "linear6"},
+                                     {"samples_per_pose": 2}, {"qualification": False}, {"field_nT": 50000},
+                                     {"verification": "/etc/passwd.toml"}])
+def test_decision_options_in_a_request_are_refused(server, options):
+    before = run_count(server)
+    response = start(server, options=options)
+    assert response.status_code == 403, response.text
+    assert "set by the procedure; ask QA for a procedure version" in response.json()["detail"]
+    assert run_count(server) == before
+
+
+def test_the_probe_model_is_the_operators_to_give(server):
+    response = start(server, stand="sim-2", options={"probe_model": "MWD-7"})
+    assert response.status_code == 201, response.text
+    run = server.wait_for_run(response.json()["id"], timeout_s=60)
+    assert run["procedure"]["name"] == "yan2017-production" and run["options"]["probe_model"] == "MWD-7"
+
+
+@pytest.mark.parametrize("name", ["../sequences/yan2017-36", "/work/main/sequences/yan2017-36.toml",
+                                  "yan2017-36.toml", "sub/dir", "..", "nonexistent", "a\x00b"])
+def test_sequences_and_procedures_are_names_and_nothing_leaks(server, name):
+    before = run_count(server)
+    for field in ("sequence", "procedure"):
+        response = start(server, **{field: name})
+        assert response.status_code == 422, response.text
+        detail = response.json()["detail"]
+        assert f"unknown {field}" in detail
+        assert "/work" not in detail and "No such file" not in detail and "TOML" not in detail
+    assert run_count(server) == before
+
+
+def test_a_path_that_exists_and_one_that_does_not_answer_alike(server):
+    real = start(server, sequence=str(REPO / "sequences" / "yan2017-36.toml")).json()["detail"]
+    fake = start(server, sequence=str(REPO / "sequences" / "nothing-here.toml")).json()["detail"]
+    assert real.replace("yan2017-36", "X") == fake.replace("nothing-here", "X")
+
+
+def test_unknown_fields_of_the_body_are_named(server):
+    response = start(server, profile="fast", speed=3)
+    assert response.status_code == 422
+    assert "profile" in response.json()["detail"] and "speed" in response.json()["detail"]
+
+
+@pytest.mark.parametrize("operator", ["QA Manager Alice", "operator\x00", "\x1b[31mred", "olga\nforged: line"])
+def test_the_operator_is_the_signed_in_user(server, operator):
+    before = run_count(server)
+    response = start(server, operator=operator)
+    assert response.status_code == 403 and "signed-in user" in response.json()["detail"]
+    assert run_count(server) == before
+
+
+def test_a_sequence_picks_its_procedure_and_an_orphan_sequence_is_refused(server):
+    orphan = start(server, sequence="yan2017-sphere-48")
+    assert orphan.status_code == 422 and "no procedure calibrates with it" in orphan.json()["detail"]
+    mismatch = start(server, procedure="yan2017-production", sequence="yan2017-sphere-12")
+    assert mismatch.status_code == 422 and "calibrates with yan2017-36" in mismatch.json()["detail"]
+
+
+# ----- procedures over the API --------------------------------------------------------------------------
+def test_procedures_are_listed_read_and_versioned_by_qa_only(server):
+    listed = {p["name"]: p for p in server.get("/api/procedures", "operator").json()}
+    assert {"yan2017-production", "yan2017-qualification"} <= set(listed)
+    assert listed["yan2017-production"]["decision"]["max_inclination_error_deg"] == 0.2
+    one = server.get("/api/procedures/yan2017-production", "operator").json()
+    assert one["toml"].startswith("#") and one["versions"][0]["version"] == 1
+    assert server.get("/api/procedures/..%2Fetc", "operator").status_code in (404, 422)
+    assert server.get("/api/procedures/nope", "operator").status_code == 404
+
+    text = QUICK_QA.replace("quick-qa-release", "versioned-check")
+    assert server.post("/api/procedures", "operator", json={"toml": text}).status_code == 403
+    assert server.post("/api/procedures", json={"toml": text}).status_code == 401
+    added = server.post("/api/procedures", "qa", json={"toml": text})
+    assert added.status_code == 201, added.text
+    assert added.json()["version"] == 1 and added.json()["versions"][0]["created_by"] == "qa"
+    again = server.post("/api/procedures", "qa", json={"toml": text})
+    assert again.status_code == 409 and "numbered 2" in again.json()["detail"]
+    v2 = server.post("/api/procedures", "admin", json={"toml": text.replace("version = 1", "version = 2")
+                                                      .replace("max_toolface_error_deg = 0.2",
+                                                               "max_toolface_error_deg = 0.15")})
+    assert v2.status_code == 201 and v2.json()["decision"]["max_toolface_error_deg"] == 0.15
+    assert [v["version"] for v in v2.json()["versions"]] == [1, 2]
+    broken = server.post("/api/procedures", "qa", json={"toml": "name = [unclosed"})
+    assert broken.status_code == 422 and "not valid TOML" in broken.json()["detail"]
+    extra = server.post("/api/procedures", "qa", json={"toml": text, "sign": True})
+    assert extra.status_code == 422 and "sign" in extra.json()["detail"]
+    audit = server.get("/api/audit", "qa", params={"action": "procedure.add"}).json()
+    assert {entry["target"] for entry in audit} >= {"versioned-check v1", "versioned-check v2"}
+
+
+# ----- release by QA ------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def own_server():
+    """A server of this module's own: these tests change a stand's record and add procedures."""
+    tmp = Path(tempfile.mkdtemp(prefix="rig-procedures-"))
+    live = start_server(tmp)
+    try:
+        yield live
+    finally:
+        live.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def wait_state(server, run_id: int, states: tuple[str, ...], timeout_s: float = 60.0) -> dict:
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        run = server.get(f"/api/runs/{run_id}", "qa").json()
+        if run["state"] in states:
+            return run
+        time.sleep(0.2)
+    raise AssertionError(f"run {run_id} did not reach {states} in {timeout_s} s")
+
+
+def test_a_qa_procedure_waits_for_release_and_names_who_released(own_server):
+    server = own_server
+    assert server.post("/api/procedures", "qa", json={"toml": QUICK_QA}).status_code == 201
+    response = start(server, procedure="quick-qa-release")
+    assert response.status_code == 201, response.text
+    run_id = response.json()["id"]
+    run = wait_state(server, run_id, ("awaiting_release", "completed", "failed"))
+    assert run["state"] == "awaiting_release" and run["certificates"] == [] and not run["holds_stand"]
+    assert run["procedure"] == {"name": "quick-qa-release", "version": 1, "sha256": run["procedure"]["sha256"],
+                                "overrides": {}}
+    assert run["instructions"]["fail"].startswith("Remount")
+    # nobody may touch it but QA, and it cannot be resumed or aborted into something else
+    assert server.post(f"/api/runs/{run_id}/release", "operator").status_code == 403
+    assert server.post(f"/api/runs/{run_id}/resume", "operator").status_code == 409
+    assert server.post(f"/api/runs/{run_id}/abort", "operator").status_code == 409
+    released = server.post(f"/api/runs/{run_id}/release", "qa", json={"comment": "sweeps reviewed"})
+    assert released.status_code == 200, released.text
+    run = server.get(f"/api/runs/{run_id}", "qa").json()
+    assert run["state"] == "completed" and len(run["certificates"]) == 1
+    certificate = server.get(f"/api/certificates/{run['certificates'][0]['id']}", "qa").json()["certificate"]
+    assert certificate["authorised_by"]["user"] == "qa" and certificate["authorised_by"]["comment"] == "sweeps reviewed"
+    assert certificate["procedure"]["name"] == "quick-qa-release" and certificate["operator"] == "operator"
+    assert server.post(f"/api/runs/{run_id}/release", "qa").status_code == 409  # released once only
+
+
+def test_qa_rejects_with_a_reason_and_nobody_releases_their_own_run(own_server):
+    server = own_server
+    server.post("/api/procedures", "qa", json={"toml": QUICK_QA})  # 201, or 409 if the test above added it
+    by_admin = start(server, stand="sim-2", role="admin", procedure="quick-qa-release")
+    assert by_admin.status_code == 201, by_admin.text
+    run_id = by_admin.json()["id"]
+    assert wait_state(server, run_id, ("awaiting_release", "failed"))["state"] == "awaiting_release"
+    own = server.post(f"/api/runs/{run_id}/release", "admin")
+    assert own.status_code == 403 and "another QA user" in own.json()["detail"]
+    assert server.post(f"/api/runs/{run_id}/reject", "qa", json={}).status_code == 422
+    rejected = server.post(f"/api/runs/{run_id}/reject", "qa", json={"reason": "probe housing cracked"})
+    assert rejected.status_code == 200 and rejected.json()["state"] == "rejected"
+    run = server.get(f"/api/runs/{run_id}", "qa").json()
+    assert run["state"] == "rejected" and "probe housing cracked" in run["reason"] and run["certificates"] == []
+    assert server.post(f"/api/runs/{run_id}/release", "qa").status_code == 409
+
+
+def test_a_stand_without_a_reference_is_refused_unless_the_procedure_allows_it(own_server):
+    server = own_server
+    assert server.request("PUT", "/api/stands/sim-1", "admin", json={"reference_certificate": ""}).status_code == 200
+    try:
+        before = run_count(server)
+        refused = start(server, stand="sim-1")
+        assert refused.status_code == 409 and "no reference calibration" in refused.json()["detail"]
+        assert run_count(server) == before
+        allowing = QUICK_QA.replace("quick-qa-release", "unreferenced-ok").replace(
+            'release = "qa"', 'release = "automatic"\nallow_unreferenced_stand = true')
+        assert server.post("/api/procedures", "qa", json={"toml": allowing}).status_code == 201
+        allowed = start(server, stand="sim-1", procedure="unreferenced-ok")
+        assert allowed.status_code == 201, allowed.text
+        assert server.wait_for_run(allowed.json()["id"], timeout_s=60)["state"] == "completed"
+    finally:
+        server.request("PUT", "/api/stands/sim-1", "admin", json={"reference_certificate": "SIM-REF-sim-1"})
+
+
+# ----- the CLI ------------------------------------------------------------------------------------------------
+def test_cli_lists_and_shows_procedures(tmp_path):
+    db = str(tmp_path / "cli.db")
+    listed = rig("procedures", "list", "--db", db, "--json")
+    assert listed.returncode == 0, listed.stderr
+    assert {"yan2017-production", "yan2017-qualification"} <= {p["name"] for p in json.loads(listed.stdout)}
+    shown = rig("procedures", "show", "yan2017-production", "--db", db)
+    assert shown.returncode == 0 and "verify-production" in shown.stdout and "release automatic" in shown.stdout
+    unknown = rig("procedures", "show", "../etc/passwd", "--db", db)
+    assert unknown.returncode == 1 and "unknown procedure" in unknown.stderr
+    new = tmp_path / "quick.toml"
+    new.write_text(QUICK_QA)
+    added = rig("procedures", "add", str(new), "--db", db)
+    assert added.returncode == 0, added.stderr
+    with sqlite3.connect(db) as conn:
+        user, action = conn.execute("SELECT user, action FROM audit_log ORDER BY id DESC LIMIT 1").fetchone()
+    assert user.startswith("cli:") and action == "procedure.add"
+
+
+def test_cli_overrides_make_an_engineering_run(tmp_path):
+    db = tmp_path / "runs.db"
+    env = {"RIG_KEY_DIR": str(tmp_path / "keys")}
+    with sim_process() as sim:
+        plain = rig(*calibrate_args(sim, db, "modbus_tcp", 0, "--procedure", "yan2017-production",
+                                    "--sequence", "yan2017-sphere-12", "--option", "verification=verify-smoke",
+                                    "--option", "samples_per_pose=16"), env=env)
+        assert plain.returncode in (0, 3), plain.stdout + plain.stderr
+        assert "engineering run: procedure overridden" in plain.stdout
+        bad = rig(*calibrate_args(sim, db, "modbus_tcp", 0)[:-2], "--operator", "eve\x1b[2J", env=env)
+        assert bad.returncode == 1 and "printable" in bad.stderr
+    with sqlite3.connect(db) as conn:
+        body = json.loads(conn.execute("SELECT body FROM certificates ORDER BY id DESC LIMIT 1").fetchone()[0])
+    assert body["procedure"]["name"] == "yan2017-production"
+    assert body["engineering_run"]["note"] == "engineering run: procedure overridden"
+    assert body["engineering_run"]["overrides"] == {"verification": "verify-smoke", "samples_per_pose": 16,
+                                                     "sequence": "yan2017-sphere-12"}
