@@ -319,8 +319,9 @@ def run_runs_list(args) -> int:
     print(f"{'id':>5}  {'state':<10} {'stand':<28} {'probe':<14} {'sequence':<18} {'poses':>7}  created")
     for run in runs:
         poses = f"{run.get('poses_done', 0)}/{run.get('poses_total') or '?'}"
-        print(f"{run['id']:>5}  {run['state']:<10} {run['stand_id'][:28]:<28} {run['probe_serial'][:14]:<14} "
-              f"{run['sequence_name'][:18]:<18} {poses:>7}  {run['created_at'][:19]}")
+        print(f"{run['id']:>5}  {run['state']:<10} {escape(run['stand_id'])[:28]:<28} "
+              f"{escape(run['probe_serial'])[:14]:<14} {run['sequence_name'][:18]:<18} {poses:>7}  "
+              f"{run['created_at'][:19]}")
     return 0
 
 
@@ -334,16 +335,21 @@ def run_runs_show(args) -> int:
             reading.pop("raw_samples", None)
         print(json.dumps({"run": run, "events": events, "readings": readings}, indent=2, default=str))
         return 0
-    print(f"run {run['id']}: {run['state']}" + (f" ({run['reason']})" if run.get("reason") else ""))
+    print(f"run {run['id']}: {run['state']}" + (f" ({escape(run['reason'])})" if run.get("reason") else ""))
+    procedure = run.get("procedure")
+    if procedure:
+        print(f"  {'procedure':<14} {procedure['name']} v{procedure['version']}"
+              + (f" (overridden: {escape(procedure['overrides'])})" if procedure.get("overrides") else ""))
     for key in ("stand_id", "probe_serial", "sequence_name", "model", "operator", "created_at", "poses_done",
                 "poses_total"):
-        print(f"  {key:<14} {run.get(key)}")
+        print(f"  {key:<14} {escape(run.get(key))}")
     print("journal:")
     for event in events:
         if event["kind"] == "pose":
             continue
         what = event["state"] or event["detail"].get("note") or ""
-        print(f"  {event['at'][:19]}  {event['kind']:<6} {what}" + (f" — {event['reason']}" if event.get("reason") else ""))
+        print(f"  {event['at'][:19]}  {event['kind']:<6} {escape(what)}"
+              + (f" — {escape(event['reason'])}" if event.get("reason") else ""))
     print(f"readings: {len(readings)} poses committed")
     return 0
 
