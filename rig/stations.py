@@ -134,3 +134,47 @@ def register_stations(db, stations: list[Station]) -> None:
 
 def bindings(stations: list[Station]) -> dict[str, StandBinding]:
     return {station.id: station.binding() for station in stations}
+
+
+# ----- the laboratory ([laboratory] table: name, address, code), for the certificates -----------------------------
+def load_laboratory(path: str | Path) -> dict | None:
+    """The stations file's [laboratory] table (name, address, code; each optional), checked; None if it has none.
+
+        [laboratory]
+        name = "Survey Tools Ltd calibration laboratory"
+        address = "12 Drill Road, Xi'an"
+        code = "STL"        # certificate numbers STL-2026-000001
+    """
+    from rig.store.laboratory import check_identity
+
+    try:
+        table = tomllib.loads(Path(path).read_bytes().decode("utf-8")).get("laboratory")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None  # load_stations reports what is wrong with the file itself
+    if table is None:
+        return None
+    unknown = sorted(set(table) - {"name", "address", "code"}) if isinstance(table, dict) else None
+    if unknown is None or unknown:
+        raise StationsError(f"{path}: [laboratory] takes name, address and code only"
+                            + (f", not {', '.join(unknown)}" if unknown else ""))
+    if any(not isinstance(value, str) for value in table.values()):
+        raise StationsError(f"{path}: [laboratory] name, address and code must be strings")
+    try:
+        return check_identity(table.get("name"), table.get("address"), table.get("code"))
+    except ValueError as error:
+        raise StationsError(f"{path}: [laboratory]: {error}") from None
+
+
+def register_laboratory(db, path: str | Path) -> bool:
+    """Adopt the stations file's [laboratory] as the laboratory identity (a new, audited row) if it differs."""
+    from rig.store import audit
+    from rig.store.laboratory import set_laboratory
+
+    identity = load_laboratory(path)
+    if not identity:
+        return False
+    row = set_laboratory(db, **identity, by=f"stations file {path}", source=f"stations file {path}")
+    if row is not None:
+        audit(db, "stations-file", "laboratory.set", row["code"] or "",
+              {"file": str(path), "name": row["name"], "address": row["address"], "code": row["code"]})
+    return row is not None

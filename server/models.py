@@ -312,3 +312,14 @@ class Verification(BaseModel):
     trusted_key: bool
     reason: str
     status: Literal["valid", "superseded", "revoked"]
+
+
+class FileVerification(BaseModel):
+    """POST /api/certificates/verify: the verdict on a certificate file, as `rig certificates verify` gives it."""
+
+    valid: bool = Field(description="intact and signed by a key this installation trusts")
+    intact: bool = Field(description="the signature matches the content (nothing was changed after signing)")
+    trusted: bool = Field(description="the key that signed it is trusted here (a retired key: signed before its "
+                                      "retirement)")
+    key_id: str | None = Field(description="sha256 of the signing public key, when the signature block has one")
+    reason: str

@@ -12,7 +12,7 @@ import logging
 from contextlib import closing
 from pathlib import Path
 
-from rig.stations import Station, load_stations, register_stations, simulated_stations
+from rig.stations import Station, load_stations, register_laboratory, register_stations, simulated_stations
 from rig.store import open_db, resolve_db_path
 from server.config import ServerSettings
 from server.engine_process import EngineProcess
@@ -49,6 +49,8 @@ class Runtime:
         self.stations = {station.id: station for station in stations}
         with closing(open_db(self.db_path)) as db:
             register_stations(db, stations)
+            if self.settings.stations_file:
+                register_laboratory(db, self.settings.stations_file)
         engine = EngineProcess(self.db_path, stations, self.settings.resume_unfinished)
         self.monitor = StandMonitor(engine).start()  # subscribed before the resumed runs send their first event
         try:

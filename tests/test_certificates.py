@@ -39,8 +39,11 @@ def test_body_has_the_documented_top_level_and_reading_fields(issued):
                   "operator", "conditions", "uncertainty", "decision_rule", "authorised_by", "supersedes",
                   "residuals", "units", "run", "laboratory"):
         assert field in certificate, field
-    assert certificate["format"] == "rig-certificate" and certificate["format_version"] == 1
-    assert issued["number"].startswith("RIG-") and issued["number"].endswith("-000001")
+    assert certificate["format"] == "rig-certificate" and certificate["format_version"] == 2
+    # no laboratory code set: one derived from the installation's first key id, "L" + 5 hex digits
+    code = "L" + certificate["signature"]["key_id"][:5].upper()
+    assert certificate["laboratory"]["code"] == code
+    assert issued["number"].startswith(code + "-") and issued["number"].endswith("-000001")
     assert certificate["result"] in ("pass", "fail")
     assert certificate["coefficients"]["format"] == "rig-coefficients"
     assert len(certificate["coefficients"]["coefficients"]) == 24
@@ -84,7 +87,7 @@ def test_key_dir_from_environment(tmp_path, monkeypatch):
     assert signing.key_id(signing.load_or_create_key().public_key()) == signing.key_id(key.public_key())
 
 
-@pytest.mark.parametrize("needle", ['"probe_serial": "SIM', '"number": "RIG-', '"k11": {', '"result": "'])
+@pytest.mark.parametrize("needle", ['"probe_serial": "SIM', '"number": "L', '"k11": {', '"result": "'])
 def test_one_character_altered_fails(tmp_path, issued, needle):
     text = render.to_json(issued["certificate"])
     start = text.index(needle) + len(needle)
@@ -102,7 +105,7 @@ def test_wrong_key_fails(issued):
     certificate = issued["certificate"]
     other = Ed25519PrivateKey.generate()
     ok, reason = signing.verify(certificate, [other.public_key()])
-    assert not ok and "not one of the trusted keys" in reason
+    assert not ok and reason == f"signed by an untrusted key {certificate['signature']['key_id']}"
     forged = signing.sign({**certificate, "result": "pass" if certificate["result"] == "fail" else "fail"}, other)
     assert signing.verify(forged)[0]  # intact, but by whom?
     assert not signing.verify(forged, [signing.public_key_pem(Ed25519PrivateKey.generate())])[0]
@@ -216,20 +219,32 @@ def test_firmware_file_of_a_linear_model_fills_zeros():
 
 
 def test_standalone_verification_without_rig_or_database(tmp_path, issued):
+    """The copied signing.py checks a file with the lab's published key, and refuses to judge without one."""
     cert_file = render.write_json(issued["certificate"], tmp_path / "cert.json")
     alone = tmp_path / "alone"
     alone.mkdir()
     shutil.copy(signing.__file__, alone / "check_signature.py")
+    shutil.copy(tmp_path / ".rig" / "signing_key.pub.pem", alone / "LAB.pub.pem")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "RIG_DB")}
-    run = subprocess.run([sys.executable, "-I", "check_signature.py", str(cert_file)], cwd=alone, env=env,
-                         capture_output=True, text=True, timeout=60)
+
+    def check(*args):
+        return subprocess.run([sys.executable, "-I", "check_signature.py", *map(str, args)], cwd=alone, env=env,
+                              capture_output=True, text=True, timeout=60)
+
+    run = check(cert_file, "--trust", "LAB.pub.pem")
     assert run.returncode == 0 and run.stdout.startswith("VALID"), run.stderr
+    run = check(cert_file)  # no trusted key: nothing can be valid
+    assert run.returncode == 1 and "no trusted keys: pass --trust LAB.pub.pem" in run.stderr and not run.stdout
+    other = alone / "OTHER.pub.pem"
+    other.write_text(signing.public_key_pem(Ed25519PrivateKey.generate()))
+    run = check(cert_file, "--trust", other)
+    assert run.returncode == 1 and run.stdout.strip() == (
+        f"INVALID: signed by an untrusted key {issued['certificate']['signature']['key_id']}")
     tampered = tmp_path / "tampered.json"
     tampered.write_text(cert_file.read_text().replace(issued["number"], issued["number"][:-1] + "9"))
-    run = subprocess.run([sys.executable, "-I", "check_signature.py", str(tampered)], cwd=alone, env=env,
-                         capture_output=True, text=True, timeout=60)
+    run = check(tampered, "--trust", "LAB.pub.pem")
     assert run.returncode == 1 and run.stdout.startswith("INVALID")
-    assert signing.main([str(tmp_path / "missing.json")]) == 1
+    assert signing.main([str(tmp_path / "missing.json"), "--trust", str(alone / "LAB.pub.pem")]) == 1
 
 
 def test_concurrent_issues_get_distinct_numbers(tmp_path, monkeypatch):

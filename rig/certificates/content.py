@@ -17,7 +17,8 @@ from rig import __version__
 from rig.store._json import plain
 
 CERTIFICATE_FORMAT = "rig-certificate"
-CERTIFICATE_FORMAT_VERSION = 1
+#: 2: the signature covers its own block (signed_at, key_id...) too, and numbers are CODE-YYYY-NNNNNN.
+CERTIFICATE_FORMAT_VERSION = 2
 #: The stand's attitude accuracy when its record does not say (TX-3S: ≤ ±0.05°).
 DEFAULT_STAND_ACCURACY_DEG = 0.05
 COVERAGE_FACTOR = 2.0
@@ -162,7 +163,8 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
         "result": result,
         "issued_at": issued_at,
         "calibration_date": _day(max(times) if times else run.get("created_at")),
-        "laboratory": laboratory or {"name": "rig calibration laboratory"},
+        "laboratory": laboratory or {"name": "(laboratory name not set)", "address": "(laboratory address not set)",
+                                      "code": number.split("-")[0]},
         "item": {"probe_serial": run["probe_serial"], "model": probe_model,
                  "description": "triaxial MEMS accelerometer of a measurement-while-drilling survey probe"},
         "stand": {

@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "rig.cli.device_commands",
     "rig.cli.serve_commands",
     "rig.cli.db_commands",
+    "rig.cli.key_commands",
 ]
 
 __all__ = ["CommandError", "main", "build_parser"]

@@ -19,9 +19,10 @@ from pathlib import Path
 
 from rig import readings_csv, store
 from rig.cli.main import CommandError
+from rig.cli.printing import escape, json_text
 from rig.runner import RunEngine, RunOptions
 from rig.runner.events import Subscription
-from rig.stations import Station, bindings, load_stations, register_stations
+from rig.stations import Station, bindings, load_stations, register_laboratory, register_stations
 
 EXIT_PASS, EXIT_ERROR, EXIT_RESULT_FAIL = 0, 1, 3
 
@@ -96,10 +97,12 @@ def register(subparsers) -> None:
     export.add_argument("--format", required=True, choices=["json", "pdf", "coefficients"])
     export.add_argument("-o", "--output", required=True)
     export.set_defaults(handler=run_certificates_export)
-    verify = certs_sub.add_parser("verify", help="check a JSON certificate's signature offline")
+    verify = certs_sub.add_parser("verify", parents=[db],
+                                  help="check a JSON certificate: intact, and signed by a key this installation "
+                                       "trusts (its own keys, its trust store, and --trust)")
     verify.add_argument("file")
     verify.add_argument("--trust", action="append", default=[], metavar="KEY.pub.pem",
-                        help="accept only these public keys (default: any key, and say which signed it)")
+                        help="also trust this public key (repeatable); needed where there is no installation")
     verify.set_defaults(handler=run_certificates_verify)
 
 
@@ -152,6 +155,8 @@ def run_calibrate(args) -> int:
             register_stations(db, [station])
         elif known[station.id].get("probe_url") != station.probe_url:
             store.upsert_stand(db, station.id, probe_url=station.probe_url)
+        if args.stations:
+            register_laboratory(db, args.stations)
     engine = RunEngine(args.db, bindings([station]))
     run_id = engine.start_run(station.id, args.serial, args.sequence, args.operator, options)
     print(f"run {run_id}: {args.sequence} on {station.id}, probe {args.serial}, operator {args.operator}")
@@ -339,12 +344,13 @@ def run_certificates_list(args) -> int:
         found = store.find_certificates(db, serial=args.serial, date_from=args.date_from, date_to=args.date_to,
                                         stand_id=args.stand, result=args.result)
     if args.json:
-        print(json.dumps(found, indent=2, default=str))
+        print(json_text(found, indent=2, default=str))
         return 0
-    print(f"{'id':>5}  {'number':<16} {'probe':<14} {'stand':<24} {'result':<6} {'status':<10} issued")
+    print(f"{'id':>5}  {'number':<19} {'probe':<14} {'stand':<24} {'result':<6} {'status':<10} issued")
     for cert in found:
-        print(f"{cert['id']:>5}  {cert['number']:<16} {cert['probe_serial'][:14]:<14} {str(cert.get('stand_id'))[:24]:<24} "
-              f"{cert['result']:<6} {cert.get('status', ''):<10} {cert['issued_at'][:19]}")
+        print(f"{cert['id']:>5}  {escape(cert['number']):<19} {escape(cert['probe_serial'][:14]):<14} "
+              f"{escape(str(cert.get('stand_id'))[:24]):<24} {escape(cert['result']):<6} "
+              f"{escape(cert.get('status', '')):<10} {escape(cert['issued_at'][:19])}")
     return 0
 
 
@@ -353,17 +359,23 @@ def run_certificates_show(args) -> int:
         record = store.get_certificate(db, args.id)
     cert = record["certificate"]
     if args.json:
-        print(json.dumps(record, indent=2, ensure_ascii=False))
+        print(json_text(record, indent=2))
         return 0
     verification = cert.get("verification") or {}
-    print(f"certificate {cert['number']} ({record.get('status', 'valid')}): probe {cert['probe_serial']}, "
-          f"result {cert['result'].upper()}")
-    print(f"  issued {cert['issued_at'][:19]} by {cert.get('authorised_by', {}).get('name')}; operator {cert.get('operator')}")
-    print(f"  stand {cert['stand']['id']}; method {cert['method']['model']} on {cert['method']['sequence_name']}")
+    laboratory = cert.get("laboratory") or {}
+    print(f"certificate {escape(cert['number'])} ({escape(record.get('status', 'valid'))}): probe "
+          f"{escape(cert['probe_serial'])}, result {escape(cert['result']).upper()}")
+    print(f"  laboratory {escape(laboratory.get('name'))}, {escape(laboratory.get('address'))}")
+    print(f"  issued {escape(cert['issued_at'][:19])} by {escape(cert.get('authorised_by', {}).get('name'))}; "
+          f"operator {escape(cert.get('operator'))}")
+    print(f"  stand {escape(cert['stand']['id'])}; method {escape(cert['method']['model'])} on "
+          f"{escape(cert['method']['sequence_name'])}")
     for angle in ("inclination", "toolface"):
         stats = verification.get(f"{angle}_error_deg") or {}
-        if stats.get("max_abs") is not None:
+        if isinstance(stats.get("max_abs"), (int, float)) and isinstance(stats.get("rms"), (int, float)):
             print(f"  {angle:<12} max |error| {stats['max_abs']:.4f}°, rms {stats['rms']:.4f}°")
+    signature = cert.get("signature") or {}
+    print(f"  signed {escape(signature.get('signed_at'))} by key {escape(signature.get('key_id'))}")
     return 0
 
 
@@ -384,8 +396,30 @@ def run_certificates_export(args) -> int:
 
 
 def run_certificates_verify(args) -> int:
-    from rig.certificates.signing import verify_file
+    """VALID only for an intact certificate signed by a trusted key: the installation's own (current, or retired
+    after what it signed), its trust store's, or --trust's. No installation and no --trust: nothing is trusted."""
+    from rig.certificates import keyring, signing
 
-    ok, reason = verify_file(args.file, args.trust or None)
-    print(("valid: " if ok else "INVALID: ") + reason)
-    return 0 if ok else EXIT_ERROR
+    trusted = []
+    for path in args.trust:
+        try:
+            trusted.append(signing.TrustedKey.of(Path(path).read_bytes(), label=f"--trust {path}"))
+        except OSError as error:
+            raise CommandError(f"cannot read the trusted key {escape(path)}: {error.strerror or error}") from None
+        except (ValueError, TypeError) as error:
+            raise CommandError(f"{escape(path)} is not an Ed25519 public key in PEM form ({error})") from None
+    if keyring.installation_exists(args.db):
+        if store.resolve_db_path(args.db).exists():
+            with closing(store.open_db(args.db)) as db:
+                trusted += keyring.trusted_keys(db)
+        else:
+            trusted += keyring.folder_trusted_keys(args.db)
+    if not trusted:
+        raise CommandError(signing.NO_TRUSTED_KEYS)
+    try:
+        verdict = signing.verdict_of_file_bytes(signing.read_certificate_file(args.file), trusted)
+    except signing.CertificateFormatError as error:
+        print(f"INVALID: {escape(error)}")
+        return EXIT_ERROR
+    print(("VALID: " if verdict.valid else "INVALID: ") + escape(verdict.reason))
+    return 0 if verdict.valid else EXIT_ERROR

@@ -14,7 +14,7 @@ import sqlite_utils
 
 from rig.store.connection import utc_now
 from rig.store.errors import SchemaTooNew
-from rig.store.schema import SCHEMA_V1
+from rig.store.schema import SCHEMA_V1, SCHEMA_V2_KEYS_AND_LABORATORY
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,8 @@ class Migration:
 MIGRATIONS: list[Migration] = [
     Migration(1, "initial schema: stands, probes, runs, journal, readings, solutions, certificates, users, audit",
               SCHEMA_V1),
+    Migration(2, "signing keys (own: current and retired; foreign: trusted) and the laboratory's identity",
+              SCHEMA_V2_KEYS_AND_LABORATORY),
 ]
 LATEST_VERSION = MIGRATIONS[-1].version
 

@@ -248,3 +248,37 @@ SELECT
 FROM stands s
 LEFT JOIN stand_leases l ON l.stand_id = s.id;
 """
+
+
+#: Migration 2: the installation's signing keys and the keys it trusts; the laboratory's identity.
+SCHEMA_V2_KEYS_AND_LABORATORY = """
+CREATE TABLE signing_keys (
+    key_id TEXT PRIMARY KEY CHECK (length(key_id) = 64),   -- sha256 hex of the raw Ed25519 public key
+    public_key TEXT NOT NULL,                              -- PEM (SubjectPublicKeyInfo); never a private key
+    origin TEXT NOT NULL CHECK (origin IN ('own', 'foreign')),
+    state TEXT NOT NULL CHECK (state IN ('current', 'retired', 'trusted', 'untrusted')),
+    label TEXT,
+    created_at TEXT NOT NULL,           -- own: first used to sign; foreign: first trusted
+    retired_at TEXT,                    -- own: when it stopped signing; valid for what it signed before
+    changed_at TEXT NOT NULL,
+    CHECK ((origin = 'own' AND state IN ('current', 'retired', 'untrusted'))
+           OR (origin = 'foreign' AND state IN ('trusted', 'untrusted'))),
+    CHECK (state <> 'current' OR retired_at IS NULL),
+    CHECK (state <> 'retired' OR retired_at IS NOT NULL)
+);
+CREATE UNIQUE INDEX signing_keys_one_current ON signing_keys(state) WHERE state = 'current';
+CREATE TRIGGER signing_keys_no_delete BEFORE DELETE ON signing_keys
+BEGIN SELECT RAISE(ABORT, 'signing_keys are kept as a record: untrust a key instead of deleting it'); END;
+CREATE TRIGGER signing_keys_fixed BEFORE UPDATE OF key_id, public_key, origin, created_at ON signing_keys
+BEGIN SELECT RAISE(ABORT, 'a key''s id, public key, origin and creation time never change'); END;
+
+CREATE TABLE laboratory (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,   -- the newest row is the identity; older rows are its history
+    name TEXT,
+    address TEXT,
+    code TEXT CHECK (code IS NULL OR (length(code) BETWEEN 2 AND 10 AND code NOT GLOB '*[^A-Z0-9]*')),
+    set_at TEXT NOT NULL,
+    set_by TEXT NOT NULL,
+    source TEXT NOT NULL
+);
+""" + _append_only("laboratory")

@@ -13,6 +13,7 @@ import re
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import JSONResponse, PlainTextResponse, Response
+from starlette.concurrency import run_in_threadpool
 
 from rig.certificates import signing
 from rig.certificates.firmware import certificate_coefficient_file
@@ -23,7 +24,8 @@ from rig.store import find_certificates, get_certificate, revoke_certificate, st
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
-from server.models import CertificateDetail, CertificateSummary, Reason, Reissued, Revoked, Verification
+from server.models import (CertificateDetail, CertificateSummary, FileVerification, Reason, Reissued, Revoked,
+                           Verification)
 from server.permissions import CERTIFY, EXPORT, READ
 
 router = APIRouter(tags=["certificates"])
@@ -175,3 +177,34 @@ def revoke(certificate_id: str, body: Reason, request: Request,
             raise HTTPException(422, str(error)) from None
         record(db, principal, "certificate.revoke", old["number"], reason=body.reason)
     return {"id": old["id"], "revocation_id": revocation_id, "status": "revoked"}
+
+
+_CERTIFICATE_FILE = {"required": True, "description": "the certificate file's bytes, exactly as received "
+                                                      "(a rig JSON certificate, UTF-8)",
+                     "content": {"application/json": {"schema": {"type": "object"}}}}
+
+
+@router.post("/certificates/verify", response_model=FileVerification,
+             responses={**declared(401, 403, 422),
+                        413: {"description": "The file is larger than the server takes (--max-body-kib)"}},
+             openapi_extra={"requestBody": _CERTIFICATE_FILE},
+             summary="Check a certificate file (the request body) against the keys this installation trusts")
+async def verify_file(request: Request, principal: Principal = Depends(require(READ))) -> dict:
+    """The body is the file itself, read strictly: a key twice in an object or a NaN is an INVALID certificate
+    (200, valid false), a body that is not a JSON object at all is 422."""
+    data = await request.body()
+    if not data.strip():
+        raise HTTPException(422, "send the certificate file (its JSON) as the request body")
+    try:
+        certificate = signing.parse_certificate(data)
+    except signing.UnsignableContent as error:
+        return signing.Verdict(False, False, False, None, str(error)).as_dict()
+    except signing.CertificateFormatError as error:
+        raise HTTPException(422, f"the file is not a certificate: {error}") from None
+
+    def judge() -> dict:
+        with request_db(request) as db:
+            trusted = trusted_keys_for(db)
+        return signing.verdict(certificate, trusted).as_dict()
+
+    return await run_in_threadpool(judge)
