@@ -20,8 +20,8 @@ from rig.store import _json
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import CertificateConflict, NotFound
 
-NUMBER_PREFIX = "RIG"
 _NUMBER_PATTERN = re.compile(r"^(?P<prefix>[A-Z0-9]+)-(?P<year>\d{4})-(?P<serial>\d{6,})$")
+_CODE_PATTERN = re.compile(r"^[A-Z0-9]{2,10}$")
 
 
 def store_solution(db: sqlite_utils.Database, run_id, solution: dict) -> int:
@@ -42,12 +42,17 @@ def latest_solution(db: sqlite_utils.Database, run_id) -> dict | None:
     return json.loads(row[0]) if row else None
 
 
-def next_certificate_number(db: sqlite_utils.Database, year: int | None = None, prefix: str = NUMBER_PREFIX) -> str:
-    """The next free number of the year, e.g. RIG-2026-000123.
+def next_certificate_number(db: sqlite_utils.Database, year: int | None, prefix: str) -> str:
+    """The next free number of the year for the laboratory code ``prefix``, e.g. STL-2026-000123.
+
+    The code is the laboratory's (rig.certificates.laboratory: set, or derived from the installation's
+    first key id), so two installations do not count in the same series.
 
     Call it inside write_transaction(db) together with store_certificate, so that no other writer can
     take the same number between the two (the UNIQUE constraint is the backstop).
     """
+    if not isinstance(prefix, str) or not _CODE_PATTERN.match(prefix):
+        raise ValueError(f"the laboratory code {prefix!r:.40} must be 2 to 10 capital letters and digits")
     year = year or date.today().year
     like = f"{prefix}-{year:04d}-%"
     highest = 0
