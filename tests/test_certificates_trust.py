@@ -209,6 +209,32 @@ def test_rotation_keeps_old_certificates_valid_and_refuses_the_retired_key_after
     assert "key.rotate" in audit_actions(lab["db"])
 
 
+def test_a_rotation_interrupted_after_its_commit_is_finished_at_the_next_use(capsys, lab):
+    old_private = (lab["keys"] / "signing_key.pem").read_bytes()
+    assert rig(capsys, "keys", "rotate", "--db", lab["db"])[0] == 0
+    new_private = (lab["keys"] / "signing_key.pem").read_bytes()
+    # as if the process died between the database's commit and the file's move
+    (lab["keys"] / "signing_key.next.pem").write_bytes(new_private)
+    (lab["keys"] / "signing_key.pem").write_bytes(old_private)
+    issued = issue(lab["db"], seed=8, serial="INT-2")
+    new_id = signing.key_id(serialization.load_pem_private_key(new_private, password=None).public_key())
+    assert issued["certificate"]["signature"]["key_id"] == new_id
+    assert (lab["keys"] / "signing_key.pem").read_bytes() == new_private
+    assert not (lab["keys"] / "signing_key.next.pem").exists()
+
+
+def test_another_key_folder_never_signs_for_a_database_nor_is_trusted_by_it(capsys, tmp_path, monkeypatch, lab):
+    monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "stray-keys"))
+    signing.load_or_create_key(tmp_path / "stray-keys")
+    with pytest.raises(store.StoreError, match="not this database's signing key"):
+        issue(lab["db"], seed=8, serial="STRAY-2")
+    with closing(store.open_db(lab["db"])) as db:
+        from rig.certificates import keyring
+        assert [key.key_id for key in keyring.trusted_keys(db)] == [lab["key_id"]]
+    code, out, err = rig(capsys, "keys", "list", "--db", lab["db"])
+    assert code == 0 and lab["key_id"] in out and "not this database's signing key" in err
+
+
 def test_untrust_makes_what_a_key_signed_invalid_and_the_current_key_cannot_be_untrusted(capsys, lab):
     code, _, err = rig(capsys, "keys", "untrust", lab["key_id"], "--db", lab["db"])
     assert code == 1 and "current signing key" in err

@@ -8,10 +8,13 @@ Where keys live (docs/security.md):
   key folder's key before its first use), so a retired key's private half is not needed and is not
   kept: rotation replaces signing_key.pem, and the old key can never sign again.
 
-The key folder is the truth of which key signs: a key found there that the table does not know is
-recorded as current (its first use, or a rotation whose database step was interrupted), retiring the
-previous one. A key found there that the table says is retired or untrusted is refused: an old key
-file restored from a backup must not sign.
+Which key signs is decided by both, and they must agree: a key found in the folder that the table does
+not know is recorded as current only while the table has no current key (a new installation, or a
+database older than the table); otherwise it is refused (another installation's key folder, or a
+database moved without its key folder). A key found there that the table says is retired or untrusted
+is refused too (an old key file restored from a backup must not sign), except in the one case a
+rotation leaves behind when it is interrupted after its commit: then the new key, waiting in
+signing_key.next.pem, is the table's current one, and it is moved into place.
 """
 
 from __future__ import annotations
@@ -30,7 +33,11 @@ from rig.store.errors import StoreError
 
 
 class SigningKeyRefused(StoreError):
-    """The key folder holds a key this installation retired or untrusted: it must not sign."""
+    """The key folder's key is not the database's current key (retired, untrusted, or another's): no signing."""
+
+
+#: Where rotate() puts the new private key until the database has recorded it.
+NEXT_KEY_FILE = "signing_key.next.pem"
 
 
 def key_folder(db=None, key_dir=None) -> Path:
@@ -42,12 +49,40 @@ def key_folder(db=None, key_dir=None) -> Path:
 
 def _check_registered(db, key: Ed25519PrivateKey, folder: Path) -> Ed25519PrivateKey:
     public = key.public_key()
-    row = key_table.register_own_key(db, signing.key_id(public), signing.public_key_pem(public))
-    if row["state"] != "current":
+    kid = signing.key_id(public)
+    known = key_table.get_key(db, kid)
+    if known is not None and known["state"] == "current":  # the common case: a read, no write lock
+        return key
+    with write_transaction(db):
+        row = key_table.get_key(db, kid)
+        current = key_table.current_key(db)
+        if row is None and current is None:  # first use: this folder's key becomes the installation's
+            row = key_table.register_own_key(db, kid, signing.public_key_pem(public))
+    if row is not None and row["state"] == "current":
+        return key
+    finished = _finish_rotation(folder, current)
+    if finished is not None:
+        return finished
+    if row is None:
         raise SigningKeyRefused(
-            f"the signing key in {folder} (key {row['key_id']}) is {row['state']}"
-            + (f" since {row['retired_at']}" if row.get("retired_at") else "")
-            + "; it must not sign again. Put the current key file back, or rotate the keys")
+            f"the signing key in {folder} (key {kid}) is not this database's signing key (key "
+            f"{current['key_id']}); use the key folder that belongs to this database ($RIG_KEY_DIR)")
+    raise SigningKeyRefused(
+        f"the signing key in {folder} (key {kid}) is {row['state']}"
+        + (f" since {row['retired_at']}" if row.get("retired_at") else "")
+        + "; it must not sign again. Put the current key file back, or rotate the keys")
+
+
+def _finish_rotation(folder: Path, current: dict | None) -> Ed25519PrivateKey | None:
+    """The new key of a rotation interrupted after its commit, moved into place; None if there is none."""
+    waiting = folder / NEXT_KEY_FILE
+    if current is None or not waiting.exists():
+        return None
+    key = serialization.load_pem_private_key(waiting.read_bytes(), password=None)
+    if not isinstance(key, Ed25519PrivateKey) or signing.key_id(key.public_key()) != current["key_id"]:
+        return None
+    os.replace(waiting, folder / signing.PRIVATE_KEY_FILE)
+    _write_public(folder / signing.PUBLIC_KEY_FILE, signing.public_key_pem(key))
     return key
 
 
@@ -69,31 +104,38 @@ def still_current(db, key: Ed25519PrivateKey, key_dir=None) -> Ed25519PrivateKey
 def rotate(db, key_dir=None) -> tuple[dict | None, dict]:
     """A new signing key; the old one is retired now (trusted for what it signed before). (old row, new row).
 
-    The new private key is written beside the old one and moved over it inside the database transaction
-    that records it; if the process dies between the two, the next use of the key folder records the
-    new key then (see the module's docstring), so the file and the table never disagree for long.
+    Order, so that a crash at any point leaves a state the next use understands: the new private key is
+    written to signing_key.next.pem, the database records it as current (retiring the old one) and
+    commits, then the file is moved over signing_key.pem, destroying the old private key. A crash before
+    the commit leaves the old key current (the next.pem file is ignored and overwritten later); after it,
+    the next use finishes the move (_finish_rotation).
     """
     folder = key_folder(db, key_dir)
-    current_signing_key(db, folder)  # the folder has a key, and it is the recorded current one
-    old = key_table.current_key(db)
-    key = Ed25519PrivateKey.generate()
+    with write_transaction(db):
+        current_signing_key(db, folder)  # the folder has a key, and it is the recorded current one
+        old = key_table.current_key(db)
+        key = Ed25519PrivateKey.generate()
+        _write_private(folder / NEXT_KEY_FILE, key)
+        new = key_table.register_own_key(db, signing.key_id(key.public_key()), signing.public_key_pem(key),
+                                         utc_now())
+    os.replace(folder / NEXT_KEY_FILE, folder / signing.PRIVATE_KEY_FILE)
+    _write_public(folder / signing.PUBLIC_KEY_FILE, signing.public_key_pem(key))
+    return old, new
+
+
+def _write_private(path: Path, key: Ed25519PrivateKey) -> None:
     pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
                             serialization.NoEncryption())
-    fd, temporary = tempfile.mkstemp(dir=folder, prefix=".signing_key-")  # mkstemp makes it 0600
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=".signing_key-")  # mkstemp makes it 0600
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(pem)
             handle.flush()
             os.fsync(handle.fileno())
-        with write_transaction(db):
-            new = key_table.register_own_key(db, signing.key_id(key.public_key()),
-                                             signing.public_key_pem(key), utc_now())
-            os.replace(temporary, folder / signing.PRIVATE_KEY_FILE)
+        os.replace(temporary, path)
     finally:
         if os.path.exists(temporary):
             os.unlink(temporary)
-    _write_public(folder / signing.PUBLIC_KEY_FILE, signing.public_key_pem(key))
-    return old, new
 
 
 def _write_public(path: Path, text: str) -> None:
@@ -106,17 +148,17 @@ def _write_public(path: Path, text: str) -> None:
 
 def trusted_keys(db, key_dir=None) -> list[signing.TrustedKey]:
     """What this installation's verifier trusts: own current and retired keys (a retired one only for what it
-    signed before its retirement), the trust store's foreign keys, and the key folder's key if not yet
-    recorded. Never makes a key, never writes."""
+    signed before its retirement), the trust store's foreign keys, and the key folder's key while the
+    database records no current key (before its first certificate). Never makes a key, never writes."""
     found = {}
     for row in key_table.trusted_key_rows(db):
         retired_at = row["retired_at"] if row["state"] == "retired" else None
         label = row["label"] or ("this installation" if row["origin"] == "own" else "")
         found[row["key_id"]] = signing.TrustedKey.of(row["public_key"].encode("ascii"), retired_at, label)
-    folder_key = _folder_public_key(key_folder(db, key_dir))
-    if folder_key is not None:
+    folder_key = _folder_public_key(key_folder(db, key_dir)) if key_table.current_key(db) is None else None
+    if folder_key is not None:  # not recorded yet: the folder's key before its first certificate
         kid = signing.key_id(folder_key)
-        if key_table.get_key(db, kid) is None:  # not recorded yet: the folder's key before its first certificate
+        if key_table.get_key(db, kid) is None:
             found[kid] = signing.TrustedKey(kid, folder_key, None, "this installation")
     return list(found.values())
 

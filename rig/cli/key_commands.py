@@ -8,6 +8,7 @@ publish, rotate and trust keys. Every change is written to the audit log as `cli
 from __future__ import annotations
 
 import argparse
+import sys
 from contextlib import closing
 from pathlib import Path
 
@@ -67,9 +68,18 @@ def register(subparsers) -> None:
 
 
 # ----- keys ------------------------------------------------------------------------------------------------------
+def _ensure_signing_key(db) -> None:
+    """An installation always has its key (made and recorded at first use); a key folder that does not match
+    the database is reported, not fatal, so that the keys can still be listed and exported."""
+    try:
+        keyring.current_signing_key(db)
+    except keyring.SigningKeyRefused as error:
+        print(f"rig keys: warning: {error}", file=sys.stderr)
+
+
 def run_keys_list(args) -> int:
     with closing(store.open_db(args.db)) as db:
-        keyring.current_signing_key(db)  # an installation always has its key: made and recorded at first use
+        _ensure_signing_key(db)
         rows = key_table.list_keys(db)
     if args.json:
         print(json_text([{k: v for k, v in row.items() if k != "public_key"} for row in rows], indent=2))
@@ -95,8 +105,10 @@ def run_keys_rotate(args) -> int:
 def run_keys_export(args) -> int:
     output = Path(args.output)
     with closing(store.open_db(args.db)) as db:
-        keyring.current_signing_key(db)
+        _ensure_signing_key(db)
         row = key_table.current_key(db) if args.key_id is None else key_table.find_key(db, args.key_id)
+        if row is None:
+            raise CommandError("this installation has no current signing key; give the KEY_ID to export")
         output.write_text(row["public_key"], encoding="ascii")
         audit_cli(db, "key.export", row["key_id"], output=str(output.resolve()))
     print(f"wrote the public key {row['key_id']} ({row['origin']}, {row['state']}) to {escape(output)}")
