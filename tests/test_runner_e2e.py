@@ -86,12 +86,12 @@ def test_certificate_export_verify_and_one_altered_character(reference_run, tmp_
     path = tmp_path / "cert.json"
     assert rig("certificates", "export", "1", "--db", str(db), "--format", "json", "-o", str(path), env=env).returncode == 0
     good = rig("certificates", "verify", str(path), "--trust", str(db.parent / "keys" / "signing_key.pub.pem"))
-    assert good.returncode == 0 and good.stdout.startswith("valid"), good.stdout + good.stderr
+    assert good.returncode == 0 and good.stdout.startswith("VALID: "), good.stdout + good.stderr
     text = path.read_text()
     where = text.index('"probe_serial": "') + len('"probe_serial": "')
     altered = text[:where] + ("X" if text[where] != "X" else "Y") + text[where + 1:]
     path.write_text(altered)
-    bad = rig("certificates", "verify", str(path))
+    bad = rig("certificates", "verify", str(path), "--trust", str(db.parent / "keys" / "signing_key.pub.pem"))
     assert bad.returncode == 1 and "INVALID" in bad.stdout
     for fmt, check in (("pdf", lambda p: p.read_bytes().startswith(b"%PDF")),
                        ("coefficients", lambda p: "K11" in p.read_text())):
