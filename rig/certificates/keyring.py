@@ -76,12 +76,19 @@ def _check_registered(db, key: Ed25519PrivateKey, folder: Path) -> Ed25519Privat
 def _finish_rotation(folder: Path, current: dict | None) -> Ed25519PrivateKey | None:
     """The new key of a rotation interrupted after its commit, moved into place; None if there is none."""
     waiting = folder / NEXT_KEY_FILE
-    if current is None or not waiting.exists():
+    try:
+        data = waiting.read_bytes() if current is not None else None
+    except FileNotFoundError:
+        data = None
+    if data is None:
         return None
-    key = serialization.load_pem_private_key(waiting.read_bytes(), password=None)
+    key = serialization.load_pem_private_key(data, password=None)
     if not isinstance(key, Ed25519PrivateKey) or signing.key_id(key.public_key()) != current["key_id"]:
         return None
-    os.replace(waiting, folder / signing.PRIVATE_KEY_FILE)
+    try:
+        os.replace(waiting, folder / signing.PRIVATE_KEY_FILE)
+    except FileNotFoundError:  # another process finished the same move a moment ago
+        pass
     _write_public(folder / signing.PUBLIC_KEY_FILE, signing.public_key_pem(key))
     return key
 
@@ -115,27 +122,12 @@ def rotate(db, key_dir=None) -> tuple[dict | None, dict]:
         current_signing_key(db, folder)  # the folder has a key, and it is the recorded current one
         old = key_table.current_key(db)
         key = Ed25519PrivateKey.generate()
-        _write_private(folder / NEXT_KEY_FILE, key)
+        signing.write_private_key(folder / NEXT_KEY_FILE, key, overwrite=True)
         new = key_table.register_own_key(db, signing.key_id(key.public_key()), signing.public_key_pem(key),
                                          utc_now())
     os.replace(folder / NEXT_KEY_FILE, folder / signing.PRIVATE_KEY_FILE)
     _write_public(folder / signing.PUBLIC_KEY_FILE, signing.public_key_pem(key))
     return old, new
-
-
-def _write_private(path: Path, key: Ed25519PrivateKey) -> None:
-    pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-                            serialization.NoEncryption())
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=".signing_key-")  # mkstemp makes it 0600
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(pem)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
 
 
 def _write_public(path: Path, text: str) -> None:

@@ -104,28 +104,37 @@ def default_key_dir(db_path: str | os.PathLike | None = None) -> Path:
     return Path.cwd() / ".rig"
 
 
+def write_private_key(path: Path, key: Ed25519PrivateKey, *, overwrite: bool) -> None:
+    """Write key to path (PKCS#8 PEM, 0600) whole or not at all: a temporary file, fsync, then a link that
+    never overwrites (the first of two racing processes wins) or, with overwrite, a rename over path."""
+    pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                            serialization.NoEncryption())
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=".signing_key-")  # mkstemp makes it 0600
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(pem)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(temporary, 0o600)
+        if overwrite:
+            os.replace(temporary, path)
+        else:
+            try:
+                os.link(temporary, path)
+            except FileExistsError:
+                pass
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+
+
 def load_or_create_key(key_dir: str | os.PathLike | None = None, *, db_path=None) -> Ed25519PrivateKey:
     """The signing key in key_dir, made on first use (safe when two processes start at once)."""
     folder = Path(key_dir) if key_dir is not None else default_key_dir(db_path)
     path = folder / PRIVATE_KEY_FILE
     if not path.exists():
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        key = Ed25519PrivateKey.generate()
-        pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-                                serialization.NoEncryption())
-        fd, temporary = tempfile.mkstemp(dir=folder, prefix=".signing_key-")  # mkstemp makes it 0600
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                handle.write(pem)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.chmod(temporary, 0o600)
-            try:
-                os.link(temporary, path)  # atomic and never overwrites: the first process wins
-            except FileExistsError:
-                pass
-        finally:
-            os.unlink(temporary)
+        write_private_key(path, Ed25519PrivateKey.generate(), overwrite=False)
     if path.stat().st_mode & 0o077:
         raise PermissionError(f"{path} is readable by others; run `chmod 600 {path}` (it is the signing key)")
     key = serialization.load_pem_private_key(path.read_bytes(), password=None)
