@@ -391,7 +391,7 @@ def run_certificates_export(args) -> int:
         pdf.render_pdf(cert, output)
     else:
         output.write_text(firmware.certificate_coefficient_file(cert), encoding="utf-8")
-    print(f"wrote {args.format} of certificate {cert['number']} to {output}")
+    print(f"wrote {args.format} of certificate {escape(cert['number'])} to {escape(output)}")
     return 0
 
 
