@@ -300,6 +300,26 @@ def test_format_version_1_certificates_still_verify_when_nothing_unsigned_differ
     assert verify(capsys, lab["db"], write(tmp_path, "v1-up.json", upgraded))[0] == 1
 
 
+def test_a_stored_format_version_1_certificate_of_an_upgraded_database_verifies(tmp_path):
+    """A database from before migration 2: its certificates were signed by the key folder's key, which the
+    new table does not know yet. The stored body is checked as it is (signing.check_signed)."""
+    from rig.certificates.issue import trusted_keys_for
+
+    db_path = tmp_path / "old.db"
+    key = signing.load_or_create_key(db_path=db_path)
+    with closing(store.open_db(db_path)) as db:
+        facts = demo.record_simulated_run(db, seed=5)
+        from rig.certificates import content
+        body = content.build(number="RIG-2026-000001", authorised_by="qa", **{
+            k: facts[k] for k in ("run", "stand", "solution", "readings", "verification")})
+        store.store_certificate(db, v1_certificate(body, key))
+        _, stored_body, block = store.stored_certificate(db, "RIG-2026-000001")
+        assert signing.check_signed(stored_body.encode(), block, trusted_keys_for(db))[:2] == (True, True)
+        assert issue_certificate(db, facts["run"]["id"], facts["verification"], "qa")["certificate"][
+            "signature"]["key_id"] == signing.key_id(key.public_key())  # the folder's key, now recorded
+        assert signing.check_signed(stored_body.encode(), block, trusted_keys_for(db))[:2] == (True, True)
+
+
 # ----- laboratory identity and numbering ------------------------------------------------------------------------
 def test_lab_set_gives_the_number_code_and_the_laboratory_block(capsys, tmp_path, lab):
     code, out, _ = rig(capsys, "lab", "set", "--name", "Survey Tools calibration lab", "--address",
