@@ -45,8 +45,8 @@ def test_schema_from_empty_has_every_table_and_view(tmp_path):
     assert db.execute("PRAGMA busy_timeout").fetchone()[0] >= 1000
     db.close()
     again = store.open_db(tmp_path / "new.db")  # a second open migrates nothing
-    assert [r["version"] for r in again.query("SELECT version FROM schema_version")] == \
-        [m.version for m in store.MIGRATIONS]
+    assert [r["version"] for r in again.query("SELECT version FROM schema_version")] == [
+        migration.version for migration in store.MIGRATIONS]
     again.close()
 
 
