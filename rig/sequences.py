@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-SEQUENCES_DIR = Path(__file__).resolve().parents[1] / "sequences"
+from rig.resources import data_dir
+
 PURPOSES = ("calibration", "verification")
 
 
@@ -63,10 +64,19 @@ class Sequence:
                 "pose_list": [[p.position, p.inclination_deg, p.toolface_deg, p.azimuth_deg] for p in self.poses]}
 
 
+def __getattr__(name: str):
+    """SEQUENCES_DIR: the shipped sequences (rig.resources.data_dir), looked up when asked for, so that a
+    broken installation is a one-line error of the command that needs a sequence, not of every import."""
+    if name == "SEQUENCES_DIR":
+        return data_dir("sequences")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def search_path() -> list[Path]:
-    """sequences/ of the repository, then any folders in RIG_SEQUENCES_PATH (os.pathsep separated)."""
+    """The shipped sequences/ (a checkout's, or the installed copy), then any folders in
+    RIG_SEQUENCES_PATH (os.pathsep separated)."""
     extra = [Path(p) for p in os.environ.get("RIG_SEQUENCES_PATH", "").split(os.pathsep) if p]
-    return [SEQUENCES_DIR, *extra]
+    return [data_dir("sequences"), *extra]
 
 
 def available() -> dict[str, Path]:

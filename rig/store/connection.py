@@ -21,7 +21,7 @@ from typing import Iterator
 
 import sqlite_utils
 
-import rig
+from rig.resources import checkout_root
 
 #: How long a connection waits for another writer before "database is locked", in milliseconds.
 BUSY_TIMEOUT_MS = 10_000
@@ -29,18 +29,30 @@ DB_ENV = "RIG_DB"
 DEFAULT_DB_NAME = "calibrations.db"
 
 
-def repository_root() -> Path:
-    return Path(rig.__file__).resolve().parents[1]
+def repository_root() -> Path | None:
+    """The checkout's root, or None for an installed rig (rig.resources.checkout_root)."""
+    return checkout_root()
+
+
+def default_db_path() -> Path:
+    """calibrations.db at the repository root in a checkout; installed, in the working directory.
+
+    Never beside the installed package: an upgrade or `pip uninstall` would delete the database and,
+    with it, the key folder beside it. A service sets its data folder as its WorkingDirectory
+    (deploy/rig.service).
+    """
+    root = checkout_root()
+    return (root if root is not None else Path.cwd()) / DEFAULT_DB_NAME
 
 
 def resolve_db_path(path: str | os.PathLike | None = None) -> Path:
-    """The database file: the explicit path, else $RIG_DB, else calibrations.db at the repository root."""
+    """The database file: the explicit path, else $RIG_DB, else default_db_path()."""
     if path is not None and str(path) != "":
         return Path(path)
     from_env = os.environ.get(DB_ENV)
     if from_env:
         return Path(from_env)
-    return repository_root() / DEFAULT_DB_NAME
+    return default_db_path()
 
 
 def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
@@ -51,8 +63,13 @@ def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
             f"the database folder {db_path.parent} does not exist; create it or choose another --db / {DB_ENV}"
         )
     conn = sqlite3.connect(str(db_path), timeout=BUSY_TIMEOUT_MS / 1000)
-    db = sqlite_utils.Database(conn)
     conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+    try:
+        _refuse_newer_schema(conn, db_path)  # before any pragma below writes to the file
+    except BaseException:
+        conn.close()
+        raise
+    db = sqlite_utils.Database(conn)
     conn.execute("PRAGMA foreign_keys = ON")
     mode = conn.execute("PRAGMA journal_mode").fetchone()[0]
     if mode.lower() != "wal":
@@ -64,6 +81,17 @@ def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
     db.path = db_path  # type: ignore[attr-defined]  # where it lives, for backup and the key folder
     db.writer_lock = _writer_lock(db_path)  # type: ignore[attr-defined]
     return db
+
+
+def _refuse_newer_schema(conn: sqlite3.Connection, db_path: Path) -> None:
+    """SchemaTooNew for a database written by a newer rig, asked with a read only, so its file stays as it was."""
+    from rig.store.migrations import refuse_if_too_new
+
+    try:
+        version = conn.execute("SELECT MAX(version) FROM schema_version").fetchone()[0]
+    except sqlite3.OperationalError:  # no schema_version table (a new file), or not readable yet: migrate decides
+        return
+    refuse_if_too_new(int(version or 0), db_path)
 
 
 _writer_locks: dict[str, threading.Lock] = {}
@@ -87,8 +115,8 @@ def _writer_lock(db_path: Path) -> threading.Lock:
 def open_db(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
     """Open (creating and migrating if needed) the calibration database for this thread.
 
-    Path: the explicit ``path``, else the RIG_DB environment variable, else ``calibrations.db`` at the
-    repository root. The returned Database may only be used by the calling thread; close it with
+    Path: the explicit ``path``, else the RIG_DB environment variable, else default_db_path()
+    (``calibrations.db`` at the repository root of a checkout, in the working directory when installed). The returned Database may only be used by the calling thread; close it with
     ``db.close()`` (or use ``with closing(open_db()) as db``).
     """
     from rig.store.migrations import migrate

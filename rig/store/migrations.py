@@ -2,18 +2,27 @@
 
 Add a migration by appending to MIGRATIONS (never edit an applied one): its SQL runs after every
 earlier one, and `schema_version` records it. A database newer than this software is refused, so
-an old rig never writes into a schema it does not understand.
+an old rig never writes into a schema it does not understand (connect() asks before it changes
+anything, even the journal mode).
+
+Upgrades keep data: before the migrations of a database written by an earlier version run, the
+database is copied beside itself, named with the version it holds
+(calibrations.db.v1-backup-20261215T143000.db; rig.store.backup.backup_before_upgrade). It is
+taken under the migration's write lock, so of several processes starting at once exactly one
+backs up and migrates; if the backup fails, nothing is migrated.
 """
 
 from __future__ import annotations
 
 import sqlite3
 from dataclasses import dataclass
+from pathlib import Path
 
 import sqlite_utils
 
-from rig.store.connection import utc_now
-from rig.store.errors import SchemaTooNew
+from rig.store.backup import backup_before_upgrade
+from rig.store.connection import db_path_of, utc_now
+from rig.store.errors import SchemaTooNew, StoreError
 from rig.store.schema import SCHEMA_V1
 
 
@@ -48,14 +57,27 @@ def schema_version(db: sqlite_utils.Database) -> int:
     return int(row[0] or 0)
 
 
-def migrate(db: sqlite_utils.Database) -> int:
-    """Bring the schema up to LATEST_VERSION; returns the version. Safe when several processes race."""
-    current = schema_version(db)
-    if current > LATEST_VERSION:
+class UpgradeBackupFailed(StoreError):
+    """The backup before an upgrade's migrations could not be made, so the database was left as it was."""
+
+
+def refuse_if_too_new(version: int, where: object = "the database") -> None:
+    """Raise SchemaTooNew for a schema version above LATEST_VERSION (the message says what to do)."""
+    if version > LATEST_VERSION:
         raise SchemaTooNew(
-            f"the database has schema version {current} but this rig knows only up to {LATEST_VERSION}; "
-            "upgrade rig, or open another database"
+            f"{where} has schema version {version} but this rig knows only up to {LATEST_VERSION}: it was "
+            "written by a newer rig, and is left unchanged; upgrade rig (docs/deploy.md, Upgrade), or open "
+            "another database"
         )
+
+
+def migrate(db: sqlite_utils.Database) -> int:
+    """Bring the schema up to LATEST_VERSION; returns the version. Safe when several processes race.
+
+    A database at an earlier version (1 or more) is backed up beside itself first (module docstring).
+    """
+    current = schema_version(db)
+    refuse_if_too_new(current, db_path_of(db) or "the database")
     if current == LATEST_VERSION:
         return current
     conn = db.conn
@@ -63,6 +85,8 @@ def migrate(db: sqlite_utils.Database) -> int:
     try:
         conn.execute(_VERSION_TABLE)
         current = schema_version(db)  # again, under the write lock: another process may have migrated
+        if 0 < current < LATEST_VERSION:
+            _backup_before_upgrade(db, current)
         for migration in MIGRATIONS:
             if migration.version <= current:
                 continue
@@ -78,6 +102,21 @@ def migrate(db: sqlite_utils.Database) -> int:
             conn.execute("ROLLBACK")
         raise
     return schema_version(db)
+
+
+def _backup_before_upgrade(db: sqlite_utils.Database, version: int) -> None:
+    """The copy beside a database file before its migrations (none for an in-memory database)."""
+    path = db_path_of(db)
+    if path is None or not Path(path).is_file():
+        return
+    try:
+        backup_before_upgrade(path, version)
+    except (OSError, sqlite3.Error, RuntimeError) as error:
+        raise UpgradeBackupFailed(
+            f"{path} has schema version {version} and needs upgrading to {LATEST_VERSION}, but the backup "
+            f"beside it failed ({error}); nothing was changed. Free disk space or fix the folder's "
+            "permissions, then start rig again"
+        ) from None
 
 
 def _statements(sql: str):
