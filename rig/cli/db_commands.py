@@ -2,7 +2,10 @@
 
 `rig db backup PATH` copies the database with SQLite's online backup API (rig.store.backup): the
 copy is the database as of one instant, taken while runs go on writing, checked with PRAGMA
-integrity_check before it is renamed into place. `rig db check` reads a database (the live one or
+integrity_check before it is renamed into place. The key folder (the signing key, which is not in
+the database) is copied beside it as PATH.keys/, unless --no-keys. PATH a folder: the copy is named
+calibrations-YYYYmmddTHHMMSS.db there, and --keep N deletes all but the newest N such copies (the
+nightly backup of deploy/rig-backup.service). `rig db check` reads a database (the live one or
 a backup) without changing it: integrity_check, foreign_key_check and the schema version; exit 0
 if all is well, 1 with the problems listed.
 """
@@ -16,8 +19,10 @@ import time
 from contextlib import closing
 from pathlib import Path
 
+from rig.certificates.signing import default_key_dir
 from rig.cli.main import CommandError
 from rig.store import backup
+from rig.store.backup import KEYS_SUFFIX, copy_key_folder, dated_backup_name, prune_backups
 from rig.store.connection import BUSY_TIMEOUT_MS, resolve_db_path
 from rig.store.migrations import LATEST_VERSION
 
@@ -30,9 +35,14 @@ def register(subparsers) -> None:
     db = subparsers.add_parser("db", help="back up or check the database")
     sub = db.add_subparsers(dest="db_command", metavar="ACTION", required=True)
     copy = sub.add_parser("backup", help="a consistent copy of the database while runs keep writing")
-    copy.add_argument("path", help="the backup file to write")
-    copy.add_argument("--db", default=None, help="database file (default: $RIG_DB, else calibrations.db at the repo root)")
+    copy.add_argument("path", help="the backup file to write, or a folder for a dated one")
+    copy.add_argument("--db", default=None, help="database file (default: $RIG_DB, else calibrations.db at the "
+                                                 "repository root of a checkout, else in the working directory)")
     copy.add_argument("--force", action="store_true", help="replace PATH if it exists")
+    copy.add_argument("--keep", type=int, default=None, metavar="N",
+                      help="PATH a folder: keep only the newest N dated backups there (with their key folders)")
+    copy.add_argument("--no-keys", action="store_true",
+                      help="do not copy the key folder ($RIG_KEY_DIR, else .rig/ beside the database) to PATH.keys/")
     copy.set_defaults(handler=run_backup)
     check = sub.add_parser("check", help="integrity, foreign keys and schema version (exit 0 ok, 1 not)")
     check.add_argument("path", nargs="?", default=None, help="a database or backup file (default: --db)")
@@ -46,8 +56,13 @@ def run_backup(args: argparse.Namespace) -> int:
     dest = Path(args.path)
     if not source.is_file():
         raise CommandError(f"no database at {source}; give --db or set $RIG_DB")
-    if dest.is_dir():
-        dest = dest / f"{source.stem}-{time.strftime('%Y%m%dT%H%M%S')}{source.suffix or '.db'}"
+    folder = dest if dest.is_dir() else None
+    if args.keep is not None and (folder is None or args.keep < 1):
+        raise CommandError("--keep N needs PATH to be an existing folder and N to be 1 or more")
+    if folder is not None:
+        dest = folder / dated_backup_name(source)
+    key_dir = default_key_dir(source)
+    keys_dest = dest.with_name(dest.name + KEYS_SUFFIX)
     if dest.exists() and not args.force:
         raise CommandError(f"{dest} exists; choose another file or give --force to replace it")
     if not dest.parent.is_dir():
@@ -64,7 +79,26 @@ def run_backup(args: argparse.Namespace) -> int:
     print(f"backed up {source} to {written}: {written.stat().st_size} bytes in {elapsed:.2f} s, "
           f"integrity {report['integrity']}, schema version {report['schema_version']}, "
           f"{report['counts']['runs']} runs, {report['counts']['certificates']} certificates")
+    if not args.no_keys:
+        _backup_keys(key_dir, keys_dest)
+    if args.keep is not None:
+        for deleted in prune_backups(folder, source, args.keep):
+            print(f"deleted the old backup {deleted} (--keep {args.keep})")
     return EXIT_OK
+
+
+def _backup_keys(key_dir: Path, keys_dest: Path) -> None:
+    """The key folder beside the database's copy; none yet (no certificate signed) is said, not an error."""
+    if not key_dir.is_dir():
+        print(f"no key folder at {key_dir} yet (it is made when the first certificate is signed); "
+              "nothing to copy")
+        return
+    try:
+        copy_key_folder(key_dir, keys_dest, replace=True)
+    except OSError as error:
+        raise CommandError(f"the database was backed up, but copying the key folder {key_dir} to {keys_dest} "
+                           f"failed: {error}") from None
+    print(f"copied the key folder {key_dir} to {keys_dest} (private: keep it as safe as the key itself)")
 
 
 def check_database(path: str | Path) -> dict:

@@ -12,6 +12,7 @@ import sys
 from contextlib import closing
 from pathlib import Path
 
+from rig.certificates.signing import default_key_dir
 from rig.cli.main import CommandError
 from rig.store import (ROLES, NotFound, StoreError, add_user, count_users, create_token, list_tokens, list_users,
                        open_db, revoke_token, set_disabled)
@@ -199,7 +200,9 @@ def run_serve(args) -> int:
     shown_host = f"[{host}]" if ":" in host else host
     print(f"rig serve: {len(runtime.stations)} stand(s)"
           f"{' (simulated, time scale ' + format(args.time_scale, 'g') + ')' if runtime.simulated else ''}; "
-          f"database {runtime.db_path}", flush=True)
+          f"database {runtime.db_path.resolve()}", flush=True)
+    print(f"rig serve: key folder {default_key_dir(runtime.db_path).resolve()} (the signing key: back it up "
+          "with the database, keep it private)", flush=True)
     if runtime.simulated:
         print(f"rig serve: simulator control {runtime.control_address} (JSON lines, docs/protocols.md); "
               f"protocols {','.join(protocols)}", flush=True)
