@@ -83,7 +83,6 @@ def test_the_fixture_is_schema_1_with_signed_certificates():
 def test_a_schema_1_database_is_backed_up_migrated_and_every_certificate_still_verifies(v1_folder):
     db_path = v1_folder / "calibrations.db"
     before = raw_certificates(db_path)
-    original = db_path.read_bytes()
     with closing(store.open_db(db_path)) as db:
         assert store.schema_version(db) == migrations.LATEST_VERSION
     backups = upgrade_backups(v1_folder)
@@ -96,7 +95,6 @@ def test_a_schema_1_database_is_backed_up_migrated_and_every_certificate_still_v
     assert raw_certificates(db_path) == before  # the signed bytes are the same after the migrations
     assert verify_all(db_path, v1_folder / ".rig" / signing.PUBLIC_KEY_FILE) == FIXTURE_CERTIFICATES
     assert check_database(db_path)["ok"], check_database(db_path)["problems"]
-    assert original  # the fixture copy was a real file
 
 
 def test_the_backup_is_made_before_the_migrations_run_and_only_once(v1_folder, monkeypatch):
@@ -247,3 +245,26 @@ def test_backup_options_are_checked(live_folder, tmp_path, capsys):
     assert not (tmp_path / "two.db.keys").exists()
     assert main(["db", "backup", str(tmp_path / "three.db"), "--db", db]) == 0
     assert (tmp_path / "three.db.keys" / signing.PRIVATE_KEY_FILE).is_file()
+
+
+def test_a_failed_upgrade_backup_leaves_the_database_unmigrated(tmp_path, monkeypatch):
+    """A disk too small for the copy (a real tmpfs): the migration is refused, the database stays as it was."""
+    small = tmp_path / "small"
+    small.mkdir()
+    size_kib = (FIXTURE / "calibrations.db").stat().st_size // 1024 + 120  # the database fits, its copy not
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs", str(small)],
+                             capture_output=True, text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here (needs root): {mounted.stderr.strip()}")
+    try:
+        shutil.copy(FIXTURE / "calibrations.db", small / "calibrations.db")
+        with_one_more_migration(monkeypatch)
+        with pytest.raises(migrations.UpgradeBackupFailed, match="schema version 1.*nothing was changed"):
+            store.open_db(small / "calibrations.db")
+        with closing(sqlite3.connect(f"file:{small / 'calibrations.db'}?mode=ro", uri=True)) as conn:
+            assert conn.execute("SELECT MAX(version) FROM schema_version").fetchone()[0] == 1
+            assert not conn.execute("SELECT name FROM sqlite_master WHERE name = 'upgrade_test'").fetchall()
+        assert raw_certificates(small / "calibrations.db") == raw_certificates(FIXTURE / "calibrations.db")
+        assert not list(small.glob("*backup*"))  # no half-made copy left on the full disk
+    finally:
+        subprocess.run(["umount", str(small)], capture_output=True)

@@ -44,6 +44,9 @@ def backup(db_path: str | os.PathLike | None, dest_path: str | os.PathLike) -> P
             result = target.execute("PRAGMA integrity_check").fetchone()[0]
         finally:
             target.close()
+    except BaseException:
+        partial.unlink(missing_ok=True)  # a disk that filled up gets its space back
+        raise
     finally:
         source.close()
     if result != "ok":

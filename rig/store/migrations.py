@@ -14,6 +14,7 @@ backs up and migrates; if the backup fails, nothing is migrated.
 
 from __future__ import annotations
 
+import logging
 import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,13 +111,16 @@ def _backup_before_upgrade(db: sqlite_utils.Database, version: int) -> None:
     if path is None or not Path(path).is_file():
         return
     try:
-        backup_before_upgrade(path, version)
+        copy = backup_before_upgrade(path, version)
     except (OSError, sqlite3.Error, RuntimeError) as error:
         raise UpgradeBackupFailed(
             f"{path} has schema version {version} and needs upgrading to {LATEST_VERSION}, but the backup "
             f"beside it failed ({error}); nothing was changed. Free disk space or fix the folder's "
             "permissions, then start rig again"
         ) from None
+    logging.getLogger(__name__).warning(
+        "rig: %s has schema version %d; backed up to %s before upgrading it to %d", path, version, copy,
+        LATEST_VERSION)
 
 
 def _statements(sql: str):
