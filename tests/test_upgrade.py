@@ -220,6 +220,7 @@ def test_nightly_backup_keeps_n_copies_with_their_key_folders(live_folder, tmp_p
             (live_folder / ".rig" / signing.PRIVATE_KEY_FILE).read_bytes()
         assert not (keys / "locks").exists()
         assert check_database(copy)["ok"]
+        assert stat.S_IMODE(copy.stat().st_mode) == 0o600
 
     # restore on a new PC: the copy becomes calibrations.db, its key folder .rig/ beside it
     new_pc = tmp_path / "new-pc"
@@ -268,3 +269,18 @@ def test_a_failed_upgrade_backup_leaves_the_database_unmigrated(tmp_path, monkey
         assert not list(small.glob("*backup*"))  # no half-made copy left on the full disk
     finally:
         subprocess.run(["umount", str(small)], capture_output=True)
+
+
+def test_a_newer_database_with_its_write_ahead_log_left_is_not_touched_either(v1_folder):
+    """A newer rig killed before it checkpointed leaves a -wal; refusing must not checkpoint it into the file."""
+    db_path = v1_folder / "calibrations.db"
+    script = (f"import sqlite3, os\nconn = sqlite3.connect({str(db_path)!r})\nconn.execute('PRAGMA journal_mode = WAL')\n"
+              "conn.execute(\"INSERT INTO schema_version VALUES (99, 'from a newer rig', 'x')\")\nconn.commit()\n"
+              "os._exit(0)  # as if killed: no checkpoint, the log stays\n")
+    subprocess.run([sys.executable, "-c", script], check=True, timeout=30)
+    wal = v1_folder / "calibrations.db-wal"
+    assert wal.stat().st_size > 0
+    files = {path.name: path.read_bytes() for path in (db_path, wal)}
+    with pytest.raises(store.SchemaTooNew, match="schema version 99"):
+        store.open_db(db_path)
+    assert {path.name: path.read_bytes() for path in (db_path, wal)} == files

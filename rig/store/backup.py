@@ -52,6 +52,7 @@ def backup(db_path: str | os.PathLike | None, dest_path: str | os.PathLike) -> P
     if result != "ok":
         partial.unlink(missing_ok=True)
         raise RuntimeError(f"the backup failed its integrity check ({result}); the database may need repair")
+    os.chmod(partial, 0o600)  # it holds the users' password and token hashes, as the database does
     os.replace(partial, dest)
     return dest
 

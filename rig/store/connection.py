@@ -62,6 +62,7 @@ def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
         raise FileNotFoundError(
             f"the database folder {db_path.parent} does not exist; create it or choose another --db / {DB_ENV}"
         )
+    _refuse_newer_schema_read_only(db_path)
     conn = sqlite3.connect(str(db_path), timeout=BUSY_TIMEOUT_MS / 1000)
     conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
     try:
@@ -92,6 +93,27 @@ def _refuse_newer_schema(conn: sqlite3.Connection, db_path: Path) -> None:
     except sqlite3.OperationalError:  # no schema_version table (a new file), or not readable yet: migrate decides
         return
     refuse_if_too_new(int(version or 0), db_path)
+
+
+def _refuse_newer_schema_read_only(db_path: Path) -> None:
+    """The same question on a read-only connection when a write-ahead log is left beside the file.
+
+    Why: closing the last read-write connection checkpoints the log into the database file, so a
+    refused database would still have changed on disk (a newer rig stopped with its log not yet
+    checkpointed). A read-only connection never checkpoints. Without a log there is nothing to
+    checkpoint, and this costs one stat, not a second connection per open_db.
+    """
+    wal = db_path.with_name(db_path.name + "-wal")
+    try:
+        if wal.stat().st_size == 0:
+            return
+    except OSError:  # no log
+        return
+    peek = sqlite3.connect(f"{db_path.resolve().as_uri()}?mode=ro", uri=True, timeout=BUSY_TIMEOUT_MS / 1000)
+    try:
+        _refuse_newer_schema(peek, db_path)
+    finally:
+        peek.close()
 
 
 _writer_locks: dict[str, threading.Lock] = {}
