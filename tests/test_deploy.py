@@ -1,5 +1,7 @@
 """The deployment files (deploy/) are what docs/deploy.md says: systemd units that `systemd-analyze verify`
-accepts, commands that are real `rig` commands, and an nginx site that fits the service behind it.
+accepts, commands that are real `rig` commands, and an nginx site that fits the service behind it and
+works in front of a real `rig serve` with TLS. Where systemd-analyze or nginx is not installed, those
+tests skip and say so (scripts/setup installs neither).
 
 `systemd-analyze verify` needs the ExecStart program to exist, so the units are checked as copies whose
 /opt/rig/venv/bin/rig is this environment's rig; everything else is checked as shipped.
@@ -7,11 +9,13 @@ accepts, commands that are real `rig` commands, and an nginx site that fits the 
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -85,31 +89,117 @@ def test_nginx_passes_host_keeps_events_unbuffered_and_points_at_the_service():
     assert "/runs/{run_id}/events" in (REPO / "server" / "api" / "runs.py").read_text()  # the stream's route
 
 
-def test_nginx_accepts_the_site(tmp_path):
-    nginx = shutil.which("nginx")
-    if nginx is None:
-        pytest.skip("nginx is not installed here; its syntax check (nginx -t) did not run")
+def self_signed(folder: Path, name: str = "rig.lab.example") -> None:
+    """rig.crt and rig.key in folder: what `openssl req -x509` of docs/deploy.md makes, made in Python."""
+    import datetime
+
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
     from cryptography.x509.oid import NameOID
-    import datetime
 
     key = ec.generate_private_key(ec.SECP256R1())
-    name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "rig.lab.example")])
+    subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)])
     now = datetime.datetime.now(datetime.timezone.utc)
-    cert = (x509.CertificateBuilder().subject_name(name).issuer_name(name).public_key(key.public_key())
+    cert = (x509.CertificateBuilder().subject_name(subject).issuer_name(subject).public_key(key.public_key())
             .serial_number(1).not_valid_before(now).not_valid_after(now + datetime.timedelta(days=1))
+            .add_extension(x509.SubjectAlternativeName([x509.DNSName(name)]), critical=False)
             .sign(key, hashes.SHA256()))
-    (tmp_path / "rig.crt").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
-    (tmp_path / "rig.key").write_bytes(key.private_bytes(serialization.Encoding.PEM,
-                                                         serialization.PrivateFormat.PKCS8,
-                                                         serialization.NoEncryption()))
-    site = (DEPLOY / "nginx.conf").read_text().replace("/etc/ssl/rig/", f"{tmp_path}/")
-    (tmp_path / "site.conf").write_text(site)
-    (tmp_path / "nginx.conf").write_text(
-        f"pid {tmp_path}/nginx.pid;\nerror_log {tmp_path}/error.log;\nevents {{}}\n"
-        f"http {{\n  access_log off;\n  include {tmp_path}/site.conf;\n}}\n")
-    result = subprocess.run([nginx, "-t", "-p", str(tmp_path), "-c", str(tmp_path / "nginx.conf")],
-                            capture_output=True, text=True, timeout=30)
+    (folder / "rig.crt").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    (folder / "rig.key").write_bytes(key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                                                       serialization.NoEncryption()))
+
+
+def nginx_config(folder: Path, rig_port: int = 8000, tls_port: int = 443, http_port: int = 80) -> Path:
+    """deploy/nginx.conf as a site of a private nginx in folder: its certificate there, on the ports given."""
+    self_signed(folder)
+    site = (DEPLOY / "nginx.conf").read_text().replace("/etc/ssl/rig/", f"{folder}/")
+    site = site.replace("server 127.0.0.1:8000;", f"server 127.0.0.1:{rig_port};")
+    site = site.replace("listen 443 ssl;", f"listen 127.0.0.1:{tls_port} ssl;").replace("listen [::]:443 ssl;", "")
+    site = site.replace("listen 80;", f"listen 127.0.0.1:{http_port};").replace("listen [::]:80;", "")
+    (folder / "site.conf").write_text(site)
+    temp = "\n".join(f"  {kind}_temp_path {folder}/{kind};" for kind in ("client_body", "proxy", "fastcgi", "uwsgi",
+                                                                        "scgi"))
+    user = "user root;\n" if hasattr(os, "geteuid") and os.geteuid() == 0 else ""  # workers may read this folder
+    main = folder / "nginx.conf"
+    main.write_text(f"{user}daemon off;\npid {folder}/nginx.pid;\nerror_log {folder}/error.log;\nevents {{}}\n"
+                    f"http {{\n  access_log off;\n{temp}\n  include {folder}/site.conf;\n}}\n")
+    return main
+
+
+def test_nginx_accepts_the_site(tmp_path):
+    nginx = shutil.which("nginx")
+    if nginx is None:
+        pytest.skip("nginx is not installed here; its syntax check (nginx -t) did not run")
+    main = nginx_config(tmp_path)
+    result = subprocess.run([nginx, "-t", "-p", str(tmp_path), "-c", str(main)], capture_output=True, text=True,
+                            timeout=30)
     assert result.returncode == 0, result.stderr
+
+
+def test_through_nginx_with_tls_sign_in_run_and_live_events(tmp_path):
+    """rig serve behind deploy/nginx.conf: HTTPS, a browser's sign-in with Origin and a Host with a port
+    (which only a Host passed through as it came lets through: with `$host` the sign-in is refused), a
+    run started, and its live events arriving while it runs. (That last holds with nginx's buffering on
+    too, because rig's event stream says X-Accel-Buffering: no; the site turns it off regardless.)"""
+    nginx = shutil.which("nginx")
+    if nginx is None:
+        pytest.skip("nginx is not installed here; the proxy was not tried")
+    import httpx
+
+    from tests.api_fixtures import free_port, start_server
+
+    (tmp_path / "rig").mkdir()
+    proxy_dir = tmp_path / "nginx"
+    proxy_dir.mkdir()
+    server = start_server(tmp_path / "rig", stands=1)
+    tls_port, http_port = free_port(), free_port()
+    main = nginx_config(proxy_dir, int(server.url.rsplit(":", 1)[1]), tls_port, http_port)
+    proxy = subprocess.Popen([nginx, "-p", str(proxy_dir), "-c", str(main)], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    site = f"rig.lab.example:{tls_port}"
+    try:
+        with httpx.Client(base_url=f"https://127.0.0.1:{tls_port}", verify=False, timeout=20,
+                          headers={"Host": site}) as browser:
+            for _ in range(100):  # nginx is up when it answers
+                try:
+                    home = browser.get("/")
+                    break
+                except httpx.TransportError:
+                    time.sleep(0.05)
+            else:
+                raise AssertionError(f"nginx did not answer: {(proxy_dir / 'error.log').read_text()}")
+            assert home.status_code == 200 and "<html" in home.text.lower()
+            plain = httpx.get(f"http://127.0.0.1:{http_port}/", headers={"Host": f"rig.lab.example:{http_port}"})
+            assert plain.status_code == 301 and plain.headers["location"].startswith("https://rig.lab.example")
+            origin = {"Origin": f"https://{site}"}
+            signed_in = browser.post("/api/session", json={"name": "admin", "password": server.admin_password},
+                                     headers=origin)
+            assert signed_in.status_code == 200, signed_in.text
+            elsewhere = browser.post("/api/runs", json={}, headers={"Origin": "https://evil.example"})
+            assert elsewhere.status_code == 403  # the Origin check works through the proxy
+            stand, serial = next(iter(server.probe_serials.items()))
+            started = browser.post("/api/runs", json={"stand_id": stand, "probe_serial": serial}, headers=origin)
+            assert started.status_code == 201, started.text
+            run_id = started.json()["id"]
+            arrivals = []  # (monotonic time, event kind) as they come through nginx
+            deadline = time.monotonic() + 90
+            with browser.stream("GET", f"/api/runs/{run_id}/events") as events:
+                assert events.status_code == 200
+                kind = None
+                for line in events.iter_lines():
+                    if line.startswith("event:"):
+                        kind = line.split(":", 1)[1].strip()
+                        arrivals.append((time.monotonic(), kind))
+                    if kind == "end" or time.monotonic() > deadline:
+                        break
+        kinds = [kind for _, kind in arrivals]
+        assert kinds and kinds[-1] == "end", kinds[-5:]
+        readings = [at for at, kind in arrivals if kind == "reading"]
+        assert len(readings) >= 54
+        # unbuffered: the readings came one by one over the run, not in one burst at its end
+        assert arrivals[-1][0] - readings[0] > 1.0, f"events arrived within {arrivals[-1][0] - readings[0]:.2f} s"
+    finally:
+        proxy.terminate()
+        proxy.wait(10)
+        server.stop()
