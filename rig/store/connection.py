@@ -62,13 +62,12 @@ def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
         raise FileNotFoundError(
             f"the database folder {db_path.parent} does not exist; create it or choose another --db / {DB_ENV}"
         )
-    _refuse_newer_schema_read_only(db_path)
     conn = sqlite3.connect(str(db_path), timeout=BUSY_TIMEOUT_MS / 1000)
     conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
     try:
         _refuse_newer_schema(conn, db_path)  # before any pragma below writes to the file
     except BaseException:
-        conn.close()
+        _close_without_checkpoint(conn, db_path)
         raise
     db = sqlite_utils.Database(conn)
     conn.execute("PRAGMA foreign_keys = ON")
@@ -95,25 +94,26 @@ def _refuse_newer_schema(conn: sqlite3.Connection, db_path: Path) -> None:
     refuse_if_too_new(int(version or 0), db_path)
 
 
-def _refuse_newer_schema_read_only(db_path: Path) -> None:
-    """The same question on a read-only connection when a write-ahead log is left beside the file.
+def _close_without_checkpoint(conn: sqlite3.Connection, db_path: Path) -> None:
+    """Close a connection to a refused database so that its write-ahead log stays as it was.
 
-    Why: closing the last read-write connection checkpoints the log into the database file, so a
-    refused database would still have changed on disk (a newer rig stopped with its log not yet
-    checkpointed). A read-only connection never checkpoints. Without a log there is nothing to
-    checkpoint, and this costs one stat, not a second connection per open_db.
+    Why: the last connection to close checkpoints the log into the database file, so a database
+    refused as too new would still change on disk (a newer rig stopped before it checkpointed).
+    A read-only connection held open meanwhile makes conn not the last, and a read-only one cannot
+    checkpoint when it closes. Only refusals pay for it; an accepted database costs nothing more.
     """
-    wal = db_path.with_name(db_path.name + "-wal")
     try:
-        if wal.stat().st_size == 0:
-            return
-    except OSError:  # no log
+        guard = sqlite3.connect(f"{db_path.resolve().as_uri()}?mode=ro", uri=True, timeout=BUSY_TIMEOUT_MS / 1000)
+    except sqlite3.Error:
+        conn.close()
         return
-    peek = sqlite3.connect(f"{db_path.resolve().as_uri()}?mode=ro", uri=True, timeout=BUSY_TIMEOUT_MS / 1000)
     try:
-        _refuse_newer_schema(peek, db_path)
+        guard.execute("SELECT count(*) FROM sqlite_master").fetchone()  # it opens the log too
+        conn.close()
+    except sqlite3.Error:
+        conn.close()
     finally:
-        peek.close()
+        guard.close()
 
 
 _writer_locks: dict[str, threading.Lock] = {}
