@@ -138,7 +138,8 @@ def open_db(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
     """Open (creating and migrating if needed) the calibration database for this thread.
 
     Path: the explicit ``path``, else the RIG_DB environment variable, else default_db_path()
-    (``calibrations.db`` at the repository root of a checkout, in the working directory when installed). The returned Database may only be used by the calling thread; close it with
+    (``calibrations.db`` at the repository root of a checkout, in the working directory when
+    installed). The returned Database may only be used by the calling thread; close it with
     ``db.close()`` (or use ``with closing(open_db()) as db``).
     """
     from rig.store.migrations import migrate
