@@ -22,9 +22,9 @@ from pathlib import Path
 
 from rig import sequences
 from rig.calibration.models import MODELS
+from rig.resources import data_dir
 from rig.sequences import SequenceError
 
-PROCEDURES_DIR = Path(__file__).resolve().parents[1] / "procedures"
 DEFAULT_PROCEDURE = "yan2017-production"
 RELEASES = ("automatic", "qa")
 #: A name is a bare word: no path separator, no "..", no file suffix, so no request can point at a file.
@@ -96,9 +96,9 @@ def is_name(text: str) -> bool:
 
 
 def search_path() -> list[Path]:
-    """procedures/ of the repository, then the folders in RIG_PROCEDURES_PATH (os.pathsep separated)."""
+    """The shipped procedures/ (checkout or wheel), then the folders in RIG_PROCEDURES_PATH (os.pathsep separated)."""
     extra = [Path(p) for p in os.environ.get("RIG_PROCEDURES_PATH", "").split(os.pathsep) if p]
-    return [PROCEDURES_DIR, *extra]
+    return [data_dir("procedures"), *extra]
 
 
 def shipped_files() -> list[Path]:
