@@ -50,7 +50,7 @@ def test_device_errors_are_one_line_naming_the_device(sim, capsys):
     sim.stands[0].faults.set("estop", True)
     url = f"modbus-tcp://{endpoint(sim, 'modbus_tcp')}"
     code, _, err = run(capsys, "stand", "move", url, "--inclination", "5", "--toolface", "0", "--wait")
-    assert code == 1 and err.strip() == f"rig stand: error: {url}: alarm estop"
+    assert code == 1 and err.strip() == f"rig stand: error: {url}: alarm estop: the E-stop is pressed"
     code, _, err = run(capsys, "stand", "status", "nosuch")
     assert code == 1 and "neither a URL nor a stand name" in err
     code, _, err = run(capsys, "stand", "status", "modbus-tcp://127.0.0.1:1", "--timeout", "0.1")

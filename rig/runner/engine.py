@@ -9,14 +9,17 @@ States: queued → running ⇄ paused / suspended → completed | failed | abort
 - suspended: a device stopped answering (DeviceTimeout, LinkLost) or the database refused a write
   (disk full, read-only); the run asks again with a growing interval, or at once when an operator
   resumes it, and goes on where it stopped.
-- failed: something a retry cannot fix (an alarm such as E-stop, a probe that never settles, the
-  wrong probe, data that cannot determine the model), with the reason.
+- failed: something a retry cannot fix (an alarm such as E-stop, a stand idle short of its target,
+  a probe that never settles, the wrong probe, data that cannot determine the model), with the
+  reason; and a device fault that comes back unchanged MAX_SAME_SUSPENSIONS times in a row with no
+  pose measured in between (a cycle of suspend and resume is a fault, not a transient).
 - aborted: an operator said so. Whatever ends a run, the stand is commanded to stop.
 """
 
 from __future__ import annotations
 
 import logging
+import re
 import sqlite3
 import threading
 import time
@@ -51,6 +54,9 @@ log = logging.getLogger(__name__)
 
 #: Errors after which the run waits and tries again, instead of failing.
 TRANSIENT_ERRORS = (DeviceTimeout, LinkLost, sqlite3.OperationalError)
+#: A device fault (timeout, lost link) that suspends the run this many times in a row, unchanged and with no
+#: pose committed in between, fails the run (docs/runner.md): the stand or probe cycles, it does not recover.
+MAX_SAME_SUSPENSIONS = 5
 #: First and longest wait between two tries to open the database for a run thread, in seconds.
 OPEN_RETRY_S, OPEN_RETRY_MAX_S = 0.2, 5.0
 
@@ -412,13 +418,26 @@ class _RunExecution:
             self._set_state("running", reason="resumed by an operator")
 
     def _with_retries(self, step: Callable[[], None]) -> None:
-        """Run ``step``; on a transient fault suspend, wait for the devices (or the database), go on."""
+        """Run ``step``; on a transient fault suspend, wait for the devices (or the database), go on.
+
+        A device fault whose cause comes back unchanged (same kind, same text but for its numbers)
+        MAX_SAME_SUSPENSIONS times in a row, with no pose committed in between, fails the run.
+        """
+        last_cause, repeats = None, 0
         while True:
             try:
                 return step()
             except TRANSIENT_ERRORS as error:
                 self._close_devices()
-                self._suspend(_reason(error))
+                reason = _reason(error)
+                if isinstance(error, DeviceError):
+                    cause = (type(error).__name__, _NUMBERS.sub("#", reason), len(self.pose_seconds))
+                    repeats = repeats + 1 if cause == last_cause else 1
+                    last_cause = cause
+                    if repeats >= MAX_SAME_SUSPENSIONS:
+                        raise RepeatedFault(f"the same fault stopped the run {repeats} times in a row with no "
+                                            f"pose measured in between: {reason}") from None
+                self._suspend(reason)
 
     def _suspend(self, reason: str) -> None:
         suspended_at = utc_now()
@@ -522,6 +541,13 @@ class WrongProbe(DeviceError):
 
 class _Shutdown(Exception):
     pass
+
+
+class RepeatedFault(RuntimeError):
+    """A device fault came back unchanged MAX_SAME_SUSPENSIONS times in a row: the run fails instead of cycling."""
+
+
+_NUMBERS = re.compile(r"[-+]?\d+(?:\.\d+)?")
 
 
 def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, settle_attempts: int) -> dict:

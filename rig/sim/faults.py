@@ -30,6 +30,8 @@ FAULTS = {
     "probe_delay_s": "float: answer every probe command this many wall seconds late",
     "slip": "int: the probe slips in its clamp on the next N moves: those poses land SLIP_DEG off in toolface",
     "vibration_g": "float: the stand vibrates: a 7 Hz swing of this amplitude on every probe axis (never settles)",
+    "alarm_code": "int: latch alarm code N (the alarm the map's [alarm_codes] lists for it, else 'code N'); "
+                  "the axes halt; cleared by reset",
 }
 
 #: How far a slipped probe sits off its pose, degrees of toolface (a fit flags it as an outlier).
@@ -53,6 +55,7 @@ class Faults:
     probe_delay_s: float = 0.0
     slip: int = 0
     vibration_g: float = 0.0
+    alarm_code: int = 0
 
     def __post_init__(self):
         self._rng = random.Random(0xFA17)

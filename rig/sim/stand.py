@@ -105,6 +105,12 @@ class SimulatedStand:
             axis.stall(now_s, self.faults.stall == name)
             if axis.stall_alarm(now_s):
                 self.latched_alarms.add(f"stall:{name}")
+        if self.faults.alarm_code:  # the alarm the map lists for this code, or the bare code ("code 7")
+            code = self.faults.alarm_code
+            self.latched_alarms.add(self.map.alarm_codes.get(code, f"code {code}"))
+            for axis in self.axes.values():
+                axis.halt(now_s)
+            self.faults.alarm_code = 0
         if self.faults.following_error:
             self.latched_alarms.add(f"following_error:{self.faults.following_error}")
             for axis in self.axes.values():
@@ -172,9 +178,14 @@ class SimulatedStand:
         bits = self.map.status_bits
         flags = {"moving": state["moving"], "in_position": state["in_position"], "homed": state["homed"],
                  "alarm": bool(state["alarms"])}
+        # an alarm with a status bit of its own (estop = 3) shows there, by name or by kind (limit:x -> limit)
+        flags.update({name: any(a == name or a.split(":", 1)[0] == name for a in state["alarms"])
+                      for name in self.map.status_alarm_bits})
+        alarms_register = (self.map.alarm_code_for(state["alarms"]) if self.map.alarm_codes
+                           else self.map.encode_bits(state["alarms"], self.map.alarm_bits))
         values = {
             "status": sum(1 << bits[name] for name, on in flags.items() if on and name in bits),
-            "alarms": self.map.encode_bits(state["alarms"], self.map.alarm_bits),
+            "alarms": alarms_register,
             "command": 0,
             "speed_deg_s": self.speed_deg_s,
             "temperature_c": 23.5,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rig.stand.base import Stand, StandAlarm, StandState, alarm_error
+from rig.stand.base import NoResetCommand, Stand, StandAlarm, StandState, alarm_error
 from rig.stand.commandset import CommandSet
 from rig.transport.errors import DeviceError, DeviceTimeout
 from rig.transport.serial_line import SerialLine
@@ -61,6 +61,9 @@ class AsciiStand(Stand):
         self._ask("stop")
 
     def reset_alarms(self) -> None:
+        if "reset" not in self.commands.requests:
+            raise NoResetCommand(self.name, f"the stand has no reset command (command set {self.commands.name!r} "
+                                            "lists none): clear the alarm on the stand itself")
         self._ask("reset")
 
     def read_state(self) -> StandState:

@@ -19,6 +19,24 @@ AXES = ("inclination", "toolface", "azimuth")
 #: Axes that wrap at 360°: 359.99° is 0.02° from 0.01°.
 WRAPPING_AXES = ("toolface", "azimuth")
 ALARM_PRIORITY = ("estop", "limit", "following_error", "stall")
+#: An alarm kind in words, for the operator (a map may name other alarms: their name is said as written).
+ALARM_WORDS = {
+    "estop": "the E-stop is pressed",
+    "limit": "a soft limit was reached",
+    "following_error": "following error (the axis could not follow its command)",
+    "stall": "the axis stalled",
+    "overtemperature": "overtemperature",
+    "unnamed": "the stand reports an alarm but not which (its status alarm bit is set and no alarm bit or code is)",
+}
+
+
+def alarm_in_words(kind: str, axis: str | None = None) -> str:
+    """``estop`` -> "the E-stop is pressed"; an unlisted code N -> "alarm code N, not listed in the map"."""
+    if kind.startswith("code ") and kind[5:].isdigit():
+        words = f"alarm code {kind[5:]} (a code the register map's [alarm_codes] does not list)"
+    else:
+        words = ALARM_WORDS.get(kind, kind.replace("_", " "))
+    return words + (f" on the {axis} axis" if axis else "")
 
 
 class WaitCancelled(DeviceError):
@@ -32,7 +50,15 @@ class StandAlarm(DeviceError):
         self.alarm = alarm
         self.axis = axis
         where = f" on axis {axis}" if axis else ""
-        super().__init__(device, f"alarm {alarm}{where}" + (f": {detail}" if detail else ""))
+        super().__init__(device, f"alarm {alarm}{where}: {alarm_in_words(alarm, axis)}" + (f"; {detail}" if detail else ""))
+
+
+class StandFault(DeviceError):
+    """The stand answers but does something a retry will not change (idle, not in position): the run fails."""
+
+
+class NoResetCommand(DeviceError):
+    """The stand's register map or command set has no reset command: alarms are cleared on the stand itself."""
 
 
 @dataclass
@@ -138,7 +164,13 @@ class Stand(abc.ABC):
             else:
                 in_position_since = None
             if now >= deadline:
-                raise DeviceTimeout(self.name, self._not_there(state, errors, timeout_s, tolerance_deg))
+                message = self._not_there(state, errors, timeout_s, tolerance_deg)
+                if not state.moving and not state.in_position:
+                    # It answers, says it is not moving and not there: asking again will not move it (an
+                    # E-stop or alarm the map does not name, a drive switched off). A fault, not a transient.
+                    raise StandFault(self.name, message + "; the stand stopped short of its target: check it for "
+                                                          "an E-stop or alarm its register map does not name")
+                raise DeviceTimeout(self.name, message)
             interval_s = self._poll_interval_s(previous, (now, state), tolerance_deg)
             if in_position_since is not None:  # the poll that ends the dwell comes when the dwell ends
                 interval_s = min(interval_s, max(0.0, in_position_since + dwell_s - now))

@@ -4,6 +4,10 @@ Each command has a request template and a reply template in Python format syntax
 template formats a line on one side and, turned into a regular expression, parses it on the other,
 so an integrator describes a stand's dialect once. The message field ``{message}`` of the error
 template takes the rest of the line.
+
+Parsing is as strict as for register maps: an unknown key anywhere is an error naming the file,
+the table and the key; two commands with one request template, or a number listed twice in an
+error table, are errors too. ``reset`` is optional.
 """
 
 from __future__ import annotations
@@ -13,10 +17,16 @@ import string
 from dataclasses import dataclass
 from pathlib import Path
 
-from rig.stand.registermap import MAPS_DIR, RegisterMapError, integer, read_toml, table
+from rig.stand.registermap import MAPS_DIR, RegisterMapError, _known_keys, alarm_name, integer, read_toml, table
 
 DEFAULT_COMMAND_SET = "tx3s-ascii"
-REQUIRED_COMMANDS = ("move", "state", "stop", "home", "reset")
+REQUIRED_COMMANDS = ("move", "state", "stop", "home")
+#: Commands the driver (and the simulator) know; ``reset`` and ``identify`` are optional.
+COMMANDS = ("move", "state", "stop", "home", "reset", "identify")
+TOP_KEYS = ("device", "commands", "error")
+DEVICE_KEYS = ("name", "terminator", "baud", "description")
+COMMAND_KEYS = ("request", "reply", "description")
+ERROR_KEYS = ("reply", "codes", "alarms")
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?nan|[-+]?inf"
 #: Fields each template must carry, or the driver and the simulator could not fill or read it.
 REQUIRED_FIELDS = {("move", "request"): ("inclination_deg", "toolface_deg", "azimuth_deg"),
@@ -105,8 +115,11 @@ def load_command_set(name_or_path: str | Path = DEFAULT_COMMAND_SET) -> CommandS
     if not path.is_file():
         raise RegisterMapError(f"command set {name_or_path!s} not found")
     data = read_toml(path, "command set")
+    _known_keys(data, TOP_KEYS, f"{path}: top level")
     device = table(data, "device", str(path))
+    _known_keys(device, DEVICE_KEYS, f"{path}: [device]")
     commands = table(data, "commands", str(path))
+    _known_keys(commands, COMMANDS, f"{path}: [commands]")
     missing = [c for c in REQUIRED_COMMANDS if c not in commands]
     if missing:
         raise RegisterMapError(f"{path}: commands {', '.join(missing)} are missing")
@@ -114,16 +127,24 @@ def load_command_set(name_or_path: str | Path = DEFAULT_COMMAND_SET) -> CommandS
     for command, spec in commands.items():
         if not isinstance(spec, dict) or "request" not in spec or "reply" not in spec:
             raise RegisterMapError(f"{path}: commands.{command} needs a request and a reply template")
+        _known_keys(spec, COMMAND_KEYS, f"{path}: [commands.{command}]")
+        same = [other for other, template in requests.items() if template.text == spec["request"]]
+        if same:
+            raise RegisterMapError(f"{path}: commands {same[0]} and {command} have the same request "
+                                   f"{spec['request']!r:.40}: the stand could not tell them apart")
         requests[command] = _template(spec["request"], f"{path}: commands.{command}.request",
                                       REQUIRED_FIELDS.get((command, "request"), ()))
         replies[command] = _template(spec["reply"], f"{path}: commands.{command}.reply",
                                      REQUIRED_FIELDS.get((command, "reply"), ()))
     error = table(data, "error", str(path))
+    _known_keys(error, ERROR_KEYS, f"{path}: [error]")
     terminator = device.get("terminator", "\r\n")
     if not isinstance(terminator, str) or not 1 <= len(terminator) <= 4 or not terminator.isascii():
         raise RegisterMapError(f"{path}: device.terminator must be 1 to 4 ASCII characters such as \"\\r\\n\", "
                                f"not {terminator!r:.40}")
     name = device.get("name", path.stem)
+    if not isinstance(device.get("description", ""), str):
+        raise RegisterMapError(f"{path}: device.description must be a string")
     if not isinstance(name, str):
         raise RegisterMapError(f"{path}: device.name must be a string, not {name!r:.40}")
     return CommandSet(name, terminator.encode("ascii"),
@@ -131,7 +152,9 @@ def load_command_set(name_or_path: str | Path = DEFAULT_COMMAND_SET) -> CommandS
                       requests, replies,
                       _template(error.get("reply", "ERR {code:d} {message}"), f"{path}: error.reply", ("code",)),
                       _codes(table(error, "codes", f"{path}: error"), f"{path}: error.codes"),
-                      _codes(table(error, "alarms", f"{path}: error"), f"{path}: error.alarms"), str(path))
+                      {code: alarm_name(kind, f"{path}: error.alarms")
+                       for code, kind in _codes(table(error, "alarms", f"{path}: error"), f"{path}: error.alarms").items()},
+                      str(path))
 
 
 def _template(text, where: str, required: tuple[str, ...] = ()) -> Template:
@@ -162,6 +185,8 @@ def _codes(codes: dict, where: str) -> dict[int, str]:
             code = int(key)
         except ValueError:
             raise RegisterMapError(f"{where}: key {key!r:.20} must be an error number") from None
+        if code in result:
+            raise RegisterMapError(f"{where}: error number {code} is listed twice ({key!r})")
         if not isinstance(meaning, str):
             raise RegisterMapError(f"{where}.{key} must be a string, not {meaning!r:.40}")
         result[code] = meaning

@@ -4,8 +4,12 @@ Real stands differ in addresses, data types and word order, so none of that is i
 names each register field (``status``, ``inclination_deg``, ``target_toolface_deg``, ``command``…),
 gives its 0-based holding-register address, its type (uint16, int16, uint32, int32, float32), a
 scale for integer types (engineering value = raw / scale), and the map's word and byte order. Bits
-of the status and alarm registers and the command codes are named too. docs/protocols.md lists the
-default map (rig/stand/maps/tx3s.toml).
+of the status register (``moving``, ``in_position``, ``homed``, ``alarm`` and any alarm name such as
+``estop``), the alarm register's bits ([alarm_bits]) or codes ([alarm_codes]), and the command codes
+are named too. Parsing is strict: a key the driver does not know is an error naming the file, the
+table and the key (a typo must not be silently ignored), and so are duplicate command codes, two
+names on one bit or code, and overlapping registers. docs/protocols.md lists the default map
+(rig/stand/maps/tx3s.toml) and the format.
 """
 
 from __future__ import annotations
@@ -21,10 +25,18 @@ DEFAULT_MAP = "tx3s"
 
 #: type name -> (struct code of the big-endian value, registers)
 TYPES = {"uint16": ("H", 1), "int16": ("h", 1), "uint32": ("I", 2), "int32": ("i", 2), "float32": ("f", 2)}
-REQUIRED_FIELDS = ("status", "alarms", "inclination_deg", "toolface_deg", "azimuth_deg",
+REQUIRED_FIELDS = ("status", "inclination_deg", "toolface_deg", "azimuth_deg",
                    "target_inclination_deg", "target_toolface_deg", "target_azimuth_deg", "command")
 REQUIRED_STATUS_BITS = ("moving", "in_position")
-REQUIRED_COMMANDS = ("move", "stop", "home", "reset")
+#: Status bits that are not alarms; every other name under [status_bits] is an alarm (``estop``...).
+STATE_BITS = ("moving", "in_position", "homed", "alarm")
+REQUIRED_COMMANDS = ("move", "stop", "home")
+#: Commands the driver sends; ``reset`` is optional (a stand without one clears alarms on its panel).
+COMMANDS = ("move", "stop", "home", "reset")
+#: The keys each table may hold (registers, bits, codes and commands are names the map chooses).
+TOP_KEYS = ("device", "registers", "status_bits", "alarm_bits", "alarm_codes", "commands")
+DEVICE_KEYS = ("name", "unit", "word_order", "byte_order", "max_read_gap", "description")
+REGISTER_KEYS = ("address", "type", "scale", "access", "unit", "description")
 AXES = ("inclination", "toolface", "azimuth")
 #: A read spans at most 125 registers (Modbus), so no gap can be wider.
 MAX_READ_GAP = 125
@@ -63,6 +75,43 @@ class RegisterMap:
     #: Fields at most this many registers apart share one read (0: only adjacent ones; a device may refuse
     #: reads that span unmapped addresses, as the simulator does).
     max_read_gap: int = field(default=0)
+    #: code -> alarm name, when the ``alarms`` register holds one code (0: none) instead of bits.
+    alarm_codes: dict[int, str] = field(default_factory=dict)
+
+    @property
+    def status_alarm_bits(self) -> dict[str, int]:
+        """The status bits that are alarms of their own (``estop = 3``), not states."""
+        return {name: bit for name, bit in self.status_bits.items() if name not in STATE_BITS}
+
+    def decode_alarms(self, status: int, alarms_register: int | None) -> list[str]:
+        """Alarm names from the status register and the alarm register (bits or one code).
+
+        An unlisted code N is the alarm ``code N``; the status ``alarm`` bit with no named alarm set
+        is the alarm ``unnamed`` (the stand says it is in alarm but not which).
+        """
+        alarms = self.decode_bits(status, self.status_alarm_bits)
+        if alarms_register is not None:
+            code = int(alarms_register)
+            if self.alarm_codes:
+                if code:
+                    alarms.append(self.alarm_codes.get(code, f"code {code}"))
+            else:
+                alarms += self.decode_bits(code, self.alarm_bits)
+        if not alarms and "alarm" in self.status_bits and status >> self.status_bits["alarm"] & 1:
+            alarms = ["unnamed"]
+        return list(dict.fromkeys(alarms))
+
+    def alarm_code_for(self, alarms: list[str]) -> int:
+        """The code the alarm register shows for these alarms (the simulator's side): the first alarm
+        with a code of its own (by name, else by kind: ``limit:inclination`` -> ``limit``), else 0."""
+        codes = {name: code for code, name in self.alarm_codes.items()}
+        for name in alarms:
+            if name.startswith("code ") and name[5:].isdigit():
+                return int(name[5:])
+            for key in (name, name.split(":", 1)[0]):
+                if key in codes:
+                    return codes[key]
+        return 0
 
     # ---- values <-> registers -------------------------------------------------------------------
     def encode(self, name: str, value: float) -> list[int]:
@@ -184,10 +233,37 @@ def _text(value, where: str) -> str:
     return value
 
 
+def _known_keys(data: dict, allowed: tuple[str, ...], where: str) -> None:
+    """RegisterMapError naming the first key that is not one of ``allowed`` (a typo, or a key no driver reads)."""
+    unknown = [key for key in data if key not in allowed]
+    if unknown:
+        raise RegisterMapError(f"{where}: unknown key {unknown[0]!r}; the keys here are {', '.join(allowed)}")
+
+
+def alarm_name(name: str, where: str) -> str:
+    """An alarm name as maps write it: a word (``estop``, ``overtemperature``), optionally ``:axis``."""
+    kind, colon, axis = name.partition(":")
+    if not kind.replace("_", "").isalnum() or not kind.isascii() or (colon and axis not in AXES):
+        raise RegisterMapError(f"{where}: {name!r} is not an alarm name: a word such as estop or overtemperature, "
+                               f"optionally with an axis ({', '.join(AXES)}) as in limit:inclination")
+    return name
+
+
+def _unique(values: dict, where: str, what: str) -> None:
+    """RegisterMapError if two names share one value (two commands with one code, two alarms on one bit)."""
+    seen: dict = {}
+    for name, value in values.items():
+        if value in seen:
+            raise RegisterMapError(f"{where}: {seen[value]} and {name} have the same {what} {value}")
+        seen[value] = name
+
+
 def parse_register_map(data: dict, source: str = "<dict>") -> RegisterMap:
     if not isinstance(data, dict):
         raise RegisterMapError(f"{source}: a register map is a TOML document of tables, not {type(data).__name__}")
+    _known_keys(data, TOP_KEYS, f"{source}: top level")
     device = table(data, "device", source)
+    _known_keys(device, DEVICE_KEYS, f"{source}: [device]")
     word_order = device.get("word_order", "big")
     byte_order = device.get("byte_order", "big")
     for label, order in (("word_order", word_order), ("byte_order", byte_order)):
@@ -197,6 +273,7 @@ def parse_register_map(data: dict, source: str = "<dict>") -> RegisterMap:
     for name, spec in table(data, "registers", source).items():
         if not isinstance(spec, dict) or "address" not in spec or "type" not in spec:
             raise RegisterMapError(f"{source}: registers.{name} needs an address and a type")
+        _known_keys(spec, REGISTER_KEYS, f"{source}: [registers] {name}")
         kind = spec["type"]
         if not isinstance(kind, str) or kind not in TYPES:
             raise RegisterMapError(f"{source}: registers.{name}: type {kind!r:.40} is not one of {', '.join(TYPES)}")
@@ -216,19 +293,46 @@ def parse_register_map(data: dict, source: str = "<dict>") -> RegisterMap:
     _check_overlaps(fields, source)
     status_bits = {k: integer(v, f"{source}: status_bits.{k}", 0, 31)
                    for k, v in table(data, "status_bits", source).items()}
-    alarm_bits = {k: integer(v, f"{source}: alarm_bits.{k}", 0, 31)
+    for name in status_bits:
+        if name not in STATE_BITS:
+            alarm_name(name, f"{source}: [status_bits]")
+    alarm_bits = {alarm_name(k, f"{source}: [alarm_bits]"): integer(v, f"{source}: alarm_bits.{k}", 0, 31)
                   for k, v in table(data, "alarm_bits", source).items()}
-    commands = {k: integer(v, f"{source}: commands.{k}", 0, 0xFFFF)
+    alarm_codes = {}
+    for key, value in table(data, "alarm_codes", source).items():
+        try:
+            code = int(key)
+        except ValueError:
+            code = -1
+        if not 1 <= code <= 0xFFFF or not isinstance(value, str):
+            raise RegisterMapError(f"{source}: [alarm_codes] {key} = {value!r:.40}: write code = \"name\", a code "
+                                   "1..65535 (0 means no alarm) and an alarm name, e.g. 1 = \"limit\"")
+        if code in alarm_codes:
+            raise RegisterMapError(f"{source}: [alarm_codes] code {code} is listed twice")
+        alarm_codes[code] = alarm_name(value, f"{source}: [alarm_codes] {key}")
+    commands = {k: integer(v, f"{source}: commands.{k}", 1, 0xFFFF)
                 for k, v in table(data, "commands", source).items()}
+    _known_keys(commands, COMMANDS, f"{source}: [commands]")
     for label, names, bits in (("status_bits", REQUIRED_STATUS_BITS, status_bits),
                                ("commands", REQUIRED_COMMANDS, commands)):
         lacking = [n for n in names if n not in bits]
         if lacking:
             raise RegisterMapError(f"{source}: {label} {', '.join(lacking)} are missing")
+    _unique(commands, f"{source}: [commands]", "code")
+    _unique(status_bits, f"{source}: [status_bits]", "bit")
+    _unique(alarm_bits, f"{source}: [alarm_bits]", "bit")
+    if alarm_bits and alarm_codes:
+        raise RegisterMapError(f"{source}: [alarm_bits] and [alarm_codes] both describe the alarms register; "
+                               "keep the one that says how your stand writes it (bits, or one code)")
+    if (alarm_bits or alarm_codes) and "alarms" not in fields:
+        table_name = "[alarm_bits]" if alarm_bits else "[alarm_codes]"
+        raise RegisterMapError(f"{source}: {table_name} needs the register alarms under [registers]")
     name = _text(device.get("name", Path(source).stem), f"{source}: device.name")
+    _text(device.get("description", ""), f"{source}: device.description")
     return RegisterMap(name, integer(device.get("unit", 1), f"{source}: device.unit", 0, 255), word_order,
                        byte_order, fields, status_bits, alarm_bits, commands, source,
-                       integer(device.get("max_read_gap", 0), f"{source}: device.max_read_gap", 0, MAX_READ_GAP))
+                       integer(device.get("max_read_gap", 0), f"{source}: device.max_read_gap", 0, MAX_READ_GAP),
+                       alarm_codes)
 
 
 def _check_overlaps(fields: dict[str, Field], source: str) -> None:
