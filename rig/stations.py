@@ -12,6 +12,12 @@ An integrator describes the line in a TOML file (docs/stations.md), with no code
     reference_uncertainty_deg = 0.05
     traceability = "NIM angle standard via certificate NIM-2026-0042"
 
+One format serves `rig calibrate`, `rig serve`, `rig stand` and `rig probe` (a stand's name also
+names the probe mounted on it). Relative paths (``map``, ``commands``, and ``map=`` / ``commands=`` in
+the URL) are taken from the stations file's folder, not the current directory. Parsing is strict: an
+unknown key is an error naming the file, the stand and the key. The older devices files
+(``[probes.NAME]`` tables, a stand given as a bare URL string) are refused with how to convert them.
+
 The simulator gives the same records for its stands (simulated_stations), so the runner, the CLI
 and the server treat a simulated line and a real one alike.
 """
@@ -31,6 +37,21 @@ from rig.store import upsert_stand
 
 RECORD_KEYS = ("name", "model", "reference_certificate", "reference_due_date", "reference_uncertainty_deg",
                "traceability")
+#: Driver options a stand's table may hold (rig.stand.open_stand), with the type each must have.
+DRIVER_OPTIONS = {"map": str, "commands": str, "unit": int, "baud": int, "timeout": (int, float), "retries": int}
+#: Driver options that name a file: a relative path is taken from the stations file's folder.
+PATH_OPTIONS = ("map", "commands")
+CONVERT_HINT = ("convert it to a stations file: one [stands.NAME] table per stand with url = \"...\" and the "
+                "probe on that stand as probe = \"...\" (docs/stations.md)")
+
+
+def has_reference_record(stand: dict) -> bool:
+    """True when a stand's record (a stands row, or a Station's record) names its own calibration certificate.
+
+    Without one, the stand's accuracy on a certificate is an assumption (the stands table's default),
+    not a calibrated value: the certificate then says "stand reference: none".
+    """
+    return bool(str((stand or {}).get("reference_certificate") or "").strip())
 
 
 class StationsError(ValueError):
@@ -59,7 +80,8 @@ class Station:
                             lambda: open_probe(self.probe_url, name=probe_name))
 
 
-def load_stations(path: str | Path) -> list[Station]:
+def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]:
+    """The stations of a file; ``need_probe`` False lets a stand go without its probe (`rig stand` needs none)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_bytes().decode("utf-8"))
@@ -71,16 +93,35 @@ def load_stations(path: str | Path) -> list[Station]:
         raise StationsError(f"{path}: cannot read the stations file: {error.strerror or error}") from None
     except tomllib.TOMLDecodeError as error:
         raise StationsError(f"{path}: not valid TOML: {error}") from None
+    if "probes" in data:
+        raise StationsError(f"{path}: [probes] is the old devices-file format; {CONVERT_HINT}, then name the stand "
+                            "to reach its probe")
+    unknown = [key for key in data if key != "stands"]
+    if unknown:
+        raise StationsError(f"{path}: unknown top-level key {unknown[0]!r}; a stations file has [stands.NAME] "
+                            "tables only (docs/stations.md)")
     entries = data.get("stands")
     if not isinstance(entries, dict) or not entries:
         raise StationsError(f"{path}: has no [stands.NAME] tables; see docs/stations.md")
+    folder = path.resolve().parent
     stations = []
     for stand_id, entry in entries.items():
-        if not isinstance(entry, dict) or not entry.get("url") or not entry.get("probe"):
+        if isinstance(entry, str):
+            raise StationsError(f"{path}: stand {stand_id} is a bare URL (the old devices-file format); {CONVERT_HINT}")
+        if not isinstance(entry, dict) or not entry.get("url") or (need_probe and not entry.get("probe")):
             raise StationsError(f"{path}: stand {stand_id} needs both 'url' (the stand) and 'probe' (its probe's line)")
+        allowed = ("url", "probe", *RECORD_KEYS, *DRIVER_OPTIONS)
+        for key in entry:
+            if key not in allowed:
+                raise StationsError(f"{path}: [stands.{stand_id}]: unknown key {key!r}; the keys are "
+                                    f"{', '.join(allowed)}")
         for key in ("url", "probe", "name", "model", "reference_certificate", "traceability"):
             if key in entry and not isinstance(entry[key], str):
                 raise StationsError(f"{path}: stand {stand_id}: {key} must be a string, not {entry[key]!r:.40}")
+        for key, kind in DRIVER_OPTIONS.items():
+            if key in entry and (isinstance(entry[key], bool) or not isinstance(entry[key], kind)):
+                raise StationsError(f"{path}: stand {stand_id}: {key} must be a "
+                                    f"{'string' if kind is str else 'number'}, not {entry[key]!r:.40}")
         uncertainty = entry.get("reference_uncertainty_deg")
         if uncertainty is not None and (isinstance(uncertainty, bool) or not isinstance(uncertainty, (int, float))
                                         or not 0 < uncertainty < 360):
@@ -94,9 +135,39 @@ def load_stations(path: str | Path) -> list[Station]:
                 raise StationsError(f"{path}: stand {stand_id}: reference_due_date {due!r} is not YYYY-MM-DD") from None
         record = {key: (str(entry[key]) if key == "reference_due_date" else entry[key])
                   for key in RECORD_KEYS if key in entry}
-        options = {k: v for k, v in entry.items() if k not in RECORD_KEYS and k not in ("url", "probe")}
-        stations.append(Station(stand_id, entry["url"], entry["probe"], record, options))
+        options = {k: (_from_folder(v, folder) if k in PATH_OPTIONS else v)
+                   for k, v in entry.items() if k in DRIVER_OPTIONS}
+        stations.append(Station(stand_id, _url_from_folder(entry["url"], folder), entry.get("probe", ""), record,
+                                options))
     return stations
+
+
+def _from_folder(value: str, folder: Path) -> str:
+    """A map or command-set path relative to the stations file's folder; a shipped name (tx3s) as it is."""
+    candidate = Path(value).expanduser()
+    if candidate.is_absolute():
+        return str(candidate)
+    if candidate.suffix or len(candidate.parts) > 1 or (folder / candidate).exists():
+        return str(folder / candidate)
+    return value
+
+
+def _url_from_folder(url: str, folder: Path) -> str:
+    """The URL with a relative ``map=`` / ``commands=`` query path taken from ``folder``."""
+    base, sep, query_text = url.partition("?")
+    pairs = parse_qsl(query_text, keep_blank_values=True)
+    if not sep or not any(key in PATH_OPTIONS for key, _ in pairs):
+        return url
+    query = [(key, _from_folder(value, folder) if key in PATH_OPTIONS else value)
+             for key, value in pairs]
+    return f"{base}?{urlencode(query)}"
+
+
+def devices_config(stations: list[Station]) -> dict:
+    """The {"stands": ..., "probes": ...} config that open_stand / open_probe look names up in: each stand's
+    name names its probe too."""
+    return {"stands": {s.id: {"url": s.stand_url, **s.options} for s in stations},
+            "probes": {s.id: s.probe_url for s in stations if s.probe_url}}
 
 
 def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tcp",),

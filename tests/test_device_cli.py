@@ -30,15 +30,39 @@ def test_stand_move_wait_status_stop_by_url(sim, capsys):
     assert code == 0 and json.loads(out)["moving"] is False
 
 
-def test_stand_by_name_from_a_devices_file_over_ascii(sim, capsys, tmp_path):
+def test_stand_by_name_from_a_stations_file_over_ascii(sim, capsys, tmp_path):
+    """One format (finding 6): the stations file names the stand, and the stand's name reaches its probe."""
+    config = tmp_path / "stations.toml"
+    config.write_text(f'[stands.bench]\nurl = "ascii://{endpoint(sim, "ascii", 1)}"\n'
+                      f'probe = "serial://{endpoint(sim, "probe", 1)}"\n')
+    code, out, _ = run(capsys, "stand", "home", "bench", "--stations", str(config), "--wait", "--dwell", "0")
+    assert code == 0 and out.startswith("bench: inclination")
+    code, out, _ = run(capsys, "probe", "read", "bench", "--config", str(config), "--count", "32", "--json")
+    data = json.loads(out)
+    assert code == 0 and data["serial"] == sim.stands[1].probe.serial and data["stats"]["az"]["count"] == 32
+
+
+def test_an_old_devices_file_is_refused_with_how_to_convert_it(sim, capsys, tmp_path):
     config = tmp_path / "devices.toml"
     config.write_text(f'[stands.bench]\nurl = "ascii://{endpoint(sim, "ascii", 1)}"\n'
                       f'[probes.bench-probe]\nurl = "serial://{endpoint(sim, "probe", 1)}"\n')
-    code, out, _ = run(capsys, "stand", "home", "bench", "--config", str(config), "--wait", "--dwell", "0")
-    assert code == 0 and out.startswith("bench: inclination")
-    code, out, _ = run(capsys, "probe", "read", "bench-probe", "--config", str(config), "--count", "32", "--json")
-    data = json.loads(out)
-    assert code == 0 and data["serial"] == sim.stands[1].probe.serial and data["stats"]["az"]["count"] == 32
+    code, _, err = run(capsys, "stand", "status", "bench", "--config", str(config))
+    assert code == 1 and "[probes] is the old devices-file format" in err and "probe = " in err
+    config.write_text(f'[stands]\nbench = "ascii://{endpoint(sim, "ascii", 1)}"\n')
+    code, _, err = run(capsys, "stand", "status", "bench", "--config", str(config))
+    assert code == 1 and "bare URL" in err and "convert it to a stations file" in err
+
+
+def test_a_stand_without_a_reset_command_says_so(sim, capsys, tmp_path):
+    """Finding 3: a map may have no reset; `rig stand reset` then says the stand has none."""
+    from rig.stand.registermap import MAPS_DIR
+
+    text = (MAPS_DIR / "tx3s.toml").read_text().replace("reset = 4", "")
+    (tmp_path / "no-reset.toml").write_text(text)
+    config = tmp_path / "stations.toml"
+    config.write_text(f'[stands.bench]\nurl = "modbus-tcp://{endpoint(sim, "modbus_tcp")}"\nmap = "no-reset.toml"\n')
+    code, _, err = run(capsys, "stand", "reset", "bench", "--stations", str(config))
+    assert code == 1 and "the stand has no reset command" in err and "clear the alarm on the stand itself" in err
 
 
 def test_probe_read_prints_statistics(sim, capsys):

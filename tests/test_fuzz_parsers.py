@@ -395,7 +395,7 @@ def test_command_set_file_of_garbage_bytes(tmp_path, content):
     (('reply = "ST {inclination_deg:.4f}', 'reply = "ST {x:.4f}'), "needs the field(s) {inclination_deg}"),
     (('terminator = "\\r\\n"', 'terminator = "é"'), "device.terminator"),
     (('baud = 9600', 'baud = "fast"'), "device.baud must be an integer"),
-    (('[error]', '[commands.other]\nrequest = "X"\nreply = "{"\n\n[error]'), "commands.other.reply"),
+    (('[error]', '[commands.other]\nrequest = "X"\nreply = "{"\n\n[error]'), "[commands]: unknown key 'other'"),
     (('codes = {', 'codes = { x = "no", '), "error.codes: key 'x'"),
 ])
 def test_regression_command_sets_that_loaded_broken_or_raised_other_errors(tmp_path, replace, message):

@@ -124,3 +124,79 @@ def test_the_driver_runs_a_stand_with_a_second_map_given_only_by_a_file(tmp_path
             stand.move_to(0.0, 10.0)
             with pytest.raises(Exception, match="stall on axis toolface"):
                 stand.wait_in_position(timeout_s=5)
+
+
+# ---- finding 4: strict parsing (unknown keys anywhere, duplicate codes, overlaps) -----------------------------
+@pytest.mark.parametrize("replace, message", [
+    (('address = 2, type = "float32"', 'address = 2, offset = 1, type = "float32"'),
+     "[registers] inclination_deg: unknown key 'offset'"),
+    (('byte_order = "big"', 'byte_order = "big"\nbyteorder = "big"'), "[device]: unknown key 'byteorder'"),
+    (('\n[commands]\n', '\n[command]\nmove = 1\n\n[commands]\n'), "top level: unknown key 'command'"),
+    (('reset = 4', 'reset = 3'), "[commands]: home and reset have the same code 3"),
+    (('reset = 4', 'reset = 4\njog = 5'), "[commands]: unknown key 'jog'"),
+    (('reset = 4', 'reset = 0'), "commands.reset must be an integer 1..65535"),
+    (('homed = 2', 'homed = 1'), "[status_bits]: in_position and homed have the same bit 1"),
+    (('estop = 0', 'estop = 1'), "[alarm_bits]: estop and limit:inclination have the same bit 1"),
+    (('"stall:azimuth" = 9', '"stall:azimuth" = 9\n"stall:tilt" = 10'), "'stall:tilt' is not an alarm name"),
+    (('\n[commands]\n', '\n[alarm_codes]\nlimit = { code = 1 }\n\n[commands]\n'), "[alarm_codes] limit = {'code': 1}: write code"),
+    (('\n[commands]\n', '\n[alarm_codes]\n1 = "limit"\n\n[commands]\n'), "[alarm_bits] and [alarm_codes] both describe"),
+    (('address = 4, type = "float32"', 'address = 3, type = "float32"'), "inclination_deg and toolface_deg overlap at 3"),
+])
+def test_a_map_with_an_unknown_key_or_a_clash_is_refused_naming_file_table_and_key(tmp_path, replace, message):
+    from rig.stand.registermap import MAPS_DIR
+
+    text = (MAPS_DIR / "tx3s.toml").read_text()
+    assert replace[0] in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(replace[0], replace[1], 1))
+    with pytest.raises(RegisterMapError) as raised:
+        load_register_map(path)
+    assert str(path) in str(raised.value) and message in str(raised.value), str(raised.value)
+
+
+def test_any_alarm_name_is_a_status_bit_and_reset_is_optional():
+    register_map = load_register_map("vendor-int32")
+    assert register_map.status_alarm_bits == {"estop": 3} and "reset" not in register_map.commands
+    assert register_map.decode_alarms(0b1000, 0) == ["estop"]
+    assert register_map.decode_alarms(0b1000, 2) == ["estop", "overtemperature"]
+    assert register_map.decode_alarms(0, 9) == ["code 9"]
+    assert register_map.alarm_code_for(["limit:inclination"]) == 1 and register_map.alarm_code_for(["estop"]) == 0
+    tx3s = load_register_map("tx3s")
+    assert tx3s.decode_alarms(0b1000, 0) == ["unnamed"]  # the status alarm bit, and no alarm bit says which
+
+
+@pytest.mark.parametrize("replace, message", [
+    (('request = "STOP"', 'request = "STOP"\ntimeout = 2'), "[commands.stop]: unknown key 'timeout'"),
+    (('baud = 9600', 'baud = 9600\nparity = "N"'), "[device]: unknown key 'parity'"),
+    (('request = "HOME"', 'request = "STOP"'), "commands stop and home have the same request 'STOP'"),
+    (('codes = {', 'codes = { 01 = "x", '), "error number 1 is listed twice"),
+    (('[error]', '[commands.jog]\nrequest = "JOG"\nreply = "OK"\n\n[error]'), "[commands]: unknown key 'jog'"),
+    (('[error]', '[errors]\n\n[error]'), "top level: unknown key 'errors'"),
+])
+def test_a_command_set_is_parsed_as_strictly(tmp_path, replace, message):
+    from rig.stand.commandset import load_command_set
+    from rig.stand.registermap import MAPS_DIR
+
+    text = (MAPS_DIR / "tx3s-ascii.toml").read_text()
+    assert replace[0] in text
+    path = tmp_path / "bad-ascii.toml"
+    path.write_text(text.replace(replace[0], replace[1], 1))
+    with pytest.raises(RegisterMapError) as raised:
+        load_command_set(path)
+    assert str(path) in str(raised.value) and message in str(raised.value), str(raised.value)
+
+
+def test_a_command_set_without_reset_loads():
+    from rig.stand.commandset import load_command_set
+    from rig.stand.registermap import MAPS_DIR
+
+    text = (MAPS_DIR / "tx3s-ascii.toml").read_text()
+    start = text.index("[commands.reset]")
+    end = text.index("[commands.identify]")
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "no-reset.toml"
+        path.write_text(text[:start] + text[end:])
+        assert "reset" not in load_command_set(path).requests

@@ -62,3 +62,48 @@ def test_a_stations_file_names_stands_and_their_probes_for_the_device_commands(t
         assert status.returncode == 0, status.stderr
         read = rig("probe", "read", "line-1", "--stations", str(tmp_path / "stations.toml"), "--count", "8")
         assert read.returncode == 0 and "ax" in read.stdout, read.stderr
+
+
+def test_relative_paths_are_taken_from_the_stations_files_folder(tmp_path, monkeypatch):
+    """Finding 5: a relative `map` resolved against the current directory, not the file's folder."""
+    folder = tmp_path / "line"
+    (folder / "maps").mkdir(parents=True)
+    shipped = Path(__file__).resolve().parents[1] / "rig" / "stand" / "maps" / "vendor-int32.toml"
+    (folder / "maps" / "vendor.toml").write_text(shipped.read_text())
+    (folder / "stations.toml").write_text(
+        '[stands.a]\nurl = "modbus-tcp://192.0.2.1:502"\nmap = "maps/vendor.toml"\nprobe = "serial:///dev/x"\n'
+        '[stands.b]\nurl = "modbus-tcp://192.0.2.2:502?unit=7&map=maps/vendor.toml"\nprobe = "serial:///dev/y"\n'
+        '[stands.c]\nurl = "ascii:///dev/ttyS0"\ncommands = "tx3s-ascii"\nprobe = "serial:///dev/z"\n')
+    monkeypatch.chdir(tmp_path)  # elsewhere: the paths must not depend on it
+    stations = {s.id: s for s in load_stations("line/stations.toml")}
+    assert stations["a"].options["map"] == str(folder.resolve() / "maps" / "vendor.toml")
+    assert "map=" + str(folder.resolve() / "maps" / "vendor.toml").replace("/", "%2F") in stations["b"].stand_url
+    assert stations["c"].options["commands"] == "tx3s-ascii"  # a shipped name stays a name
+    from rig.stand import open_stand
+
+    for stand_id in ("a", "b"):
+        stand = open_stand(stations[stand_id].url_with_options())
+        assert stand.map.name == "vendor-int32" and stand.unit_id == 7
+        stand.close()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[stands.a]\nurl = 'modbus-tcp://h:1'\nprobe = 'serial:///dev/x'\nofset = 3\n",
+     "[stands.a]: unknown key 'ofset'"),
+    ("[stands.a]\nurl = 'modbus-tcp://h:1'\nprobe = 'serial:///dev/x'\n[line]\nname = 'x'\n",
+     "unknown top-level key 'line'"),
+    ("[stands.a]\nurl = 'modbus-tcp://h:1'\nprobe = 'serial:///dev/x'\nunit = 'seven'\n", "unit must be a number"),
+])
+def test_unknown_keys_and_bad_driver_options_are_refused(tmp_path, text, message):
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(StationsError, match=re.escape(message)) as caught:
+        load_stations(tmp_path / "s.toml")
+    assert str(tmp_path / "s.toml") in str(caught.value)
+
+
+def test_has_reference_record():
+    from rig.stations import has_reference_record
+
+    assert has_reference_record({"reference_certificate": "NIM-2026-0042", "reference_uncertainty_deg": 0.05})
+    assert not has_reference_record({"id": "modbus-tcp://h:1", "reference_uncertainty_deg": 0.05})
+    assert not has_reference_record({"reference_certificate": "  "}) and not has_reference_record(None)

@@ -150,6 +150,10 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
     authoriser = {"name": authorised_by} if isinstance(authorised_by, str) else dict(authorised_by)
     authoriser.setdefault("at", issued_at)
     stand_accuracy = stand.get("reference_uncertainty_deg") or DEFAULT_STAND_ACCURACY_DEG
+    unreferenced = not str(stand.get("reference_certificate") or "").strip()  # rig.stations.has_reference_record
+    accuracy_source = (f"assumed: the stand has no reference record (no reference certificate), so its stand "
+                       f"record's accuracy is used (default ±{DEFAULT_STAND_ACCURACY_DEG:g}°, a TX-3S-class stand), "
+                       "not a calibrated value") if unreferenced else "the stand's reference record"
     times = [r.get("at") for r in readings if r.get("at")]
     decision_rule = (verification or {}).get("decision_rule") or {
         "text": "no verification poses were measured: the result is the runner's decision (see result_basis)"}
@@ -170,6 +174,8 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
             "reference_certificate": stand.get("reference_certificate"),
             "reference_due_date": stand.get("reference_due_date"),
             "attitude_accuracy_deg": stand_accuracy,
+            "attitude_accuracy_source": accuracy_source,
+            **({"reference": "none"} if unreferenced else {}),
             "traceability": stand.get("traceability") or (
                 "the stand's attitude is traceable through its own calibration certificate "
                 f"{stand.get('reference_certificate') or '(not recorded)'}"),
@@ -210,7 +216,9 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
         "result_basis": "the decision rule applied to the verification errors" if verification else
                         "no verification: the runner's result",
         "supersedes": supersedes,
-        "statements": statements or DEFAULT_STATEMENTS,
+        "statements": (statements or DEFAULT_STATEMENTS) + (
+            [f"Stand reference: none. The attitude accuracy ±{stand_accuracy:g}° in the uncertainty is {accuracy_source}."]
+            if unreferenced else []),
     }
     body["validity"] = _validity(solution, body["conditions"])
     if (verification or {}).get("azimuth_error_deg"):  # a survey run: the magnetometer was calibrated too

@@ -1,8 +1,9 @@
 """Device commands: `rig sim`, `rig stand status|move|stop|home STAND`, `rig probe read|identify PROBE`.
 
-STAND and PROBE are URLs (see rig.stand.open_stand / rig.probe.open_probe) or names from a stands
-config file (TOML: [stands.NAME] url = "...", [probes.NAME] url = "..."; or a stations file, whose stand
-names also name their probes), given by --config / --stations or RIG_DEVICES / RIG_STATIONS. Device errors become one-line messages that name the device.
+STAND and PROBE are URLs (see rig.stand.open_stand / rig.probe.open_probe) or names from a stations
+file (docs/stations.md: the one format `rig calibrate` and `rig serve` read too; a stand's name also
+names its probe), given by --stations (or --config) or RIG_STATIONS (or RIG_DEVICES). Device errors
+become one-line messages that name the device.
 """
 
 from __future__ import annotations
@@ -12,8 +13,6 @@ import os
 import signal
 import sys
 import threading
-import tomllib
-from pathlib import Path
 
 from rig.cli.main import CommandError
 from rig.transport.errors import DeviceError
@@ -71,28 +70,24 @@ def register(subparsers) -> None:
 
 
 def _device_options(parser) -> None:
-    parser.add_argument("--config", "--stations", dest="config",
-                        default=os.environ.get("RIG_DEVICES") or os.environ.get("RIG_STATIONS"), metavar="FILE",
-                        help="stands/probes config or stations file (default: $RIG_DEVICES, else $RIG_STATIONS)")
+    parser.add_argument("--stations", "--config", dest="config",
+                        default=os.environ.get("RIG_STATIONS") or os.environ.get("RIG_DEVICES"), metavar="FILE",
+                        help="stations file that names the stands and their probes (default: $RIG_STATIONS, "
+                             "else $RIG_DEVICES)")
     parser.add_argument("--timeout", type=float, default=None, metavar="S", help="per-request timeout")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
 
 
 def load_devices_config(path: str | None) -> dict | None:
+    """The names a stations file gives (its stands, and each stand's probe under the stand's name)."""
     if not path:
         return None
+    from rig.stations import StationsError, devices_config, load_stations
+
     try:
-        config = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise CommandError(f"devices config {path} not found") from None
-    except tomllib.TOMLDecodeError as error:
-        raise CommandError(f"devices config {path} is not valid TOML: {error}") from None
-    # a stations file (docs/stations.md) names each stand's probe: `rig probe read STAND` reaches it too
-    probes = config.setdefault("probes", {})
-    for name, entry in (config.get("stands") or {}).items():
-        if isinstance(entry, dict) and isinstance(entry.get("probe"), str):
-            probes.setdefault(name, entry["probe"])
-    return config
+        return devices_config(load_stations(path, need_probe=False))
+    except StationsError as error:
+        raise CommandError(str(error)) from None
 
 
 def run_stand(args) -> int:
@@ -107,7 +102,7 @@ def run_stand(args) -> int:
         elif args.action == "stop":
             stand.stop()
         elif args.action == "reset":
-            stand.reset_alarms()
+            stand.reset_alarms()  # NoResetCommand (a DeviceError) says the stand has none
         if getattr(args, "wait", False):
             state = stand.wait_in_position(args.wait_timeout, args.tolerance, args.dwell)
         else:
