@@ -2,7 +2,10 @@
 
 Columns `ax`, `ay`, `az` are required; `inclination_deg` and `toolface_deg` (the stand's angles)
 when fitting. Every other column is kept as text and written back unchanged, so a file can carry
-position, azimuth_deg, bx.., temperature_c, samples or anything a plant adds.
+position, azimuth_deg, bx.., temperature_c, samples or anything a plant adds. A column name may
+appear once (two `ax` columns made the last one win silently, and `rig correct` overwrote a column
+it carried through), and the file is comma-separated: a header that is semicolon- or
+tab-separated is refused naming the delimiter it found.
 """
 
 from __future__ import annotations
@@ -63,11 +66,23 @@ def read(path: str | Path, *, need_angles: bool) -> ReadingsTable:
         raise ReadingsError(f"{path}: not a readable CSV file ({error}); save it as plain CSV (UTF-8)") from None
 
 
+#: Delimiters spreadsheets write instead of commas (by locale), and their names for the message.
+OTHER_DELIMITERS = {";": "semicolons (;)", "\t": "tabs"}
+
+
 def _parse(text: str, path: Path, need_angles: bool) -> ReadingsTable:
     reader = csv.DictReader(text.splitlines())
     header = [name.strip() for name in (reader.fieldnames or [])]
     if not header:
         raise ReadingsError(f"{path}: the file is empty; it needs a header line and one row per pose")
+    for delimiter, name in OTHER_DELIMITERS.items():
+        if any(delimiter in column for column in header) and not all(n in header for n in ACCEL_COLUMNS):
+            raise ReadingsError(f"{path}: the columns are separated by {name}, not commas; save the file as "
+                                "comma-separated CSV (in a spreadsheet: CSV, comma delimited)")
+    repeated = sorted({name for name in header if header.count(name) > 1})
+    if repeated:
+        raise ReadingsError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header; "
+                            "each column must have its own name (rename or remove the copies)")
     reader.fieldnames = header
     required = ACCEL_COLUMNS + (ANGLE_COLUMNS if need_angles else ())
     missing = [name for name in required if name not in header]

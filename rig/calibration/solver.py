@@ -5,6 +5,12 @@ over the poses (the paper: at least 8 poses an axis; more make it overdetermined
 scaled to unit norm before the SVD, because t, t³ and t⁵ of values under 1 differ by orders of
 magnitude and would otherwise spoil the condition number. A rank deficiency is an error that names
 the coefficients the poses cannot determine: never a silent minimum-norm fit.
+
+A fit that cannot be a calibration is refused too (check_plausible, ImplausibleFit): an axis whose
+scale K_jj is below MIN_SCALE or a scale matrix with det K <= 0 (an axis reads reversed: a
+gravity-down convention, a swapped wire), and an rms residual more than RMS_REFUSAL_FACTOR times
+what the readings' own noise and the stand's accuracy explain (angles in radians, a wrong g0, poses
+out of order). A least-squares fit finds coefficients for any data; these say when they are nonsense.
 """
 
 from __future__ import annotations
@@ -36,6 +42,18 @@ RANK_TOLERANCE = 1e-9
 DEFAULT_OUTLIER_THRESHOLD = 4.5
 #: Residuals below this (units of G0) are never flagged: they are round-off, not a slip of the probe.
 OUTLIER_ABSOLUTE_FLOOR = 1e-9
+#: A diagonal scale K_jj below this (or det K <= 0) is an axis that reads reversed, not a probe's scale error.
+MIN_SCALE = 0.5
+#: The stand's attitude accuracy assumed when the caller gives none, ± degrees (TX-3S: ≤ ±0.05°).
+DEFAULT_STAND_ACCURACY_DEG = 0.05
+#: A fit is refused when an axis' rms residual exceeds this many times the residual the readings' own noise
+#: and the stand's accuracy explain: sqrt(noise² + (G0·sin a)²), a the stand's accuracy (a pose off by a tilts a
+#: reading by up to G0·sin a). 10× of ±0.05° is about 0.0087 g, half a degree of attitude at every pose: a good
+#: fit of eq. 5 sits well under 1×, a slipped pose or two stay far under the limit (they are outliers), while
+#: angles given in radians left 0.21 g.
+RMS_REFUSAL_FACTOR = 10.0
+#: ... and never below this, in units of G0 (a stand claimed perfect must not refuse round-off).
+RMS_REFUSAL_FLOOR = 1e-3
 #: |reading| / G0 must lie within this band, or the readings are in another unit than G0's.
 UNIT_BAND = (0.75, 1.33)
 #: Per sensor: the file key of the reference magnitude that normalises the readings, and the model's convention.
@@ -49,6 +67,14 @@ SENSOR_SCALE = {
 
 class CalibrationError(ValueError):
     """Data that cannot give a calibration; the message says what is wrong and what to do."""
+
+
+class ImplausibleFit(CalibrationError):
+    """The fit ran but its coefficients cannot be a calibration; ``solution`` holds them (``rig solve --force``)."""
+
+    def __init__(self, message: str, solution: "Solution | None" = None):
+        super().__init__(message)
+        self.solution = solution
 
 
 class UnderdeterminedError(CalibrationError):
@@ -217,6 +243,9 @@ def fit(
     temperature_c=None,
     temperature_degree: int = 0,
     reference_temperature_c: float = REFERENCE_TEMPERATURE_C,
+    check: bool = True,
+    reading_noise=None,
+    stand_accuracy_deg: float = DEFAULT_STAND_ACCURACY_DEG,
 ) -> Solution:
     """Fit ``model`` to measured readings at poses whose true readings are known (both (n, 3)).
 
@@ -224,6 +253,10 @@ def fit(
     With ``temperature_degree`` 1 or 2 and each reading's ``temperature_c`` (readings pooled from runs
     at several temperatures), eq. T1's terms are fitted together with the model's in one least-squares
     problem per axis, and the solution holds for the range of the calibration temperatures.
+
+    ``check`` (an accelerometer fit): refuse a fit that cannot be a calibration with ImplausibleFit
+    (check_plausible, given ``reading_noise``, the standard error of each mean reading in the readings'
+    unit, and ``stand_accuracy_deg``); False returns it unchecked (``rig solve --force`` checks it itself).
     """
     true_normalised = np.asarray(true_readings, dtype=float) / g0
     measured_normalised = np.asarray(measured_readings, dtype=float) / g0
@@ -300,7 +333,47 @@ def fit(
         terms = TemperatureTerms(temperature_degree, {name: coefficients.pop(name) for name in names},
                                  (float(temperatures.min()), float(temperatures.max())), reference_temperature_c,
                                  {name: standard_errors.pop(name) for name in names})
-    return Solution(model, coefficients, g0, unit, standard_errors, diagnostics, sensor, terms)
+    solution = Solution(model, coefficients, g0, unit, standard_errors, diagnostics, sensor, terms)
+    if check and sensor == "accelerometer":
+        check_plausible(solution, reading_noise, stand_accuracy_deg)
+    return solution
+
+
+def check_plausible(solution: Solution, reading_noise=None,
+                    stand_accuracy_deg: float = DEFAULT_STAND_ACCURACY_DEG) -> None:
+    """ImplausibleFit if an accelerometer fit cannot be a calibration (see MIN_SCALE, RMS_REFUSAL_FACTOR).
+
+    ``reading_noise``: the standard error of each mean reading (scalar, (3,) or (poses, 3)), in the
+    readings' unit; None counts the stand's accuracy alone.
+    """
+    # the residual first: a fit that explains nothing has meaningless coefficients, K included
+    g0 = solution.g0
+    noise = np.zeros(3) if reading_noise is None else np.asarray(reading_noise, dtype=float) / g0
+    noise_rms = np.sqrt(np.mean(np.broadcast_to(noise, noise.shape[:-1] + (3,) if noise.ndim else (3,))
+                                .reshape(-1, 3) ** 2, axis=0))
+    pose_term = np.sin(np.radians(stand_accuracy_deg))
+    for index, axis in enumerate(AXES):
+        rms = solution.diagnostics["axes"][axis]["rms_residual"] / g0
+        explained = float(np.hypot(noise_rms[index], pose_term))
+        limit = max(RMS_REFUSAL_FACTOR * explained, RMS_REFUSAL_FLOOR)
+        if rms > limit:
+            raise ImplausibleFit(
+                f"the fit's rms residual on axis {axis} is {rms * g0:.3g} {solution.unit}, {rms / explained:.0f} times "
+                f"what the readings' own spread and the stand's accuracy (±{stand_accuracy_deg:g}°) explain "
+                f"(refused above {RMS_REFUSAL_FACTOR:g} times, {limit * g0:.3g} {solution.unit}): this is not a "
+                "calibration. Likely causes: angles in radians instead of degrees, a wrong g0 (local gravity in the "
+                "readings' unit), or poses out of order (readings on rows that are not their angles')", solution)
+    matrix = solution.model.split(solution.coefficients)[0]
+    diagonal = np.diag(matrix)
+    determinant = float(np.linalg.det(matrix))
+    reversed_axes = [axis for axis, scale in zip(AXES, diagonal) if scale < MIN_SCALE]
+    if reversed_axes or determinant <= 0:
+        names = reversed_axes or [AXES[int(np.argmin(diagonal))]]
+        scales = ", ".join(f"k{AXES.index(a) + 1}{AXES.index(a) + 1} = {diagonal[AXES.index(a)]:+.3f}" for a in names)
+        raise ImplausibleFit(
+            f"axis {', '.join(names)} reads reversed ({scales}, det K = {determinant:+.3f}; a probe's scale is near "
+            f"+1 and det K near +1) (gravity-down convention? wiring?): each axis must read +1 g when it points up; "
+            "fix the readings' sign convention or the probe's wiring, and measure again", solution)
 
 
 def _check_temperature_levels(temperatures, degree: int) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,15 @@ from rig.calibration.simprobe import (
     simulate_mean_readings,
     simulate_survey_readings,
 )
-from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD, Solution, check_unit, fit_at_angles
+from rig.calibration.solver import (
+    DEFAULT_OUTLIER_THRESHOLD,
+    DEFAULT_STAND_ACCURACY_DEG,
+    ImplausibleFit,
+    Solution,
+    check_plausible,
+    check_unit,
+    fit_at_angles,
+)
 from rig.calibration.temperature import OUTSIDE_RANGE_POLICIES, REFERENCE_TEMPERATURE_C
 from rig.calibration.verification import verify
 from rig.cli.main import CommandError
@@ -57,6 +66,13 @@ def register(subparsers) -> None:
                             "temperature_c of readings pooled from runs at several temperatures (default none)")
     solve.add_argument("--reference-temperature-c", type=float, default=REFERENCE_TEMPERATURE_C,
                        help="T0 of the temperature model (default %(default)s)")
+    solve.add_argument("--stand-accuracy-deg", type=float, default=DEFAULT_STAND_ACCURACY_DEG,
+                       help="the stand's attitude accuracy, ± degrees: with the readings' own spread (columns "
+                            "ax_std.. and samples, if present) it bounds the rms residual a fit may have "
+                            "(default %(default)s)")
+    solve.add_argument("--force", action="store_true",
+                       help="write a fit that fails the plausibility checks (a reversed axis, an rms residual "
+                            "far too large) anyway, with a warning")
     solve.add_argument("-o", "--output", required=True, metavar="COEFFS.json")
     solve.set_defaults(handler=run_solve)
 
@@ -147,8 +163,18 @@ def run_solve(args) -> int:
     temperature = dict(temperature_c=table.column("temperature_c") if table.has("temperature_c") else None,
                        temperature_degree=degree, reference_temperature_c=args.reference_temperature_c)
     inclination, toolface = table.column("inclination_deg"), table.column("toolface_deg")
+    if not args.stand_accuracy_deg > 0:
+        raise CommandError("--stand-accuracy-deg must be a positive number of degrees")
     solution = fit_at_angles(model, inclination, toolface, measured, g0=args.g0, unit=unit,
-                             positions=table.positions, outlier_threshold=args.outlier_threshold, **temperature)
+                             positions=table.positions, outlier_threshold=args.outlier_threshold, check=False,
+                             **temperature)
+    try:
+        check_plausible(solution, _reading_noise(table), args.stand_accuracy_deg)
+    except ImplausibleFit as error:
+        if not args.force:
+            raise CommandError(f"{args.readings}: {error}; nothing written (--force writes it anyway)") from None
+        print(f"warning: {args.readings}: {error}; written anyway (--force): do not use it as a calibration",
+              file=sys.stderr)
     magnetometer = None
     if calibrate_field:
         magnetometer = fit_magnetometer_at_angles(
@@ -165,6 +191,20 @@ def run_solve(args) -> int:
               "calibrate them")
     print(f"wrote {args.output}")
     return 0
+
+
+def _reading_noise(table) -> np.ndarray | None:
+    """The standard error of each mean reading, from columns ax_std, ay_std, az_std (the samples' spread) and
+    samples or count (how many were averaged; without, the spread is taken as the mean's); None without them."""
+    names = ("ax_std", "ay_std", "az_std")
+    if not all(table.has(name) for name in names):
+        return None
+    try:
+        spread = np.column_stack([table.column(name) for name in names])
+        counts = next((table.column(n) for n in ("samples", "count") if table.has(n)), np.ones(len(spread)))
+    except ValueError:
+        return None  # not numbers: the check counts the stand's accuracy alone
+    return spread / np.sqrt(np.maximum(counts, 1.0))[:, None]
 
 
 def format_solution_summary(solution: Solution) -> str:
