@@ -39,6 +39,9 @@ IDLE_POLL_CACHE_S = 1.5
 IDLE_POLL_TIMEOUT_S = 0.5
 #: Requests handled at once; the API's own thread pool bounds how many arrive.
 REQUEST_WORKERS = 8
+#: How long a shutdown waits for the runs' threads: the API process kills an engine that takes much longer
+#: (server.engine_process.STOP_GRACE_S), so `rig serve` ends within 10 s of a SIGTERM.
+ENGINE_SHUTDOWN_S = 4.0
 PR_SET_PDEATHSIG = 1
 
 
@@ -125,7 +128,7 @@ class EngineHost:
                 requests.put(message)
         finally:
             self._stopping.set()
-            self.engine.shutdown()  # runs stay unfinished and resume in the next engine
+            self.engine.shutdown(ENGINE_SHUTDOWN_S)  # runs stay unfinished and resume in the next engine
             for _ in workers:
                 requests.put(None)
             for worker in workers:
@@ -185,6 +188,8 @@ class EngineHost:
             return engine.abort(int(args["run_id"]), by=args.get("by", ""))
         if op == "active_runs":
             return engine.active_runs()
+        if op == "ping":  # the API's watchdog: answered by a request thread, through the engine's lock
+            return {"pid": os.getpid(), "active_runs": len(engine.active_runs())}
         if op == "poll_idle_stand":
             return self.poller.poll(args["stand_id"])
         raise ValueError(f"unknown engine request {op!r}")

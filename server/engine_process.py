@@ -9,6 +9,13 @@ the stand monitor subscribe exactly as before.
 If the engine process ends while the server runs (killed, crashed), pending requests fail with
 EngineUnavailable (503: try again), and a new one starts after a short backoff and resumes the runs
 from their journals, as a restart of `rig serve` would.
+
+A watchdog asks the engine for a heartbeat every quarter of ``watchdog_s`` (default 10 s,
+$RIG_ENGINE_WATCHDOG_S): an engine that does not answer one within ``watchdog_s`` hangs (stopped,
+deadlocked, its request threads all stuck) and is killed with SIGKILL, so the supervisor starts a
+new one that resumes the runs. Killing loses nothing: the runs' state is in their journals. The same
+bound holds when `rig serve` stops: an engine that has not ended within STOP_GRACE_S of the shutdown
+message is killed, so a hung engine cannot hold a SIGTERM up.
 """
 
 from __future__ import annotations
@@ -32,7 +39,13 @@ log = logging.getLogger("rig.server")
 
 START_TIMEOUT_S = 60.0
 REQUEST_TIMEOUT_S = 30.0
-STOP_TIMEOUT_S = 20.0  # the engine's own shutdown waits up to 10 s for its runs' threads
+STOP_TIMEOUT_S = 20.0
+#: How long `stop` lets the engine end by itself (its shutdown waits up to ENGINE_SHUTDOWN_S, engine_host.py, for
+#: its runs' threads) before it is killed: with the API's own shutdown, `rig serve` ends within 10 s of a SIGTERM.
+STOP_GRACE_S = 6.0
+#: No heartbeat answer within this many seconds: the engine hangs and is killed (env RIG_ENGINE_WATCHDOG_S).
+WATCHDOG_S = 10.0
+WATCHDOG_ENV = "RIG_ENGINE_WATCHDOG_S"
 RESTART_BACKOFF_S = (0.5, 1.0, 2.0, 5.0, 10.0)
 STABLE_RUN_S = 60.0
 RESTARTING = "the run engine is restarting; try again in a few seconds"
@@ -50,7 +63,7 @@ class _Pending:
 
 class EngineProcess:
     def __init__(self, db_path: Path, stations: list[Station], resume_unfinished: bool = True,
-                 bus: EventBus | None = None):
+                 bus: EventBus | None = None, watchdog_s: float | None = None):
         self.db_path = db_path
         self.stations = stations
         self.resume_unfinished = resume_unfinished
@@ -67,6 +80,9 @@ class EngineProcess:
         self._ready = threading.Event()
         self._fatal: str | None = None
         self._supervisor: threading.Thread | None = None
+        self._process: subprocess.Popen | None = None
+        self.watchdog_s = _watchdog_s() if watchdog_s is None else float(watchdog_s)
+        self.watchdog_kills = 0
 
     # ----- the RunEngine interface the API uses ------------------------------------------------------
     def start_run(self, stand_id: str, probe_serial: str, sequence: str = "yan2017-36", operator: str = "",
@@ -97,6 +113,7 @@ class EngineProcess:
         """Start the engine process and wait until it has resumed the unfinished runs."""
         self._supervisor = threading.Thread(target=self._supervise, name="engine-supervisor", daemon=True)
         self._supervisor.start()
+        threading.Thread(target=self._watch, name="engine-watchdog", daemon=True).start()
         # The supervisor thread forks the engine: PR_SET_PDEATHSIG fires when the forking THREAD ends,
         # so it must be the thread that lives as long as the server does.
         if not self._ready.wait(START_TIMEOUT_S) or self._fatal:
@@ -113,10 +130,17 @@ class EngineProcess:
         except (OSError, EngineUnavailable):
             pass
         if self._supervisor is not None and self._supervisor is not threading.current_thread():
-            self._supervisor.join(STOP_TIMEOUT_S + 5.0)
+            self._supervisor.join(STOP_GRACE_S)
+            if self._supervisor.is_alive():  # it hangs: its runs stay unfinished either way, to resume
+                log.error("the run engine process did not stop within %.0f s: killed", STOP_GRACE_S)
+                self._kill()
+                self._supervisor.join(5.0)
 
     def request(self, op: str, **args):
         """Ask the engine process; raises the engine's own error, or EngineUnavailable."""
+        return self._ask(op, args, REQUEST_TIMEOUT_S)
+
+    def _ask(self, op: str, args: dict, timeout_s: float):
         if not self._ready.is_set():
             raise EngineUnavailable(RESTARTING)
         request_id = next(self._ids)
@@ -128,8 +152,8 @@ class EngineProcess:
                 self._send({"id": request_id, "op": op, "args": args})
             except OSError:  # it ended between the check above and the send
                 raise EngineUnavailable(RESTARTING) from None
-            if not pending.done.wait(REQUEST_TIMEOUT_S):
-                raise EngineUnavailable(f"the run engine did not answer {op} in {REQUEST_TIMEOUT_S:g} s; "
+            if not pending.done.wait(timeout_s):
+                raise EngineUnavailable(f"the run engine did not answer {op} in {timeout_s:g} s; "
                                         "try again, and if it persists restart rig serve")
         finally:
             with self._pending_lock:
@@ -145,6 +169,33 @@ class EngineProcess:
             raise EngineUnavailable("the run engine is not running; try again in a few seconds")
         with self._send_lock:
             sock.sendall(encode(message))
+
+    # ----- the watchdog: a hung engine is killed, and the supervisor starts a new one --------------------
+    def _watch(self) -> None:
+        interval_s = max(0.1, self.watchdog_s / 4)
+        while not self._stopping.wait(interval_s):
+            process = self._process
+            if process is None or not self._ready.is_set():
+                continue  # starting or restarting: the supervisor waits for it
+            try:
+                self._ask("ping", {}, self.watchdog_s)
+            except EngineUnavailable:
+                if self._stopping.is_set() or process is not self._process or not self._ready.is_set():
+                    continue  # it ended or is stopping meanwhile: not a hang
+                self.watchdog_kills += 1
+                log.error("the run engine process (pid %s) did not answer its heartbeat in %g s: killed; a new one "
+                          "starts and resumes the runs", process.pid, self.watchdog_s)
+                self._kill(process)
+            except Exception:  # noqa: BLE001 - an error answer is an answer: the engine is alive
+                pass
+
+    def _kill(self, process: subprocess.Popen | None = None) -> None:
+        process = process or self._process
+        if process is not None and process.poll() is None:
+            try:
+                process.kill()
+            except OSError:
+                pass
 
     # ----- the supervisor: one engine process at a time, restarted if it ends ---------------------------
     def _supervise(self) -> None:
@@ -178,7 +229,7 @@ class EngineProcess:
                 pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL)
         finally:
             theirs.close()
-        self._sock, self.pid = mine, process.pid
+        self._sock, self.pid, self._process = mine, process.pid, process
         try:
             mine.sendall(encode({"db_path": str(self.db_path), "stations": [asdict(s) for s in self.stations],
                                  "resume_unfinished": self.resume_unfinished}))
@@ -222,3 +273,17 @@ class EngineProcess:
                                       "message": "the run engine process ended during the request; its runs "
                                                  "resume when it restarts (in a few seconds): try again"}}
             item.done.set()
+
+
+def _watchdog_s() -> float:
+    """WATCHDOG_S, or $RIG_ENGINE_WATCHDOG_S (seconds, positive) where a test or a slow machine sets another."""
+    text = os.environ.get(WATCHDOG_ENV, "").strip()
+    if not text:
+        return WATCHDOG_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = 0.0
+    if not value > 0:
+        raise ValueError(f"{WATCHDOG_ENV}={text!r}: give the engine watchdog's timeout as a positive number of seconds")
+    return value
