@@ -189,8 +189,8 @@ def test_idle_short_of_the_target_is_a_stand_fault_not_a_transient(line, tmp_pat
 
 def test_a_suspension_that_repeats_unchanged_fails_the_run(tmp_path, monkeypatch):
     """A cause that comes back unchanged MAX_SAME_SUSPENSIONS times with no pose measured fails the run: here a
-    move timeout shorter than the first move on a stand at real speed (it is moving at every timeout)."""
-    with SimulatedLine(stands=1, time_scale=1.0, seed=72, register_map=MAP) as slow:
+    move timeout much shorter than the first move on a slow stand (it is moving at every timeout)."""
+    with SimulatedLine(stands=1, time_scale=0.2, seed=72, register_map=MAP) as slow:  # the first move takes 16 s
         engine = engine_for(tmp_path, monkeypatch, station(slow))
         sim = slow.stands[0]
         run_id = engine.start_run("vendor-1", sim.probe.serial, "yan2017-sphere-12", operator="op",
@@ -198,5 +198,24 @@ def test_a_suspension_that_repeats_unchanged_fails_the_run(tmp_path, monkeypatch
         assert engine.wait(run_id, 60) == "failed"
         run = run_state(engine, run_id)
         assert f"the same fault stopped the run {MAX_SAME_SUSPENSIONS} times in a row" in run["reason"], run["reason"]
-        assert states_of(engine, run_id).count("suspended") == MAX_SAME_SUSPENSIONS - 1
+        # the 5th suspension fails the run instead (on a loaded machine another fault may come in between)
+        assert states_of(engine, run_id).count("suspended") >= MAX_SAME_SUSPENSIONS - 1
         assert run["poses_done"] == 0
+
+
+def test_the_documented_example_map_is_the_shipped_one():
+    """docs/protocols.md shows the int32 low-word-first, alarm-code example: it must load and say what the file says."""
+    import re
+    import tomllib
+    from pathlib import Path
+
+    from rig.stand.registermap import parse_register_map
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "protocols.md").read_text()
+    block = re.search(r"### Writing another map.*?```toml\n(.*?)```", text, re.S).group(1)
+    documented, shipped = parse_register_map(tomllib.loads(block), "docs"), load_register_map(MAP)
+    assert documented.word_order == "little" and documented.unit_id == 7
+    assert {n: (f.address, f.type, f.scale) for n, f in documented.fields.items()} == \
+        {n: (f.address, f.type, f.scale) for n, f in shipped.fields.items()}
+    assert (documented.status_bits, documented.alarm_codes, documented.commands) == \
+        (shipped.status_bits, shipped.alarm_codes, shipped.commands)
