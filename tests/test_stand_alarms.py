@@ -219,3 +219,15 @@ def test_the_documented_example_map_is_the_shipped_one():
         {n: (f.address, f.type, f.scale) for n, f in shipped.fields.items()}
     assert (documented.status_bits, documented.alarm_codes, documented.commands) == \
         (shipped.status_bits, shipped.alarm_codes, shipped.commands)
+
+
+def test_an_unlisted_alarm_code_reaches_an_ascii_driver_too(line):
+    """The simulator's ASCII side sends an alarm name without spaces (`code_9`): the line stays parseable."""
+    from rig.stand import open_stand as open_any
+
+    fault(line, "alarm_code", 9)
+    with open_any(f"ascii://{line.endpoints()['stands'][0]['ascii']}") as stand:
+        assert stand.read_state().alarms == ["code_9"]
+        with pytest.raises(StandAlarm, match=r"alarm code 9 \(a code the register map"):
+            stand.move_to(5.0, 0.0)
+            stand.wait_in_position(5, 0.01, 0.0)

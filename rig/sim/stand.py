@@ -266,7 +266,8 @@ class SimulatedStand:
             positions = state["positions_deg"]
             return reply.format(inclination_deg=positions["inclination"], toolface_deg=positions["toolface"],
                                 azimuth_deg=positions["azimuth"], moving=int(state["moving"]),
-                                in_position=int(state["in_position"]), alarms=",".join(state["alarms"]) or "-")
+                                in_position=int(state["in_position"]),
+                                alarms=",".join(a.replace(" ", "_") for a in state["alarms"]) or "-")
         if command == "stop":
             self.stop()
         elif command == "home":

@@ -32,8 +32,9 @@ ALARM_WORDS = {
 
 def alarm_in_words(kind: str, axis: str | None = None) -> str:
     """``estop`` -> "the E-stop is pressed"; an unlisted code N -> "alarm code N, not listed in the map"."""
-    if kind.startswith("code ") and kind[5:].isdigit():
-        words = f"alarm code {kind[5:]} (a code the register map's [alarm_codes] does not list)"
+    code = kind.replace("_", " ")  # "code 9", or "code_9" as a line protocol that splits on spaces sends it
+    if code.startswith("code ") and code[5:].isdigit():
+        words = f"alarm code {code[5:]} (a code the register map's [alarm_codes] does not list)"
     else:
         words = ALARM_WORDS.get(kind, kind.replace("_", " "))
     return words + (f" on the {axis} axis" if axis else "")
