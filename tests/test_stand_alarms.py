@@ -231,3 +231,16 @@ def test_an_unlisted_alarm_code_reaches_an_ascii_driver_too(line):
         with pytest.raises(StandAlarm, match=r"alarm code 9 \(a code the register map"):
             stand.move_to(5.0, 0.0)
             stand.wait_in_position(5, 0.01, 0.0)
+
+
+def test_an_estop_while_suspended_ends_the_run_at_once(line, tmp_path, monkeypatch):
+    """Suspended because the probe is away: an E-stop meanwhile fails the run at the next try, naming it."""
+    engine = engine_for(tmp_path, monkeypatch, station(line))
+    sim = line.stands[0]
+    run_id = engine.start_run("vendor-1", sim.probe.serial, "yan2017-sphere-12", operator="op", options=OPTIONS)
+    wait_for(lambda: run_state(engine, run_id)["poses_done"] >= 1, 60, "1 pose")
+    fault(line, "probe_disconnect", True)
+    wait_for(lambda: run_state(engine, run_id)["state"] == "suspended", 30, "the run to suspend")
+    fault(line, "estop", True)
+    assert engine.wait(run_id, 30) == "failed"
+    assert "the E-stop is pressed" in run_state(engine, run_id)["reason"]

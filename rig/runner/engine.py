@@ -34,7 +34,7 @@ from rig.runner.finish import finish_run, fit_calibration, outliers
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan
-from rig.stand.base import Stand, WaitCancelled
+from rig.stand.base import Stand, WaitCancelled, alarm_error
 from rig.store import (
     TERMINAL_STATES,
     append_event,
@@ -447,8 +447,12 @@ class _RunExecution:
             self.control.wait(self.options.scaled(delay))
             self.control.raise_if_aborted()
             try:
+                if self.stand is None:
+                    self.stand = self.binding.open_stand()
+                state = self.stand.read_state()
+                if state.alarms:  # an E-stop while suspended (the probe away, say) ends the run now, not later
+                    raise alarm_error(self.stand.name, state.alarms)
                 self._open_devices()
-                self.stand.read_state()
                 if not journaled:  # the database was the fault: the record gets the suspension now, in order
                     self._set_state("suspended", reason=reason,
                                     detail={"suspended_at": suspended_at, "journaled_late": True})
