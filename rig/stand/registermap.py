@@ -310,8 +310,12 @@ def parse_register_map(data: dict, source: str = "<dict>") -> RegisterMap:
         if code in alarm_codes:
             raise RegisterMapError(f"{source}: [alarm_codes] code {code} is listed twice")
         alarm_codes[code] = alarm_name(value, f"{source}: [alarm_codes] {key}")
-    commands = {k: integer(v, f"{source}: commands.{k}", 1, 0xFFFF)
-                for k, v in table(data, "commands", source).items()}
+    commands = {}
+    for k, v in table(data, "commands", source).items():
+        if v == 0 and not isinstance(v, bool):
+            raise RegisterMapError(f"{source}: commands.{k} = 0: 0 is no command (the register reads 0 once a command "
+                                   f"is accepted); a stand without {k} leaves the key out")
+        commands[k] = integer(v, f"{source}: commands.{k}", 1, 0xFFFF)
     _known_keys(commands, COMMANDS, f"{source}: [commands]")
     for label, names, bits in (("status_bits", REQUIRED_STATUS_BITS, status_bits),
                                ("commands", REQUIRED_COMMANDS, commands)):
