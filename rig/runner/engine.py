@@ -9,14 +9,17 @@ States: queued → running ⇄ paused / suspended → completed | failed | abort
 - suspended: a device stopped answering (DeviceTimeout, LinkLost) or the database refused a write
   (disk full, read-only); the run asks again with a growing interval, or at once when an operator
   resumes it, and goes on where it stopped.
-- failed: something a retry cannot fix (an alarm such as E-stop, a probe that never settles, the
-  wrong probe, data that cannot determine the model), with the reason.
+- failed: something a retry cannot fix (an alarm such as E-stop, a stand idle short of its target,
+  a probe that never settles, the wrong probe, data that cannot determine the model), with the
+  reason; and a device fault that comes back unchanged MAX_SAME_SUSPENSIONS times in a row with no
+  pose measured in between (a cycle of suspend and resume is a fault, not a transient).
 - aborted: an operator said so. Whatever ends a run, the stand is commanded to stop.
 """
 
 from __future__ import annotations
 
 import logging
+import re
 import sqlite3
 import threading
 import time
@@ -32,7 +35,7 @@ from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan
 from rig.runner.transitions import InvalidTransition
-from rig.stand.base import Stand, WaitCancelled
+from rig.stand.base import Stand, WaitCancelled, alarm_error
 from rig.store import (
     STANDLESS_STATES,
     append_event,
@@ -52,6 +55,9 @@ log = logging.getLogger(__name__)
 
 #: Errors after which the run waits and tries again, instead of failing.
 TRANSIENT_ERRORS = (DeviceTimeout, LinkLost, sqlite3.OperationalError)
+#: A device fault (timeout, lost link) that suspends the run this many times in a row, unchanged and with no
+#: pose committed in between, fails the run (docs/runner.md): the stand or probe cycles, it does not recover.
+MAX_SAME_SUSPENSIONS = 5
 #: First and longest wait between two tries to open the database for a run thread, in seconds.
 OPEN_RETRY_S, OPEN_RETRY_MAX_S = 0.2, 5.0
 
@@ -414,13 +420,26 @@ class _RunExecution:
             self._set_state("running", reason="resumed by an operator")
 
     def _with_retries(self, step: Callable[[], None]) -> None:
-        """Run ``step``; on a transient fault suspend, wait for the devices (or the database), go on."""
+        """Run ``step``; on a transient fault suspend, wait for the devices (or the database), go on.
+
+        A device fault whose cause comes back unchanged (same kind, same text but for its numbers)
+        MAX_SAME_SUSPENSIONS times in a row, with no pose committed in between, fails the run.
+        """
+        last_cause, repeats = None, 0
         while True:
             try:
                 return step()
             except TRANSIENT_ERRORS as error:
                 self._close_devices()
-                self._suspend(_reason(error))
+                reason = _reason(error)
+                if isinstance(error, DeviceError):
+                    cause = (type(error).__name__, _NUMBERS.sub("#", reason), len(self.pose_seconds))
+                    repeats = repeats + 1 if cause == last_cause else 1
+                    last_cause = cause
+                    if repeats >= MAX_SAME_SUSPENSIONS:
+                        raise RepeatedFault(f"the same fault stopped the run {repeats} times in a row with no "
+                                            f"pose measured in between: {reason}") from None
+                self._suspend(reason)
 
     def _suspend(self, reason: str) -> None:
         suspended_at = utc_now()
@@ -430,8 +449,12 @@ class _RunExecution:
             self.control.wait(self.options.scaled(delay))
             self.control.raise_if_aborted()
             try:
+                if self.stand is None:
+                    self.stand = self.binding.open_stand()
+                state = self.stand.read_state()
+                if state.alarms:  # an E-stop while suspended (the probe away, say) ends the run now, not later
+                    raise alarm_error(self.stand.name, state.alarms)
                 self._open_devices()
-                self.stand.read_state()
                 if not journaled:  # the database was the fault: the record gets the suspension now, in order
                     self._set_state("suspended", reason=reason,
                                     detail={"suspended_at": suspended_at, "journaled_late": True})
@@ -524,6 +547,13 @@ class WrongProbe(DeviceError):
 
 class _Shutdown(Exception):
     pass
+
+
+class RepeatedFault(RuntimeError):
+    """A device fault came back unchanged MAX_SAME_SUSPENSIONS times in a row: the run fails instead of cycling."""
+
+
+_NUMBERS = re.compile(r"[-+]?\d+(?:\.\d+)?")
 
 
 def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, settle_attempts: int) -> dict:
