@@ -16,13 +16,13 @@ import numpy as np
 
 from rig.calibration.magnetic import ProbeCalibration, SurveyDecisionRule, fit_magnetometer_at_angles, verify_survey
 from rig.calibration.models import get_model
-from rig.calibration.solver import CalibrationError, fit_at_angles
+from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG, CalibrationError, fit_at_angles
 from rig.calibration.verification import DecisionRule, verify
 from rig.certificates.issue import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
 from rig.runner.transitions import InvalidTransition
-from rig.store import append_event, committed_values, run_state, store_solution, write_transaction
+from rig.store import append_event, committed_values, get_stand, run_state, store_solution, write_transaction
 
 
 @dataclass
@@ -45,6 +45,21 @@ class _Readings:
                                    "calibrated (start the run without field_nT and dip_deg)")
         return np.array([[row[name] for name in names] for row in self.rows], dtype=float)
 
+    def standard_errors(self, names: tuple[str, str, str]) -> np.ndarray | None:
+        """Each mean reading's standard error (spread / sqrt(samples)), or None where a pose lacks its spread."""
+        stds = [row.get(f"{name}_std") for row in self.rows for name in names]
+        counts = [row.get("count") for row in self.rows]
+        if any(v is None for v in stds) or any(not c for c in counts):
+            return None
+        spread = np.array(stds, dtype=float).reshape(len(self.rows), len(names))
+        return spread / np.sqrt(np.array(counts, dtype=float))[:, None]
+
+
+def _stand_accuracy_deg(db, run_id: int) -> float:
+    """The stand's attitude accuracy from its record, for the fit's plausibility check (the TX-3S ±0.05° without one)."""
+    accuracy = get_stand(db, run_state(db, run_id)["stand_id"]).get("reference_uncertainty_deg")
+    return float(accuracy) if accuracy else DEFAULT_STAND_ACCURACY_DEG
+
 
 def _readings_of(db, run_id: int, indices: list[int]) -> _Readings:
     wanted = set(indices)
@@ -62,7 +77,9 @@ def fit_calibration(db, run_id: int, plan: RunPlan, options: RunOptions) -> Prob
     inclination, toolface = readings.column("inclination_deg"), readings.column("toolface_deg")
     accelerometer = fit_at_angles(get_model(options.model), inclination, toolface, readings.vectors(("ax", "ay", "az")),
                                   g0=options.g0, positions=readings.positions,
-                                  outlier_threshold=options.outlier_threshold)
+                                  outlier_threshold=options.outlier_threshold,
+                                  reading_noise=readings.standard_errors(("ax", "ay", "az")),
+                                  stand_accuracy_deg=_stand_accuracy_deg(db, run_id))
     magnetometer = None
     if options.calibrates_magnetometer:
         magnetometer = fit_magnetometer_at_angles(

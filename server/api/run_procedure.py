@@ -10,6 +10,7 @@ from fastapi import HTTPException
 
 from rig import procedures as procedure_files
 from rig.procedures import DEFAULT_PROCEDURE, Procedure
+from rig.stations import has_reference_record
 from rig.store import NotFound, get_stand, get_user
 from rig.store.procedures import get_procedure, list_procedures
 
@@ -55,8 +56,7 @@ def _shown(text: str) -> str:
 
 def check_stand_for(db, stand_id: str, procedure: Procedure) -> None:
     """Refuse a stand the procedure may not use: no reference calibration on record (unless allowed)."""
-    stand = get_stand(db, stand_id)
-    if not procedure.allow_unreferenced_stand and not stand.get("reference_certificate"):
+    if not procedure.allow_unreferenced_stand and not has_reference_record(get_stand(db, stand_id)):
         raise HTTPException(409, f"stand {stand_id} has no reference calibration on record, and procedure "
                                  f"{procedure.name} needs one: an admin records the stand's reference certificate")
 
