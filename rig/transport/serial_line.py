@@ -28,10 +28,12 @@ class SerialLine:
     """One serial port opened lazily; ``exchange`` and ``read_line`` are the only ways to use it."""
 
     def __init__(self, url: str, device: str, baud: int = 115200, timeout_s: float = DEFAULT_TIMEOUT_S,
-                 terminator: bytes = b"\r\n"):
+                 terminator: bytes = b"\r\n", parity: str = "N", stop_bits: float = 1):
         self.url = url
         self.device = device
         self.baud = baud
+        self.parity = parity  # pyserial's letters: N, E, O, M, S
+        self.stop_bits = stop_bits
         self.timeout_s = timeout_s
         self.terminator = terminator
         self.lock = threading.RLock()
@@ -43,7 +45,8 @@ class SerialLine:
             return self._port
         try:
             port = serial.serial_for_url(self.url, baudrate=self.baud, timeout=self.timeout_s,
-                                         write_timeout=self.timeout_s, do_not_open=True)
+                                         write_timeout=self.timeout_s, parity=self.parity, stopbits=self.stop_bits,
+                                         do_not_open=True)
             port.open()
         except (serial.SerialException, OSError, ValueError) as error:
             raise LinkLost(self.device, f"cannot open {self.url}: {error}") from None
@@ -85,6 +88,14 @@ class SerialLine:
             self._received = b""
             self._port_call("write to", lambda: port.write(text.encode("ascii") + self.terminator))
             self._port_call("write to", port.flush)
+
+    def discard_input(self) -> None:
+        """Drop what has arrived and was not read yet: a streaming device's backlog. The next line read may
+        be the tail of one cut by the discard, so a caller that cares reads and drops one line."""
+        with self.lock:
+            port = self._open()
+            self._port_call("discard input of", port.reset_input_buffer)
+            self._received = b""
 
     def read_line(self, timeout_s: float | None = None) -> str:
         """One line without its terminator; DeviceTimeout if none completes within ``timeout_s``."""
