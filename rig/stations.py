@@ -22,7 +22,7 @@ import tomllib
 from dataclasses import dataclass, field
 from datetime import date, timedelta
 from pathlib import Path
-from urllib.parse import parse_qsl, urlencode
+from urllib.parse import parse_qsl, quote, urlencode
 
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
@@ -94,9 +94,31 @@ def load_stations(path: str | Path) -> list[Station]:
                 raise StationsError(f"{path}: stand {stand_id}: reference_due_date {due!r} is not YYYY-MM-DD") from None
         record = {key: (str(entry[key]) if key == "reference_due_date" else entry[key])
                   for key in RECORD_KEYS if key in entry}
-        options = {k: v for k, v in entry.items() if k not in RECORD_KEYS and k not in ("url", "probe")}
-        stations.append(Station(stand_id, entry["url"], entry["probe"], record, options))
+        options = {k: v for k, v in entry.items() if k not in RECORD_KEYS and k not in ("url", "probe", "probe_format")}
+        probe = entry["probe"]
+        if "probe_format" in entry:
+            probe = probe_url_with_format(path, stand_id, probe, entry["probe_format"])
+        stations.append(Station(stand_id, entry["url"], probe, record, options))
     return stations
+
+
+def probe_url_with_format(path: Path, stand_id: str, probe_url: str, probe_format) -> str:
+    """The probe URL with ``format=`` the station's probe format: a file relative to the stations file, or
+    a shipped format's name; loaded here, so a wrong format is refused before any run."""
+    from rig.probe import ProbeFormatError, load_probe_format
+
+    where = f"{path}: stand {stand_id}: probe_format"
+    if not isinstance(probe_format, str) or not probe_format:
+        raise StationsError(f"{where} must be the name or path of a probe format file, not {probe_format!r:.40}")
+    if "format=" in probe_url.partition("?")[2]:
+        raise StationsError(f"{where} and a format= in the probe URL: give one of the two")
+    beside = Path(path).parent / probe_format
+    chosen = str(beside.resolve()) if beside.is_file() else probe_format
+    try:
+        load_probe_format(chosen)
+    except ProbeFormatError as error:
+        raise StationsError(f"{where}: {error}") from None
+    return f"{probe_url}{'&' if '?' in probe_url else '?'}format={quote(chosen, safe='/')}"
 
 
 def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tcp",),

@@ -1,4 +1,5 @@
-"""Device commands: `rig sim`, `rig stand status|move|stop|home STAND`, `rig probe read|identify PROBE`.
+"""Device commands: `rig sim`, `rig stand status|move|stop|home STAND`, `rig probe read|identify PROBE`,
+`rig probe drivers`.
 
 STAND and PROBE are URLs (see rig.stand.open_stand / rig.probe.open_probe) or names from a stands
 config file (TOML: [stands.NAME] url = "...", [probes.NAME] url = "..."; or a stations file, whose stand
@@ -37,6 +38,9 @@ def register(subparsers) -> None:
                      help="probes with a magnetometer too (channels bx, by, bz in nT)")
     sim.add_argument("--field-nt", type=float, default=None, help="the site's total field, nT (with --magnetometer)")
     sim.add_argument("--dip-deg", type=float, default=None, help="the site's dip, degrees (with --magnetometer)")
+    sim.add_argument("--probe-format", default=None, metavar="FILE",
+                     help="the probes speak this probe format (a shipped name such as vendor-c, or a TOML path; "
+                          "it needs a [simulator] table) instead of the project's own sentences")
     sim.set_defaults(handler=run_sim)
 
     stand = subparsers.add_parser("stand", help="talk to a stand: status, move, stop, home")
@@ -58,16 +62,23 @@ def register(subparsers) -> None:
             sub.add_argument("--dwell", type=float, default=0.2, metavar="S")
         sub.set_defaults(handler=run_stand)
 
-    probe = subparsers.add_parser("probe", help="talk to a probe: identify, read")
+    probe = subparsers.add_parser("probe", help="talk to a probe: identify, read; list the probe drivers")
     probe_actions = probe.add_subparsers(dest="action", metavar="ACTION", required=True)
     for action, help_text in (("read", "sample N readings and print their statistics"),
                               ("identify", "print serial, firmware and channels")):
         sub = probe_actions.add_parser(action, help=help_text)
         sub.add_argument("probe", metavar="PROBE", help="URL (serial:///dev/pts/9, socket://HOST:PORT) or name")
         _device_options(sub)
+        sub.add_argument("--format", default=None, metavar="FILE",
+                         help="probe format file or shipped name (default: the URL's ?format=, else rig-sentences)")
         if action == "read":
             sub.add_argument("--count", type=int, default=64, help="readings to average (default 64)")
+            sub.add_argument("--raw", action="store_true",
+                             help="print every line sent and received, and how the format parsed it")
         sub.set_defaults(handler=run_probe)
+    drivers = probe_actions.add_parser("drivers", help="list the probe and stand drivers: built in, formats, plugins")
+    drivers.add_argument("--json", action="store_true", help="machine-readable output")
+    drivers.set_defaults(handler=run_probe_drivers)
 
 
 def _device_options(parser) -> None:
@@ -91,7 +102,11 @@ def load_devices_config(path: str | None) -> dict | None:
     probes = config.setdefault("probes", {})
     for name, entry in (config.get("stands") or {}).items():
         if isinstance(entry, dict) and isinstance(entry.get("probe"), str):
-            probes.setdefault(name, entry["probe"])
+            probe = entry["probe"]
+            if "probe_format" in entry:  # relative to the stations file, as rig calibrate and rig serve read it
+                from rig.stations import probe_url_with_format
+                probe = probe_url_with_format(Path(path), name, probe, entry["probe_format"])
+            probes.setdefault(name, probe)
     return config
 
 
@@ -135,14 +150,29 @@ def _print_state(name: str, state, as_json: bool) -> None:
 def run_probe(args) -> int:
     from rig.probe import open_probe
 
-    probe = open_probe(args.probe, load_devices_config(args.config), timeout_s=args.timeout)
+    options = {"format": args.format} if args.format else {}
+    probe = open_probe(args.probe, load_devices_config(args.config), timeout_s=args.timeout, **options)
+    raw = getattr(args, "raw", False)
+    if raw:
+        if not hasattr(probe, "trace"):
+            probe.close()
+            raise CommandError(f"{probe.name}: --raw shows the lines of a probe format; this driver has none")
+        probe.trace = []
+    identity = sample = None
+    failure = None
     try:
         identity = probe.identify()
         sample = probe.sample(args.count) if args.action == "read" else None
     except DeviceError as error:
-        raise CommandError(str(error)) from None
+        failure = str(error)
     finally:
         probe.close()
+    if raw:
+        _print_trace(probe, identity, args.json)
+    if failure is not None:
+        raise CommandError(failure)
+    if raw:
+        return 0
     if args.json:
         data = {"serial": identity.serial, "firmware": identity.firmware, "channels": identity.channels,
                 "sample_rate_hz": identity.sample_rate_hz}
@@ -151,13 +181,81 @@ def run_probe(args) -> int:
                         stationary=sample.stationary, spread_g=sample.spread_g, drift_g=sample.drift_g)
         print(json.dumps(data))
         return 0
-    print(f"probe {identity.serial}  firmware {identity.firmware}  channels {', '.join(identity.channels)}")
+    print(f"probe {identity.serial}  firmware {identity.firmware or '-'}  channels {', '.join(identity.channels)}")
     if sample is not None:
         for name, stats in sample.channels.items():
             print(f"  {name:14s} mean {stats.mean:+.6f}  std {stats.std:.6f}  n {stats.count}")
         rejected = ", ".join(f"{k} {v}" for k, v in sample.rejected.items())
         verdict = "stationary" if sample.stationary else "NOT stationary"
         print(f"  {verdict} (spread {sample.spread_g:.6f} g, drift {sample.drift_g:.6f} g); rejected: {rejected}")
+    return 0
+
+
+def _print_trace(probe, identity, as_json: bool) -> None:
+    """Every line of the exchange, in order: what was sent, what came back, and what the format made of it."""
+    channels = identity.channels if identity is not None else list(probe.format.channels)
+    if as_json:
+        for direction, text, parsed in probe.trace:
+            entry = {"direction": {">": "sent", "<": "received", "!": "timeout"}[direction], "line": text}
+            if parsed is not None:
+                entry.update(kind=parsed.kind, reason=parsed.reason or None, detail=parsed.detail or None,
+                             groups=parsed.groups or None,
+                             values=dict(zip(channels, parsed.values)) if parsed.kind == "frame" else None)
+            print(json.dumps({k: v for k, v in entry.items() if v is not None}))
+        return
+    print(f"format {probe.format.name} ({probe.format.source}), {probe.format.mode} mode")
+    for direction, text, parsed in probe.trace:
+        if parsed is None:
+            print(f"> {text!r}" if direction == ">" else f"! {text}")
+            continue
+        if parsed.kind == "frame":
+            meaning = "frame    " + "  ".join(f"{n}={v:.6g}" for n, v in zip(channels, parsed.values))
+        elif parsed.kind == "rejected":
+            meaning = f"REJECTED ({parsed.reason}) {parsed.detail}"
+        elif parsed.kind == "skipped":
+            meaning = f"skipped  {parsed.detail}"
+        else:
+            meaning = f"{parsed.kind:8s} " + "  ".join(f"{k}={v}" for k, v in parsed.groups.items())
+        shown = f"< {text!r}" if parsed.kind != "skipped" else "< ..."
+        print(f"{shown:44s} {meaning}")
+
+
+def run_probe_drivers(args) -> int:
+    from rig.probe import BUILTIN_SCHEMES, PLUGIN_GROUP
+    from rig.probe.probe_format import FORMATS_DIR, load_probe_format, shipped_formats
+    from rig.stand import SCHEMES as STAND_SCHEMES
+    from rig.transport.plugins import describe, installed
+
+    formats = []
+    for name in shipped_formats():
+        try:
+            loaded = load_probe_format(name)
+            formats.append({"name": name, "device": loaded.name, "mode": loaded.mode,
+                            "path": str(FORMATS_DIR / f"{name}.toml")})
+        except ValueError as error:  # a broken shipped file is shown, not hidden
+            formats.append({"name": name, "error": str(error)})
+    data = {"probes": {"built_in": [f"{s}://" for s in BUILTIN_SCHEMES], "formats": formats,
+                       "plugins": [describe(e) for e in installed(PLUGIN_GROUP).values()]},
+            "stands": {"built_in": [f"{s}://" for s in STAND_SCHEMES],
+                       "plugins": [describe(e) for e in installed("rig.stands").values()]}}
+    if args.json:
+        print(json.dumps(data))
+        return 0
+    print("probe drivers")
+    print(f"  built in: {', '.join(data['probes']['built_in'])}  (any probe format: ?format=NAME_OR_PATH)")
+    for entry in formats:
+        detail = entry.get("error") or f"{entry['device']}, {entry['mode']} mode"
+        print(f"  format {entry['name']:16s} {detail}")
+    for kind in ("probes", "stands"):
+        if kind == "stands":
+            print("stand drivers")
+            print(f"  built in: {', '.join(data['stands']['built_in'])}")
+        plugins = data[kind]["plugins"]
+        if not plugins:
+            print(f"  plugins (entry points rig.{kind}): none installed")
+        for plugin in plugins:
+            print(f"  plugin {plugin['scheme'] + '://':16s} {plugin['object']}  from {plugin['package']} "
+                  f"{plugin['version']}".rstrip())
     return 0
 
 
@@ -170,7 +268,8 @@ def run_sim(args) -> int:
         raise CommandError("--field-nt and --dip-deg describe the field a magnetometer sees: add --magnetometer")
     line = SimulatedLine(args.stands, args.modbus_port, args.time_scale, args.seed, probe_port=args.probe_port,
                          control_port=args.control_port, register_map=args.map, command_set=args.commands,
-                         magnetometer=args.magnetometer, field_nT=args.field_nt, dip_deg=args.dip_deg)
+                         magnetometer=args.magnetometer, field_nT=args.field_nt, dip_deg=args.dip_deg,
+                         probe_format=args.probe_format)
     for stand, name, value in faults:  # before serving, so the first request already sees them
         line.set_fault(stand, name, value)
     stop = threading.Event()

@@ -50,7 +50,12 @@ class SerialProbe(Probe):
         self.line.write_line(text)
 
     def _next(self, timeout_s: float, channels) -> Parsed:
-        text = self.line.read_line(timeout_s)
+        try:
+            text = self.line.read_line(timeout_s)
+        except DeviceTimeout as error:  # the trace shows what did arrive: often a line end other than the format's
+            if self.trace is not None and len(self.trace) < TRACE_LIMIT:
+                self.trace.append(("!", str(error), None))
+            raise
         parsed = self.format.parse(text, channels)
         if self.trace is not None and len(self.trace) < TRACE_LIMIT:
             self.trace.append(("<", text, parsed))

@@ -15,8 +15,10 @@ import math
 import threading
 
 from rig.calibration.simprobe import SimulatedProbe
+from rig.probe.probe_format import DEFAULT_FORMAT, load_probe_format
 from rig.sim.control import ControlServer
 from rig.sim.line_servers import AsciiStandProtocol, ProbeProtocol, PtyLineServer, TcpLineServer
+from rig.sim.stream_probe import FormatProbeProtocol
 from rig.sim.modbus_servers import ModbusRtuServer, ModbusTcpServer
 from rig.sim.stand import SimClock, SimulatedStand
 from rig.stand.commandset import load_command_set
@@ -37,7 +39,7 @@ class SimulatedLine:
     def __init__(self, stands: int = 1, modbus_port: int = 0, time_scale: float = 1.0, seed: int = 1, *,
                  probe_port: int | None = None, control_port: int = 0, register_map: str = "tx3s",
                  command_set: str = "tx3s-ascii", host: str = "127.0.0.1", magnetometer: bool = False,
-                 field_nT: float | None = None, dip_deg: float | None = None):
+                 field_nT: float | None = None, dip_deg: float | None = None, probe_format: str | None = None):
         if not 1 <= stands <= 64:
             raise ValueError(f"a simulated line has 1 to 64 stands, not {stands}")
         self.host = host
@@ -55,6 +57,10 @@ class SimulatedLine:
                                       SimulatedProbe.random(seed + k, serial=f"SIM{seed + k:05d}"),
                                       magnetometer=magnetometer, **site)
                        for k in range(stands)]
+        # the probes speak the project's own sentences, or the format file's [simulator] lines (rig.sim.stream_probe)
+        self.probe_format = None if probe_format in (None, "", DEFAULT_FORMAT) else load_probe_format(probe_format)
+        if self.probe_format is not None:
+            FormatProbeProtocol(self.stands[0], self.probe_format)  # refuses a format it cannot serve, before start
         self._servers: list = []
         self._per_stand: list[dict] = []
         self._bus = None
@@ -107,7 +113,8 @@ class SimulatedLine:
             rtu = await self._start(ModbusRtuServer({stand.unit_id: stand}))
             ascii_pty = await self._start(PtyLineServer(AsciiStandProtocol(stand)))
             ascii_tcp = await self._start(TcpLineServer(AsciiStandProtocol(stand), self.host, 0))
-            probe_protocol = ProbeProtocol(stand)
+            probe_protocol = (ProbeProtocol(stand) if self.probe_format is None
+                              else FormatProbeProtocol(stand, self.probe_format))
             probe_pty = await self._start(PtyLineServer(probe_protocol))
             probe_tcp = await self._start(TcpLineServer(
                 probe_protocol, self.host, self.probe_port + k if self.probe_port else 0,
@@ -156,7 +163,8 @@ class SimulatedLine:
             })
         return {"stands": stands, "modbus_rtu_bus": self._bus.path if self._bus else None,
                 "control": f"{self.host}:{self._control.port}" if self._control else None,
-                "time_scale": self.time_scale, "register_map": self.stands[0].map.source}
+                "time_scale": self.time_scale, "register_map": self.stands[0].map.source,
+                "probe_format": self.probe_format.source if self.probe_format is not None else None}
 
     def stand(self, key) -> SimulatedStand:
         """A stand by id ("sim-2"), 1-based number (2 or "2"), or the only one when key is None."""

@@ -16,11 +16,17 @@ TERMINATOR = b"\r\n"
 
 
 class LineSession:
-    """Bytes in, lines to ``protocol.line(text, session)``; ``send`` writes one line out."""
+    """Bytes in, lines to ``protocol.line(text, session)``; ``send`` writes one line out.
 
-    def __init__(self, protocol, write):
+    A protocol may have a ``terminator`` (default CR LF) and a ``connected(session)`` method, called
+    when a client connects (TCP) or the pty opens: a streaming probe starts there. ``pending``
+    tells how many bytes wait unsent (TCP), so a stream can drop lines nobody reads."""
+
+    def __init__(self, protocol, write, pending=lambda: 0):
         self.protocol = protocol
         self._write = write
+        self.pending = pending
+        self.terminator = getattr(protocol, "terminator", TERMINATOR)
         self._buffer = b""
         self.closed = False
 
@@ -36,7 +42,17 @@ class LineSession:
 
     def send(self, text: str) -> None:
         if not self.closed:
-            self._write(text.encode("ascii", errors="replace") + TERMINATOR)
+            self._write(text.encode("ascii", errors="replace") + self.terminator)
+
+    def send_lines(self, lines: list[str]) -> None:
+        """Several lines in one write: a batch of streamed frames."""
+        if not self.closed and lines:
+            self._write(b"".join(line.encode("ascii", errors="replace") + self.terminator for line in lines))
+
+    def connected(self) -> None:
+        hook = getattr(self.protocol, "connected", None)
+        if hook is not None:
+            hook(self)
 
 
 class AsciiStandProtocol:
@@ -155,6 +171,7 @@ class PtyLineServer:
 
     async def start(self) -> None:
         self.port.start(asyncio.get_running_loop())
+        self.session.connected()
 
     async def stop(self) -> None:
         self.session.closed = True
@@ -192,7 +209,8 @@ class TcpLineServer:
             writer.close()
             return
         self._writers.add(writer)
-        session = LineSession(self.protocol, writer.write)
+        session = LineSession(self.protocol, writer.write, writer.transport.get_write_buffer_size)
+        session.connected()
         try:
             while not self.refuse():
                 data = await reader.read(4096)
