@@ -20,6 +20,8 @@ from rig.stand.modbus_stand import ModbusStand
 from rig.stand.registermap import load_register_map
 from rig.transport.config import resolve_device
 from rig.transport.errors import DeviceError, DeviceTimeout, LinkLost
+from rig.transport.plugins import open_with_plugin
+from rig.transport.plugins import schemes as plugin_schemes
 from rig.transport.modbus import DEFAULT_RETRIES, DEFAULT_TIMEOUT_S, ModbusEndpoint, modbus_link
 from rig.transport.serial_line import SerialLine
 
@@ -62,7 +64,12 @@ def open_stand(url_or_name: str, config: dict | None = None, *, name: str | None
         line = SerialLine(port_url, stand_name, int(query.get("baud", command_set.baud)),
                           DEFAULT_TIMEOUT_S if timeout_s is None else timeout_s, command_set.terminator)
         return AsciiStand(stand_name, line, command_set, DEFAULT_RETRIES if retries is None else retries)
-    raise ValueError(f"{url}: unknown stand URL scheme {scheme!r}; use one of {', '.join(SCHEMES)}")
+    stand = open_with_plugin("rig.stands", scheme, url, Stand, name=stand_name, timeout_s=timeout_s,
+                             options={**query, **({"retries": retries} if retries is not None else {})})
+    if stand is None:  # no driver plugin (entry-point group rig.stands) serves this scheme either
+        raise ValueError(f"{url}: unknown stand URL scheme {scheme!r}; use one of {', '.join(SCHEMES)}"
+                         f"{''.join(f', {s}' for s in plugin_schemes('rig.stands'))}")
+    return stand
 
 
 def _unit(query: dict, default: int) -> int:
