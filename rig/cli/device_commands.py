@@ -244,7 +244,7 @@ def run_probe_drivers(args) -> int:
     print("probe drivers")
     print(f"  built in: {', '.join(data['probes']['built_in'])}  (any probe format: ?format=NAME_OR_PATH)")
     for entry in formats:
-        detail = entry.get("error") or f"{entry['device']}, {entry['mode']} mode"
+        detail = entry.get("error") or f"{entry['device']}, {entry['mode']} mode  {entry['path']}"
         print(f"  format {entry['name']:16s} {detail}")
     for kind in ("probes", "stands"):
         if kind == "stands":
