@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from rig.calibration.frames import gravity_vector
 from rig.cli.main import main
@@ -63,6 +65,15 @@ def test_a_reply_is_never_data_and_a_line_matching_nothing_is_rejected():
     for garbage in ("A,16384,-8192", "A,1,2,3,4,5", "B,1,2,3,4", "A,1,2,x,4", "", "SN=", "A,16384,-8192,0,251 "):
         parsed = vendor.parse(garbage)
         assert parsed.kind == "rejected" and parsed.reason == "malformed", garbage
+
+
+@given(st.text(max_size=80))
+def test_any_line_is_read_as_something_and_never_raises(text):
+    for fmt, channels in ((load_probe_format("rig-sentences"), CHANNELS), (load_probe_format("vendor-c"), None)):
+        parsed = fmt.parse(text, channels)
+        assert parsed.kind in ("frame", "identify", "end", "error", "rejected")
+        if parsed.kind == "frame":
+            assert len(parsed.values) == 4 and all(np.isfinite(parsed.values))
 
 
 def test_checksums_xor8_and_crc16_modbus_at_either_end_of_the_line():
@@ -235,6 +246,16 @@ def test_cut_lines_in_a_stream_are_rejected_and_replaced(vendor_sim, link):
     assert sample.channels["ax"].count == 128 and sample.stationary  # nothing cut was averaged in
 
 
+def test_garbage_sent_to_a_streaming_probe_leaves_it_streaming_and_answering(vendor_sim):
+    stand = vendor_sim.endpoints()["stands"][0]
+    host, port = stand["probe_tcp"].split(":")
+    with socket.create_connection((host, int(port)), timeout=2) as connection:
+        connection.sendall(b"\x00\xff garbage\nSN\nSN?SN?\n" + b"x" * 5000 + b"\n\r\n$ID*0D\r\n")
+    with open_probe(_probe_url(vendor_sim, "tcp"), name="after-garbage") as probe:
+        assert probe.identify().serial == vendor_sim.stands[0].probe.serial
+        assert probe.sample(32).channels["ax"].count == 32
+
+
 def test_a_silent_streaming_probe_is_a_timeout_and_recovers(vendor_sim):
     vendor_sim.stands[0].faults.set("probe_disconnect", True)
     with open_probe(_probe_url(vendor_sim, "pty"), name="quiet", timeout_s=0.2) as probe:
@@ -243,6 +264,7 @@ def test_a_silent_streaming_probe_is_a_timeout_and_recovers(vendor_sim):
         vendor_sim.stands[0].faults.set("probe_disconnect", False)
         assert probe.identify().serial == vendor_sim.stands[0].probe.serial
         vendor_sim.stands[0].faults.set("probe_disconnect", True)
+        time.sleep(0.1)  # lines already on their way when the probe fell silent: the sample's discard drops them
         with pytest.raises(DeviceTimeout, match=r"got 0 of 16 good readings .*timeout 48"):
             probe.sample(16)
         vendor_sim.stands[0].faults.set("probe_disconnect", False)

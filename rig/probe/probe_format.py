@@ -205,6 +205,8 @@ class ProbeFormat:
         match = self.frame_pattern.fullmatch(text)
         if match is None:
             return Parsed("rejected", reason="malformed", detail=f"matches neither the frame nor a reply: {line[:60]!r}")
+        if not channels and not self.channels:  # a frame before the identity named the channels: data, unread
+            return Parsed("frame", detail="a frame (its channels come from the identity)")
         return self._values(match, list(channels) if channels else list(self.channels), line)
 
     def _values(self, match: re.Match, channels: list[str], line: str) -> Parsed:
