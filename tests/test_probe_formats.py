@@ -256,6 +256,54 @@ def test_garbage_sent_to_a_streaming_probe_leaves_it_streaming_and_answering(ven
         assert probe.sample(32).channels["ax"].count == 32
 
 
+def test_a_vibrating_stand_never_gives_a_stationary_stream_sample(vendor_sim):
+    vendor_sim.stands[0].faults.set("vibration_g", 0.01)
+    with open_probe(_probe_url(vendor_sim, "tcp"), name="shaken") as probe:
+        sample = probe.sample(400)  # 0.2 s of a 7 Hz swing (in sim time, 50 times faster)
+    assert not sample.stationary and sample.spread_g > 0.002
+
+
+MAGNETIC = """
+[device]
+mode = "stream"
+[identify]
+command = "SN?"
+reply = 'SN=(?P<serial>\\w+)'
+[frame]
+pattern = 'M (?P<ax>\\S+) (?P<ay>\\S+) (?P<az>\\S+) (?P<bx>\\S+) (?P<by>\\S+) (?P<bz>\\S+) (?P<temperature_c>\\S+)'
+rate_hz = 1000
+[checksum]
+kind = "xor8-hex"
+separator = "*"
+[simulator]
+frame = "M {ax:.6f} {ay:.6f} {az:.6f} {bx:.1f} {by:.1f} {bz:.1f} {temperature_c:.2f}"
+identify = "SN={serial}"
+"""
+
+
+def test_a_streaming_probe_with_a_magnetometer_and_a_checksum(tmp_path):
+    path = tmp_path / "magnetic.toml"
+    path.write_text(MAGNETIC)
+    with SimulatedLine(stands=1, time_scale=TIME_SCALE, seed=8, probe_format=str(path), magnetometer=True,
+                       field_nT=50_000.0, dip_deg=60.0) as line:
+        stand = line.endpoints()["stands"][0]
+        with open_probe(f"socket://{stand['probe_tcp']}?format={path}", name="mag") as probe:
+            identity = probe.identify()
+            line.stands[0].faults.set("probe_corrupt_rate", 0.3)  # alternately a changed digit and a cut line
+            sample = probe.sample(128)
+    assert identity.channels == ["ax", "ay", "az", "bx", "by", "bz", "temperature_c"]
+    assert sample.rejected["checksum"] > 0 and sample.rejected["malformed"] > 0 and sample.stationary
+    field = np.linalg.norm([sample.channels[c].mean for c in ("bx", "by", "bz")])
+    assert field == pytest.approx(50_000.0, rel=0.05)
+
+
+def test_raw_shows_a_request_mode_exchange(sim_line_default, capsys):
+    url = f"serial://{sim_line_default.endpoints()['stands'][0]['probe']}"
+    code, out, _ = _run(capsys, "probe", "read", url, "--count", "3", "--raw")
+    assert code == 0 and "> '$ID*0D'" in out and f"> '{frames.encode('S', 3)}'" in out
+    assert len(re.findall(r"< '\$D,\d+,[^']*' +frame +ax=", out)) == 3 and re.search(r"< '\$END,3\*..' +end", out)
+
+
 def test_a_silent_streaming_probe_is_a_timeout_and_recovers(vendor_sim):
     vendor_sim.stands[0].faults.set("probe_disconnect", True)
     with open_probe(_probe_url(vendor_sim, "pty"), name="quiet", timeout_s=0.2) as probe:

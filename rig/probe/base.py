@@ -68,7 +68,14 @@ def summarise(channel_names: list[str], rows: list[list[float]], rejected: dict[
 
 
 class Probe(abc.ABC):
-    """A survey probe on a serial line. Calls block for a bounded time."""
+    """A survey probe on a serial line. Calls block for a bounded time.
+
+    The interface a driver plugin implements too (entry points ``rig.probes``, docs/probe-formats.md):
+    ``identify`` reads serial, firmware and channels (ax, ay, az at least); ``sample(n)`` returns n good
+    readings reduced by ``summarise``, taken after the call began (a streaming probe drops what it sent
+    before: the stand was still moving); ``close`` ends the connection, which the next call reopens.
+    DeviceTimeout and LinkLost say "try again later"; any other DeviceError fails the run.
+    """
 
     name: str
 
