@@ -528,12 +528,13 @@ PLUGIN_SOURCE = REPO / "tests" / "plugins" / "rig-demo-drivers"
 @pytest.fixture(scope="module")
 def plugin_path():
     """The plugin package installed with pip into a folder of its own (put on PYTHONPATH), built from a copy of
-    tests/plugins/rig-demo-drivers: the project's .venv and the source folder stay as they were."""
+    tests/plugins/rig-demo-drivers: the project's .venv and the source folder stay as they were, and with its
+    own build backend pip needs no package index (--no-index)."""
     folder = Path(tempfile.mkdtemp(prefix="rig-plugin-"))
     try:
         source = folder / "source"
         shutil.copytree(PLUGIN_SOURCE, source, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
-        result = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--disable-pip-version-check",
+        result = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index", "--disable-pip-version-check",
                                  "--target", str(folder / "site"), str(source)],
                                 capture_output=True, text=True, timeout=170)
         assert result.returncode == 0, result.stdout + result.stderr
