@@ -4,7 +4,6 @@ CLI, and calibrations through `rig calibrate --stations`, `rig serve` and a plug
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import re
@@ -228,12 +227,13 @@ def test_a_streaming_probe_is_identified_and_its_sample_is_the_pose_reached(vend
         time.sleep(0.3)
         sample = probe.sample(256)
     assert identity.serial == simulated.probe.serial and identity.channels == CHANNELS
-    assert sample.stationary and sample.channels["ax"].count == 256 and len(sample.raw) == 256
-    assert sample.rejected == {"checksum": 0, "malformed": 0, "timeout": 0}
+    summary = f"spread {sample.spread_g:.6f} drift {sample.drift_g:.6f} rejected {sample.rejected}"
+    assert sample.stationary and sample.channels["ax"].count == 256 and len(sample.raw) == 256, summary
+    assert sample.rejected == {"checksum": 0, "malformed": 0, "timeout": 0}, summary
     inclination, toolface = simulated.true_attitude_deg()
     expected = simulated.probe.truth.forward(np.atleast_2d(gravity_vector(inclination, toolface)))[0]
     tolerance = 6 * simulated.probe.noise_g / np.sqrt(256) + 1.0 / COUNTS_PER_G
-    assert np.allclose(sample.accel_mean(), expected, atol=tolerance)
+    assert np.allclose(sample.accel_mean(), expected, atol=tolerance), (sample.accel_mean(), expected, summary)
     assert sample.channels["temperature_c"].mean == pytest.approx(25.0, abs=0.5)
 
 
@@ -487,7 +487,8 @@ def test_a_probe_described_only_by_a_format_file_is_calibrated_through_rig_calib
                  env={"RIG_KEY_DIR": str(tmp_path / "keys")}, timeout_s=150)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "completed: PASS" in result.stdout
-    listed = rig("certificates", "list", "--db", str(db), "--serial", serial, env={"RIG_KEY_DIR": str(tmp_path / "keys")})
+    listed = rig("certificates", "list", "--db", str(db), "--serial", serial,
+                 env={"RIG_KEY_DIR": str(tmp_path / "keys")})
     assert re.search(rf"{serial}\s+bench-1\s+pass\s+valid", listed.stdout), listed.stdout
 
 
@@ -534,8 +535,8 @@ def plugin_path():
     try:
         source = folder / "source"
         shutil.copytree(PLUGIN_SOURCE, source, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
-        result = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index", "--disable-pip-version-check",
-                                 "--target", str(folder / "site"), str(source)],
+        result = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index",
+                                 "--disable-pip-version-check", "--target", str(folder / "site"), str(source)],
                                 capture_output=True, text=True, timeout=170)
         assert result.returncode == 0, result.stdout + result.stderr
         yield folder / "site"

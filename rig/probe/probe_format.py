@@ -18,10 +18,9 @@ from __future__ import annotations
 import math
 import re
 import string
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import tomllib
 
 FORMATS_DIR = Path(__file__).parent / "formats"
 DEFAULT_FORMAT = "rig-sentences"
@@ -182,7 +181,7 @@ class ProbeFormat:
         return self.line_end.encode("ascii")
 
     def command(self, text: str, **values) -> str:
-        """A command line as sent (without the line end): ``{n}`` filled in, the checksum added if commands carry one."""
+        """A command line as sent (no line end): ``{n}`` filled in, the checksum added if commands carry one."""
         line = text.format(**values) if values else text
         return self.checksum.add(line) if self.checksum.commands else line
 
@@ -204,7 +203,8 @@ class ProbeFormat:
                     return Parsed(kind, groups={k: v for k, v in match.groupdict().items() if v is not None})
         match = self.frame_pattern.fullmatch(text)
         if match is None:
-            return Parsed("rejected", reason="malformed", detail=f"matches neither the frame nor a reply: {line[:60]!r}")
+            return Parsed("rejected", reason="malformed",
+                          detail=f"matches neither the frame nor a reply: {line[:60]!r}")
         if not channels and not self.channels:  # a frame before the identity named the channels: data, unread
             return Parsed("frame", detail="a frame (its channels come from the identity)")
         return self._values(match, list(channels) if channels else list(self.channels), line)
@@ -239,8 +239,8 @@ def format_path(name_or_path: str | Path) -> Path:
             and path.suffix in ("", ".toml"):
         path = FORMATS_DIR / f"{path.stem}.toml"
     if not path.is_file():
-        raise ProbeFormatError(f"probe format {name_or_path!s} not found (shipped formats: {', '.join(shipped_formats())}; "
-                               "or give the path of a .toml file)")
+        raise ProbeFormatError(f"probe format {name_or_path!s} not found (shipped formats: "
+                               f"{', '.join(shipped_formats())}; or give the path of a .toml file)")
     return path
 
 
@@ -302,8 +302,8 @@ def parse_probe_format(data: dict, source: str = "<dict>") -> ProbeFormat:
     channels = tuple(g for g in groups if g not in NON_CHANNEL_GROUPS)
     identify_reply = _regex(identify.get("reply"), "identify.reply", source, required=True)
     if "serial" not in identify_reply.groupindex:
-        raise ProbeFormatError(f"{source}: identify.reply has no (?P<serial>...) group: the probe's serial is how a run "
-                               "knows it has the right probe")
+        raise ProbeFormatError(f"{source}: identify.reply has no (?P<serial>...) group: the probe's serial is how "
+                               "a run knows it has the right probe")
     if "values" in frame_pattern.groupindex:
         if channels:
             raise ProbeFormatError(f"{source}: frame.pattern has both a (?P<values>...) group and channel groups "
@@ -366,8 +366,8 @@ def _check_keys(values: dict, table_name: str, source: str) -> None:
     unknown = sorted(set(values) - KEYS[table_name])
     if unknown:
         where = f"[{table_name}]" if table_name else "the top level"
-        raise ProbeFormatError(f"{source}: unknown key {', '.join(f'{table_name}.{k}' if table_name else k for k in unknown)} "
-                               f"in {where}; known: {', '.join(sorted(KEYS[table_name]))}")
+        names = ", ".join(f"{table_name}.{k}" if table_name else k for k in unknown)
+        raise ProbeFormatError(f"{source}: unknown key {names} in {where}; known: {', '.join(sorted(KEYS[table_name]))}")
 
 
 def _check_channels(channels, source: str) -> None:

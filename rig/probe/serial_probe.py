@@ -95,7 +95,8 @@ class SerialProbe(Probe):
                             self._identity = self._identity_from(parsed.groups)
                             return self._identity
                         if parsed.kind == "error":
-                            raise DeviceError(self.name, f"probe refused {self._label}: {parsed.groups.get('message', '')}")
+                            message = parsed.groups.get("message", "")
+                            raise DeviceError(self.name, f"probe refused {self._label}: {message}")
                         if parsed.kind == "rejected":
                             problem = parsed.detail
             except DeviceTimeout as error:

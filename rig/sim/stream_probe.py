@@ -44,7 +44,8 @@ class FormatProbeProtocol:
         lacking = sorted(fields - set(stand.channels) - {"sequence"})
         if lacking:
             raise ValueError(f"{probe_format.source}: simulator.frame uses {', '.join(lacking)}, which the simulated "
-                             f"probe does not have (it has {', '.join(stand.channels)}; --magnetometer adds bx, by, bz)")
+                             f"probe does not have (it has {', '.join(stand.channels)}; --magnetometer adds bx, by, "
+                             "bz)")
         self._request = None
         if probe_format.mode == "request":
             before, _, after = probe_format.request_command.partition("{n}")
