@@ -163,6 +163,7 @@ class SerialProbe(Probe):
         """One request for ``missing`` frames: read until the end line or a frame timeout, keeping the good ones.
 
         Every line that is not a reply fills one of the frames asked for, good or not."""
+        self._start()
         self._send(self.format.command(self.format.request_command, n=missing))
         received = 0
         while True:
