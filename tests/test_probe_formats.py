@@ -129,6 +129,14 @@ def test_a_wrong_format_file_is_refused_naming_the_file_and_the_key(tmp_path, re
     assert str(path) in str(caught.value) and key in str(caught.value)
 
 
+def test_the_key_listing_in_the_docs_is_a_valid_format():
+    """docs/probe-formats.md lists every key: parsed strictly, so a key the parser does not know fails here."""
+    text = (REPO / "docs" / "probe-formats.md").read_text().split("## The format file", 1)[1]
+    listing = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    fmt = _format_from(listing.replace('mode = "stream"', 'mode = "request"', 1))
+    assert fmt.channels == tuple(CHANNELS) and fmt.checksum.kind == "xor8-hex" and fmt.start_command == "GO"
+
+
 def test_a_missing_format_names_the_shipped_ones():
     with pytest.raises(ProbeFormatError, match="rig-sentences, vendor-c"):
         load_probe_format("no-such-format")
