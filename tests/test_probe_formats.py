@@ -476,12 +476,13 @@ def vendor_process():
         yield endpoints
 
 
-def _stations_file(folder: Path, endpoints: dict) -> Path:
+def _stations_file(folder: Path, endpoints: dict, probe_link: str) -> Path:
     shutil.copy(VENDOR_C, folder / "vendor-c-probe.toml")
     stand = endpoints["stands"][0]
+    probe = f"socket://{stand['probe_tcp']}" if probe_link == "tcp" else f"serial://{stand['probe']}"
     stations = folder / "stations.toml"
     stations.write_text(f'[stands.bench-1]\nurl = "modbus-tcp://{stand["modbus_tcp"]}"\n'
-                        f'probe = "socket://{stand["probe_tcp"]}"\nprobe_format = "vendor-c-probe.toml"\n'
+                        f'probe = "{probe}"\nprobe_format = "vendor-c-probe.toml"\n'
                         f'name = "Bench 1"\nreference_certificate = "REF-1"\nreference_due_date = "2099-01-01"\n'
                         f'reference_uncertainty_deg = 0.05\n')
     return stations
@@ -489,7 +490,7 @@ def _stations_file(folder: Path, endpoints: dict) -> Path:
 
 @pytest.mark.timeout(180)
 def test_a_probe_described_only_by_a_format_file_is_calibrated_through_rig_calibrate_stations(vendor_process, tmp_path):
-    stations = _stations_file(tmp_path, vendor_process)
+    stations = _stations_file(tmp_path, vendor_process, "pty")
     db = tmp_path / "cal.db"
     serial = vendor_process["stands"][0]["probe_serial"]
     result = rig("calibrate", "--db", str(db), "--stations", str(stations), "--stand", "bench-1", "--serial", serial,
@@ -506,7 +507,7 @@ def test_a_probe_described_only_by_a_format_file_is_calibrated_through_rig_calib
 def test_a_probe_described_only_by_a_format_file_is_calibrated_through_rig_serve(vendor_process, tmp_path):
     from tests.api_fixtures import LiveServer, free_port, line_load
 
-    stations = _stations_file(tmp_path, vendor_process)
+    stations = _stations_file(tmp_path, vendor_process, "tcp")
     port = free_port()
     env = {**os.environ, "RIG_KEY_DIR": str(tmp_path / "keys"), "PYTHONUNBUFFERED": "1"}
     db = tmp_path / "serve.db"
