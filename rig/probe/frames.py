@@ -2,8 +2,9 @@
 
     $<TYPE>,<field>,<field>...*<CS>\r\n
 
-CS is the XOR of every byte between '$' and '*', as two upper-case hex digits. The driver and the
-simulator both use this module, so the two sides cannot disagree on the format.
+CS is the XOR of every byte between '$' and '*', as two upper-case hex digits. The simulator writes
+these sentences with this module; the driver reads them through their format file,
+rig/probe/formats/rig-sentences.toml (tests/test_probe_formats.py checks that the two agree).
 """
 
 from __future__ import annotations
