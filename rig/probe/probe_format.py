@@ -135,7 +135,7 @@ def _is_hex(text: str) -> bool:
     return bool(text) and all(c in "0123456789abcdefABCDEF" for c in text)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Parsed:
     """One received line as the format reads it: what it is and what it carries.
 
