@@ -28,7 +28,7 @@ import tomllib
 from dataclasses import dataclass, field
 from datetime import date, timedelta
 from pathlib import Path
-from urllib.parse import parse_qsl, urlencode
+from urllib.parse import parse_qsl, quote, urlencode
 
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
@@ -37,6 +37,8 @@ from rig.store import upsert_stand
 
 RECORD_KEYS = ("name", "model", "reference_certificate", "reference_due_date", "reference_uncertainty_deg",
                "traceability")
+#: The top-level tables of a stations file: the stands, and the laboratory's identity (rig lab).
+TOP_LEVEL_KEYS = ("stands", "laboratory")
 #: Driver options a stand's table may hold (rig.stand.open_stand), with the type each must have.
 DRIVER_OPTIONS = {"map": str, "commands": str, "unit": int, "baud": int, "timeout": (int, float), "retries": int}
 #: Driver options that name a file: a relative path is taken from the stations file's folder.
@@ -96,10 +98,10 @@ def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]
     if "probes" in data:
         raise StationsError(f"{path}: [probes] is the old devices-file format; {CONVERT_HINT}, then name the stand "
                             "to reach its probe")
-    unknown = [key for key in data if key != "stands"]
+    unknown = [key for key in data if key not in TOP_LEVEL_KEYS]
     if unknown:
         raise StationsError(f"{path}: unknown top-level key {unknown[0]!r}; a stations file has [stands.NAME] "
-                            "tables only (docs/stations.md)")
+                            "tables and an optional [laboratory] table (docs/stations.md)")
     entries = data.get("stands")
     if not isinstance(entries, dict) or not entries:
         raise StationsError(f"{path}: has no [stands.NAME] tables; see docs/stations.md")
@@ -110,7 +112,7 @@ def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]
             raise StationsError(f"{path}: stand {stand_id} is a bare URL (the old devices-file format); {CONVERT_HINT}")
         if not isinstance(entry, dict) or not entry.get("url") or (need_probe and not entry.get("probe")):
             raise StationsError(f"{path}: stand {stand_id} needs both 'url' (the stand) and 'probe' (its probe's line)")
-        allowed = ("url", "probe", *RECORD_KEYS, *DRIVER_OPTIONS)
+        allowed = ("url", "probe", "probe_format", *RECORD_KEYS, *DRIVER_OPTIONS)
         for key in entry:
             if key not in allowed:
                 raise StationsError(f"{path}: [stands.{stand_id}]: unknown key {key!r}; the keys are "
@@ -137,8 +139,10 @@ def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]
                   for key in RECORD_KEYS if key in entry}
         options = {k: (_from_folder(v, folder) if k in PATH_OPTIONS else v)
                    for k, v in entry.items() if k in DRIVER_OPTIONS}
-        stations.append(Station(stand_id, _url_from_folder(entry["url"], folder), entry.get("probe", ""), record,
-                                options))
+        probe = entry.get("probe", "")
+        if "probe_format" in entry:
+            probe = probe_url_with_format(path, stand_id, probe, entry["probe_format"])
+        stations.append(Station(stand_id, _url_from_folder(entry["url"], folder), probe, record, options))
     return stations
 
 
@@ -168,6 +172,25 @@ def devices_config(stations: list[Station]) -> dict:
     name names its probe too."""
     return {"stands": {s.id: {"url": s.stand_url, **s.options} for s in stations},
             "probes": {s.id: s.probe_url for s in stations if s.probe_url}}
+
+
+def probe_url_with_format(path: Path, stand_id: str, probe_url: str, probe_format) -> str:
+    """The probe URL with ``format=`` the station's probe format: a file relative to the stations file, or
+    a shipped format's name; loaded here, so a wrong format is refused before any run."""
+    from rig.probe import ProbeFormatError, load_probe_format
+
+    where = f"{path}: stand {stand_id}: probe_format"
+    if not isinstance(probe_format, str) or not probe_format:
+        raise StationsError(f"{where} must be the name or path of a probe format file, not {probe_format!r:.40}")
+    if "format=" in probe_url.partition("?")[2]:
+        raise StationsError(f"{where} and a format= in the probe URL: give one of the two")
+    beside = Path(path).parent / probe_format
+    chosen = str(beside.resolve()) if beside.is_file() else probe_format
+    try:
+        load_probe_format(chosen)
+    except ProbeFormatError as error:
+        raise StationsError(f"{where}: {error}") from None
+    return f"{probe_url}{'&' if '?' in probe_url else '?'}format={quote(chosen, safe='/')}"
 
 
 def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tcp",),
