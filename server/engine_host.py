@@ -82,6 +82,19 @@ class IdleStandPoller:
             self._polls[stand_id] = (time.monotonic(), result)
         return result
 
+    def identify_probe(self, stand_id: str) -> dict:
+        """The serial the probe on an idle stand reports, asked before a run is created for it (the API's
+        check-before-create): {"serial": ...} or {"serial": None, "error": why it did not answer}."""
+        station = self.stations[stand_id]
+        try:
+            probe = station.binding().open_probe()
+            try:
+                return {"serial": probe.identify().serial, "error": None}
+            finally:
+                probe.close()
+        except Exception as error:  # noqa: BLE001 - a probe that does not answer is reported, not raised
+            return {"serial": None, "error": str(error)}
+
 
 class EngineHost:
     def __init__(self, sock: socket.socket):
@@ -187,6 +200,8 @@ class EngineHost:
             return engine.active_runs()
         if op == "poll_idle_stand":
             return self.poller.poll(args["stand_id"])
+        if op == "identify_probe":
+            return self.poller.identify_probe(args["stand_id"])
         raise ValueError(f"unknown engine request {op!r}")
 
 

@@ -89,6 +89,9 @@ class EngineProcess:
     def poll_idle_stand(self, stand_id: str) -> dict:
         return self.request("poll_idle_stand", stand_id=stand_id)
 
+    def identify_probe(self, stand_id: str) -> dict:
+        return self.request("identify_probe", stand_id=stand_id)
+
     def subscribe(self, run_id: int | None = None) -> Subscription:
         return self.bus.subscribe(run_id)
 

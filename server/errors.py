@@ -1,15 +1,27 @@
-"""Errors as JSON bodies {"detail": "what is wrong and what to do"}, and their OpenAPI declarations.
+"""Errors as JSON bodies {"code", "params", "detail"}, and their OpenAPI declarations.
 
-Domain errors of the layers below (rig.store, rig.runner, rig.sequences) carry messages written for
-people; the handlers here only choose the status code, so every endpoint answers the same way.
+`code` is stable (clients match on it), `params` are the facts it is about (the stand, the serial
+found...), and `detail` is the message for a person in the caller's language (Accept-Language zh or
+en), from the one catalogue in server/messages.py. Why not the domain errors' own messages: they are
+written for the command line (they may name a `rig` command); the API speaks to operators.
+
+- New code raises `ApiError(status, "code", stand="sim-1", ...)` with a code from the catalogue.
+- Domain errors (rig.store, rig.runner, rig.sequences...) get their code and params here, by class.
+- An HTTPException raised with a plain string still gets a code: a known message's own, else the
+  generic code of its status; its English detail is the string as raised.
 """
 
 from __future__ import annotations
 
-from fastapi import FastAPI, Request
+import logging
+import re
+from typing import Any
+
+from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rig.certificates.content import CertificateContentError
 from rig.certificates.firmware import FirmwareFileError
@@ -18,10 +30,24 @@ from rig.sequences import SequenceError
 from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy,
                        StandCalibrationOverdue)
 from server.engine_wire import EngineUnavailable
+from server.messages import CODE_OF_STATUS, DEFAULT_LANGUAGE, language, message
+
+log = logging.getLogger("rig.server")
 
 
 class ErrorBody(BaseModel):
-    detail: str
+    code: str = Field(description="stable error code (docs/api.md lists them)")
+    params: dict[str, Any] = Field(default_factory=dict, description="the facts the error is about")
+    detail: str = Field(description="what is wrong and what to do, in the caller's language (Accept-Language)")
+
+
+class ApiError(HTTPException):
+    """An HTTP error with a catalogue code and its params: the handler words it in the caller's language."""
+
+    def __init__(self, status_code: int, code: str, headers: dict | None = None, **params):
+        super().__init__(status_code, detail=message(code, params, DEFAULT_LANGUAGE), headers=headers)
+        self.code = code
+        self.params = params
 
 
 _DESCRIPTIONS = {
@@ -29,7 +55,7 @@ _DESCRIPTIONS = {
     401: "Not signed in: send `Authorization: Bearer TOKEN` or sign in at POST /api/session",
     403: "Signed in, but the role may not do this",
     404: "No such item",
-    409: "The item's state does not allow this now (busy stand, finished run, already revoked...)",
+    409: "The item's state does not allow this now (busy stand, finished run, wrong probe on the stand...)",
     422: "The request's fields are invalid",
     429: "Too many failed sign-ins; wait and try again",
     503: "A device or the stations configuration is not available",
@@ -41,37 +67,123 @@ def declared(*codes: int) -> dict:
     return {code: {"model": ErrorBody, "description": _DESCRIPTIONS[code]} for code in codes}
 
 
-#: Domain errors by status code; the first match (in order) wins, so subclasses go first.
-_STATUS_OF = [
-    (NotFound, 404),
-    (InvalidTransition, 409),
-    (StandBusy, 409),
-    (StandCalibrationOverdue, 409),
-    (CertificateConflict, 409),
-    (RunFinished, 409),
-    (RunLocked, 409),
-    (SequenceError, 422),
-    (CertificateContentError, 422),
-    (FirmwareFileError, 422),
-    (SchemaTooNew, 503),
-    (EngineUnavailable, 503),
+def _match(text: str, patterns: list[tuple[str, str]]) -> tuple[str, dict] | None:
+    for pattern, code in patterns:
+        found = re.search(pattern, text, re.S)
+        if found:
+            return code, {key: _number(value) for key, value in found.groupdict().items() if value is not None}
+    return None
+
+
+def _number(value: str):
+    return int(value) if value.isdigit() else value
+
+
+#: Domain errors: (class, status, [(pattern of its message, code)], fallback code). First class that matches
+#: wins, so subclasses go first. The patterns read the facts back from the message (the error crosses the
+#: engine wire as class name and message only).
+_DOMAIN = [
+    (NotFound, 404, [(r"^no run (?P<run_id>\d+)", "run_not_found"),
+                     (r"^run id (?P<run_id>.+?) is not a number", "run_not_found"),
+                     (r"^no stand '(?P<stand>.+?)'", "stand_not_found"),
+                     (r"^no certificate '?(?P<certificate_id>.+?)'?;", "certificate_not_found"),
+                     (r"^no probe with serial '(?P<serial>.+?)'", "probe_not_found"),
+                     (r"^no user '(?P<user>.+?)'", "user_not_found")], "not_found"),
+    (InvalidTransition, 409, [(r"^run (?P<run_id>\d+) is (?:already )?(?P<state>\w+)", "run_state_conflict")],
+     "conflict"),
+    (StandBusy, 409, [(r"^stand '(?P<stand>.+?)' is busy with run (?P<run_id>\d+)", "stand_busy"),
+                      (r"^stand '(?P<stand>.+?)' is busy", "stand_busy")], "stand_busy"),
+    (StandCalibrationOverdue, 409, [(r"^stand '(?P<stand>.+?)': its own calibration was due on (?P<due_date>[\d-]+)",
+                                     "stand_calibration_overdue")], "stand_calibration_overdue"),
+    (CertificateConflict, 409, [(r"^(?P<reason>.*)$", "certificate_conflict")], "certificate_conflict"),
+    (RunFinished, 409, [], "run_finished"),
+    (RunLocked, 409, [], "run_locked"),
+    (SequenceError, 422, [(r"^(?P<reason>.*)$", "sequence_invalid")], "sequence_invalid"),
+    (CertificateContentError, 422, [(r"^(?P<reason>.*)$", "certificate_invalid")], "certificate_invalid"),
+    (FirmwareFileError, 422, [(r"^(?P<reason>.*)$", "firmware_file_invalid")], "firmware_file_invalid"),
+    (SchemaTooNew, 503, [], "database_too_new"),
+    (EngineUnavailable, 503, [], "run_engine_unavailable"),
 ]
 
+#: HTTPExceptions raised with a plain string in the routes: their own code where the message is known.
+#: (Transitional: new code raises ApiError with its code instead.)
+_PLAIN = {
+    401: [(r"^not signed in", "not_signed_in"), (r"session has ended|token is unknown", "session_ended"),
+          (r"^the name or password is wrong", "sign_in_failed")],
+    403: [(r"^a request from another site \((?P<origin>[^)]*)\)", "cross_site_refused"),
+          (r"^user '(?P<user>.+?)' has role '(?P<role>\w+)'", "role_forbidden")],
+    404: [(r"^stand '(?P<stand>.+?)' is not connected", "stand_not_connected"),
+          (r"^no stand '(?P<stand>.+?)'", "stand_not_found"),
+          (r"^no certificate '?(?P<certificate_id>.+?)'?;", "certificate_not_found"),
+          (r"^no sequence '(?P<name>.+?)'", "sequence_not_found")],
+    422: [(r"^(?P<name>\w+) '.*' is not a date", "date_invalid")],
+    429: [(r"try again in (?P<wait_s>\d+) s", "sign_in_rate_limited")],
+    503: [(r"^the run engine", "run_engine_unavailable")],
+}
 
-def _validation_detail(error: RequestValidationError) -> str:
-    parts = []
-    for item in error.errors():
+
+def error_response(request: Request, status: int, code: str, params: dict | None = None,
+                   detail_en: str | None = None, headers: dict | None = None) -> JSONResponse:
+    """The error body in the caller's language. `detail_en`: the raised text, kept for English when the
+    code is a generic one (it says more than the generic text)."""
+    lang = language(request.headers.get("accept-language"))
+    params = params or {}
+    detail = detail_en if (detail_en and lang == DEFAULT_LANGUAGE) else message(code, params, lang)
+    return JSONResponse({"code": code, "params": params, "detail": detail}, status_code=status, headers=headers,
+                        media_type="application/json")
+
+
+def _roles_needed(text: str) -> list[str]:
+    found = re.search(r"roles: (.+)$", text)
+    return [role.strip() for role in found.group(1).split(",")] if found else []
+
+
+async def _http_handler(request: Request, error: StarletteHTTPException) -> JSONResponse:
+    headers = getattr(error, "headers", None)
+    if isinstance(error, ApiError):
+        return error_response(request, error.status_code, error.code, error.params, headers=headers)
+    text = error.detail if isinstance(error.detail, str) else ""
+    matched = _match(text, _PLAIN.get(error.status_code, []))
+    if matched:
+        code, params = matched
+        if code == "role_forbidden":
+            params["roles"] = _roles_needed(text)
+        return error_response(request, error.status_code, code, params, headers=headers)
+    code = CODE_OF_STATUS.get(error.status_code, "bad_request" if error.status_code < 500 else "server_error")
+    return error_response(request, error.status_code, code, {}, detail_en=text or None, headers=headers)
+
+
+def _serial_problem(item: dict) -> dict | None:
+    if item.get("type") == "probe_serial_invalid":
+        return dict(item.get("ctx") or {})
+    return None
+
+
+async def _validation_handler(request: Request, error: RequestValidationError) -> JSONResponse:
+    items = error.errors()
+    for item in items:
+        problem = _serial_problem(item)
+        if problem is not None:
+            return error_response(request, 422, "probe_serial_invalid", problem)
+    fields = []
+    for item in items:
         where = ".".join(str(p) for p in item.get("loc", ()) if p != "body") or "request"
-        parts.append(f"{where}: {item.get('msg', 'invalid')}")
-    return "; ".join(parts) + " (see /docs for the request's schema)"
+        fields.append(f"{where}: {item.get('msg', 'invalid')}")
+    return error_response(request, 422, "invalid_request", {"fields": fields})
+
+
+async def _unexpected_handler(request: Request, error: Exception) -> JSONResponse:
+    log.error("unexpected error in %s %s", request.method, request.url.path, exc_info=error)
+    return error_response(request, 500, "server_error")
 
 
 def install_error_handlers(app: FastAPI) -> None:
-    for error_class, status in _STATUS_OF:
-        async def handler(request: Request, error: Exception, status=status) -> JSONResponse:
-            return JSONResponse({"detail": str(error)}, status_code=status)
+    for error_class, status, patterns, fallback in _DOMAIN:
+        async def handler(request: Request, error: Exception, status=status, patterns=patterns,
+                          fallback=fallback) -> JSONResponse:
+            code, params = _match(str(error), patterns) or (fallback, {})
+            return error_response(request, status, code, params)
         app.add_exception_handler(error_class, handler)
-
-    async def validation_handler(request: Request, error: RequestValidationError) -> JSONResponse:
-        return JSONResponse({"detail": _validation_detail(error)}, status_code=422)
-    app.add_exception_handler(RequestValidationError, validation_handler)
+    app.add_exception_handler(StarletteHTTPException, _http_handler)
+    app.add_exception_handler(RequestValidationError, _validation_handler)
+    app.add_exception_handler(Exception, _unexpected_handler)

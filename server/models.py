@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic_core import PydanticCustomError
 
 Role = Literal["operator", "qa", "admin"]
 RunStateName = Literal["queued", "running", "paused", "suspended", "aborted", "failed", "completed"]
@@ -196,18 +197,47 @@ class RunOptionsIn(BaseModel):
     max_toolface_error_deg: float | None = Field(default=None, gt=0, le=10)
 
 
+PROBE_SERIAL_MAX_LENGTH = 64
+
+
+def check_probe_serial(value: object) -> str:
+    """The serial as scanned, without surrounding blanks (a scanner's Enter); refused, never cut, when it is
+    empty, longer than 64 characters or has a control character (422, code probe_serial_invalid)."""
+    if not isinstance(value, str):
+        raise PydanticCustomError("probe_serial_invalid", "the probe serial is not text", {"problem": "empty"})
+    serial = value.strip()
+    if not serial:
+        raise PydanticCustomError("probe_serial_invalid", "the probe serial is empty", {"problem": "empty"})
+    if len(serial) > PROBE_SERIAL_MAX_LENGTH:
+        raise PydanticCustomError("probe_serial_invalid", "the probe serial has {length} characters, more than 64",
+                                  {"problem": "too_long", "length": len(serial)})
+    if not serial.isprintable():
+        raise PydanticCustomError("probe_serial_invalid", "the probe serial has a character that is not printable",
+                                  {"problem": "control"})
+    return serial
+
+
 class RunStart(BaseModel):
     stand_id: str = Field(min_length=1, max_length=100)
-    probe_serial: str = Field(min_length=1, max_length=64, description="as scanned from the probe's label")
+    probe_serial: str = Field(min_length=1, max_length=PROBE_SERIAL_MAX_LENGTH,
+                              description="as scanned from the probe's label: at most 64 printable characters "
+                                          "(surrounding blanks are dropped; longer serials are refused, never cut)")
     sequence: str = Field(default="yan2017-36", min_length=1, max_length=100)
     operator: str | None = Field(default=None, max_length=100,
                                  description="who runs it; defaults to the signed-in user")
     options: RunOptionsIn | None = None
 
+    _serial = field_validator("probe_serial", mode="before")(check_probe_serial)
+
 
 class RunStarted(BaseModel):
     id: int
     state: RunStateName
+
+
+class AbortRequest(BaseModel):
+    reason: str | None = Field(default=None, max_length=1000,
+                               description="why the run is aborted: goes into the run's journal and the audit")
 
 
 class RunCommandResult(BaseModel):

@@ -20,7 +20,7 @@ import logging
 import sqlite3
 import threading
 import time
-from contextlib import closing
+from contextlib import closing, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -51,6 +51,8 @@ log = logging.getLogger(__name__)
 
 #: Errors after which the run waits and tries again, instead of failing.
 TRANSIENT_ERRORS = (DeviceTimeout, LinkLost, sqlite3.OperationalError)
+#: Shortest interval between two live readbacks published while the stand moves (the live view's angles).
+LIVE_READBACK_S = 0.25
 #: First and longest wait between two tries to open the database for a run thread, in seconds.
 OPEN_RETRY_S, OPEN_RETRY_MAX_S = 0.2, 5.0
 
@@ -363,9 +365,12 @@ class _RunExecution:
         self._publish_pose(planned, "moving")
         self.stand.move_to(pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
         try:
-            state = self.stand.wait_in_position(options.move_timeout_s, options.position_tolerance_deg,
-                                                options.scaled(options.dwell_s),
-                                                cancel=lambda: self.control.abort or self.control.shutdown)
+            with _publishing_readbacks(self.stand, lambda moving: self._publish_pose(planned, "moving", **{
+                    "stand_inclination_deg": moving.inclination_deg, "stand_toolface_deg": moving.toolface_deg,
+                    "stand_azimuth_deg": moving.azimuth_deg})):
+                state = self.stand.wait_in_position(options.move_timeout_s, options.position_tolerance_deg,
+                                                    options.scaled(options.dwell_s),
+                                                    cancel=lambda: self.control.abort or self.control.shutdown)
         except WaitCancelled:
             self.control.raise_if_aborted()
             raise
@@ -438,8 +443,9 @@ class _RunExecution:
                 return
             except TRANSIENT_ERRORS as error:
                 self._close_devices()
-                self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error)})
                 delay = min(delay * 2, self.options.retry_interval_max_s)
+                self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error),
+                                         "retry_in_s": self.options.scaled(delay)})
 
     def _try_set_state(self, state: str, reason: str) -> bool:
         """Journal a state if the database takes it; else publish it live only. True if journaled."""
@@ -514,6 +520,32 @@ class _RunExecution:
             "azimuth_deg": planned.pose.azimuth_deg, "poses_total": len(self.plan.poses),
             "eta_s": None if average is None else average * remaining, **extra,
         })
+
+
+@contextmanager
+def _publishing_readbacks(stand: Stand, publish: Callable, interval_s: float = LIVE_READBACK_S):
+    """While the run waits for the stand, publish its readbacks taken while it moves (at most one every
+    interval_s), so the live view shows the angles during a move. Why by wrapping read_state:
+    wait_in_position polls the stand anyway, so the live angles cost no extra request on the wire."""
+    own = "read_state" in getattr(stand, "__dict__", {})
+    read = stand.read_state
+    last = [float("-inf")]
+
+    def read_and_publish():
+        state = read()
+        now = time.monotonic()
+        if state.moving and now - last[0] >= interval_s:
+            last[0] = now
+            publish(state)
+        return state
+    stand.read_state = read_and_publish
+    try:
+        yield
+    finally:
+        if own:
+            stand.read_state = read
+        else:
+            del stand.read_state
 
 
 class WrongProbe(DeviceError):

@@ -20,7 +20,8 @@ from rig.store import (RUN_STATES, committed_values, find_certificates, list_run
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
-from server.models import Run, RunCommandResult, RunDetail, RunStart, RunStarted
+from server.api.run_checks import check_probe_on_stand
+from server.models import AbortRequest, Run, RunCommandResult, RunDetail, RunStart, RunStarted
 from server.permissions import READ, RUN
 from server.run_stream import run_event_stream
 
@@ -39,6 +40,7 @@ def _engine(request: Request):
 @router.post("/runs", response_model=RunStarted, status_code=201, responses=declared(401, 403, 404, 409, 422),
              summary="Start a run on a stand with a probe (operator, admin)")
 def start(body: RunStart, request: Request, principal: Principal = Depends(require(RUN))) -> dict:
+    check_probe_on_stand(request.app.state.runtime, body.stand_id, body.probe_serial)
     runtime = request.app.state.runtime
     engine = _engine(request)
     if body.stand_id not in runtime.stations:
@@ -96,7 +98,7 @@ def run(request: Request, run_id: int = RunId, principal: Principal = Depends(re
                 "certificates": find_certificates(db, run_id=run_id)}
 
 
-def _command(request: Request, principal: Principal, run_id: int, action: str) -> dict:
+def _command(request: Request, principal: Principal, run_id: int, action: str, reason: str | None = None) -> dict:
     engine = _engine(request)
     with request_db(request) as db:
         run_state(db, run_id)  # 404 for an unknown run, before the engine is asked
@@ -105,9 +107,11 @@ def _command(request: Request, principal: Principal, run_id: int, action: str) -
     elif action == "resume":
         state = engine.resume(run_id)
     else:
-        state = engine.abort(run_id, by=principal.name)
+        # The journal's reason is "aborted by <by>": the operator's own reason goes into it after the name.
+        state = engine.abort(run_id, by=f"{principal.name}: {reason}" if reason else principal.name)
     with request_db(request) as db:
-        record(db, principal, f"run.{action}", run_id, state=state)
+        extra = {"reason": reason} if reason else {}
+        record(db, principal, f"run.{action}", run_id, state=state, **extra)
     return {"id": run_id, "state": state}
 
 
@@ -127,9 +131,12 @@ def resume(request: Request, run_id: int = RunId, principal: Principal = Depends
 
 
 @router.post("/runs/{run_id}/abort", response_model=RunCommandResult, responses=_COMMAND_ERRORS,
-             summary="Abort a run; the stand is commanded to stop (operator, admin)")
-def abort(request: Request, run_id: int = RunId, principal: Principal = Depends(require(RUN))) -> dict:
-    return _command(request, principal, run_id, "abort")
+             summary="Abort a run, with an optional reason for the record; the stand is commanded to stop "
+                     "(operator, admin)")
+def abort(request: Request, body: AbortRequest | None = None, run_id: int = RunId,
+          principal: Principal = Depends(require(RUN))) -> dict:
+    reason = " ".join((body.reason or "").split()) if body else ""
+    return _command(request, principal, run_id, "abort", reason or None)
 
 
 async def existing_run(request: Request, run_id: int = RunId) -> int:
