@@ -116,11 +116,10 @@ def test_pause_resume_abort_a_live_run(server):
     assert {"run.start", "run.pause", "run.resume", "run.abort"} <= set(actions)
 
 
-def test_wrong_probe_fails_the_run_with_the_reason(server):
+def test_wrong_probe_is_refused_before_the_run_is_created(server):
     response = start(server, stand="sim-2", probe_serial="WRONG-0001")
-    assert response.status_code == 201
-    final = server.wait_for_run(response.json()["id"])
-    assert final["state"] == "failed" and server.probe_serials["sim-2"] in final["reason"]
+    assert response.status_code == 409 and response.json()["code"] == "probe_serial_mismatch"
+    assert server.probe_serials["sim-2"] in response.json()["detail"]
 
 
 def test_list_filter_and_get_runs(server, finished_run):
