@@ -12,6 +12,7 @@ exception, so a message can never turn an error answer into a server error.
 
 from __future__ import annotations
 
+import re
 import string
 
 LANGUAGES = ("en", "zh")
@@ -108,6 +109,28 @@ MESSAGES: dict[str, dict[str, str]] = {
                               "zh": "无法生成系数文件：{reason}"},
     "date_invalid": {"en": "{name} is not a date: write it as YYYY-MM-DD.",
                      "zh": "{name} 不是日期：请按 YYYY-MM-DD 格式填写。"},
+    # ----- why a run is where it is (a run's `reason`, said for people: describe_reason) -------------------
+    "run_aborted_by": {"en": "Aborted by {by}.", "zh": "由 {by} 中止。"},
+    "run_aborted_by_reason": {"en": "Aborted by {by}: {why}", "zh": "由 {by} 中止：{why}"},
+    "run_paused_by_operator": {"en": "Paused by an operator.", "zh": "已由操作员暂停。"},
+    "probe_not_settled": {"en": "The probe on stand {stand} did not hold still at position {position}: check that "
+                                "it is clamped and that nothing shakes the stand, then start again.",
+                          "zh": "标定台 {stand} 上的探管在位置 {position} 未能稳定：请检查探管是否夹紧、标定台是否受到振动，然后重新开始。"},
+    "stand_estop": {"en": "Stand {stand} reports an emergency stop: make the stand safe, release the emergency stop, "
+                          "then start again.",
+                    "zh": "标定台 {stand} 报告急停：请确认标定台安全，释放急停按钮，然后重新开始。"},
+    "stand_alarm": {"en": "Stand {stand} reports an alarm ({alarm}): check the stand, clear the alarm, then start again.",
+                    "zh": "标定台 {stand} 报告报警（{alarm}）：请检查标定台并清除报警，然后重新开始。"},
+    "stand_not_in_position": {"en": "Stand {stand} did not reach its position in time: check that nothing blocks "
+                                    "it, then start again.",
+                              "zh": "标定台 {stand} 未能按时到达位置：请检查是否有物体阻挡，然后重新开始。"},
+    "database_write_refused": {"en": "The results could not be written (the disk is full or not writable): call the "
+                                     "system administrator. The run goes on when the disk takes them again.",
+                               "zh": "结果无法写入（磁盘已满或不可写）：请联系系统管理员。磁盘恢复后运行将继续。"},
+    "fit_failed": {"en": "The measured poses cannot determine the probe's error model: check that the probe is "
+                         "clamped, then start again.",
+                   "zh": "测量数据无法确定探管误差模型：请检查探管是否夹紧，然后重新开始。"},
+    "run_stopped": {"en": "The run stopped: {reason}", "zh": "运行已停止：{reason}"},
     "database_too_new": {"en": "The database was made by a newer version of this software; call the system "
                                "administrator.",
                          "zh": "数据库由更新版本的软件创建；请联系系统管理员。"},
@@ -186,3 +209,39 @@ def _shown(key: str, value, lang: str, params: dict) -> str:
     if isinstance(value, (list, tuple)):
         return ", ".join(str(v) for v in value)
     return "?" if value is None else str(value)
+
+
+#: A run's journal reason (runner text, written for the log) -> (pattern, code). First match wins.
+_REASONS = [
+    (r"^aborted by (?P<by>[^:]+): (?P<why>.+)$", "run_aborted_by_reason"),
+    (r"^aborted by (?P<by>.+)$", "run_aborted_by"),
+    (r"^paused by an operator", "run_paused_by_operator"),
+    (r"reports serial (?P<found>\S+), not (?P<serial>[^:\s]+)", "probe_serial_mismatch"),
+    (r"never settled at position (?P<position>\d+)", "probe_not_settled"),
+    (r"database refused a write", "database_write_refused"),
+    (r"alarm estop", "stand_estop"),
+    (r"alarm (?P<alarm>\w+)", "stand_alarm"),
+    (r"not in position|did not reach", "stand_not_in_position"),
+    (r"^probe on ", "probe_not_answering"),
+    (r"cannot determine|rank[- ]deficient|singular|underdetermined", "fit_failed"),
+]
+_SUSPENDED_DEFAULT = "stand_not_answering"  # a suspension is a device that stopped answering (or the database)
+_DEVELOPER_BITS = [r"\b[a-z][a-z0-9+-]*://\S+", r"\b[A-Z]\w*(Error|Exception)\b:?", r"`[^`]*`", r"\(\s*\)"]
+
+
+def describe_reason(reason: str | None, state: str | None, stand_id: str, lang: str) -> str | None:
+    """A run's reason (the runner's text, which may carry device URLs and exception names) said for an
+    operator in `lang`: what happened and what to check. None when there is nothing to say."""
+    if not reason or reason.startswith(("resumed by", "the devices and the database answer again")):
+        return None
+    for pattern, code in _REASONS:
+        found = re.search(pattern, reason)
+        if found:
+            params = {"stand": stand_id, **{k: v for k, v in found.groupdict().items() if v is not None}}
+            return message(code, params, lang)
+    if state == "suspended":
+        return message(_SUSPENDED_DEFAULT, {"stand": stand_id}, lang)
+    text = reason
+    for bit in _DEVELOPER_BITS:
+        text = re.sub(bit, "", text)
+    return message("run_stopped", {"reason": " ".join(text.split()).strip(" ;:,")}, lang)

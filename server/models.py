@@ -304,6 +304,8 @@ class CertificateSummary(BaseModel):
 
 
 class RunDetail(Run):
+    reason_message: str | None = Field(default=None, description="the reason said for an operator, in the caller's "
+                                                                  "language (Accept-Language): what to check")
     options: dict[str, Any]
     plan: list[PlannedPoseOut]
     readings: list[Reading] = Field(description="the latest attempt of each measured pose: what the fit used")

@@ -14,6 +14,7 @@ from contextlib import closing
 
 from rig.store import StandBusy, open_db
 from server.errors import ApiError
+from server.messages import describe_reason, language
 
 
 def check_probe_on_stand(runtime, stand_id: str, serial: str) -> None:
@@ -37,3 +38,9 @@ def check_probe_on_stand(runtime, stand_id: str, serial: str) -> None:
         raise ApiError(503, "probe_not_answering", stand=stand_id)
     if found != serial:
         raise ApiError(409, "probe_serial_mismatch", stand=stand_id, serial=serial, found=found)
+
+
+def reason_message(request, run: dict) -> str | None:
+    """The run's reason said for an operator, in the caller's language (GET /api/runs/{id} `reason_message`)."""
+    return describe_reason(run.get("reason"), run.get("state"), run["stand_id"],
+                           language(request.headers.get("accept-language")))

@@ -20,7 +20,7 @@ from rig.store import (RUN_STATES, committed_values, find_certificates, list_run
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
-from server.api.run_checks import check_probe_on_stand
+from server.api.run_checks import check_probe_on_stand, reason_message
 from server.models import AbortRequest, Run, RunCommandResult, RunDetail, RunStart, RunStarted
 from server.permissions import READ, RUN
 from server.run_stream import run_event_stream
@@ -93,7 +93,7 @@ def _plan(run: dict) -> list[dict]:
 def run(request: Request, run_id: int = RunId, principal: Principal = Depends(require(READ))) -> dict:
     with request_db(request) as db:
         row = run_state(db, run_id)
-        return {**row, "plan": _plan(row), "readings": committed_values(db, run_id),  # no JSON columns to decode
+        return {**row, "plan": _plan(row), "reason_message": reason_message(request, row), "readings": committed_values(db, run_id),  # no JSON columns to decode
                 "superseded_readings": superseded_values(db, run_id),
                 "certificates": find_certificates(db, run_id=run_id)}
 

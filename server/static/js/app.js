@@ -1,5 +1,5 @@
-// The single-page shell: sign-in, the header (views, language, user), hash routes, toasts.
-//   #/signin  #/operator  #/run/ID  #/qa  #/certificate/ID
+// The single-page shell: sign-in, the header (views, language, user), hash routes, toasts, the reason dialog.
+//   #/signin  #/operator  #/operator/STAND  #/run/ID  #/qa  #/certificate/ID
 
 import { api } from "./api.js";
 import { h } from "./dom.js";
@@ -28,12 +28,20 @@ export function toast(message, isError = false) {
   toastTimer = setTimeout(() => { el.hidden = true; }, isError ? 8000 : 3000);
 }
 
-/** Ask for a reason in the modal dialog; resolves to the text, or null when cancelled. */
-export function askReason(title) {
+/** Ask for a reason in the in-page dialog; resolves to the text, or null when cancelled.
+ *  `message`: what confirming does; `confirm`: the confirm button's words; `danger`: a red confirm button. */
+export function askReason(title, { message = "", confirm = null, danger = false } = {}) {
   const dialog = document.getElementById("reason-dialog");
   const text = document.getElementById("reason-text");
+  const ok = document.getElementById("reason-ok");
   document.getElementById("reason-title").textContent = title;
+  const note = document.getElementById("reason-message");
+  note.textContent = message;
+  note.hidden = !message;
+  ok.textContent = confirm || t("dialog.confirm");
+  ok.className = danger ? "danger-solid big" : "primary big";
   text.value = "";
+  dialog.returnValue = "";
   dialog.showModal();
   text.focus();
   return new Promise((resolve) => {
@@ -53,7 +61,7 @@ function signInView(root) {
     h("label", {}, h("span", {}, t("signin.password")), password),
     error,
     h("button", { type: "submit", class: "primary big", id: "signin-submit" }, t("signin.submit")),
-    h("small", { class: "muted" }, t("signin.hint")));
+    h("small", { class: "muted" }, t("signin.help")));
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
     try {
@@ -77,7 +85,7 @@ function renderHeader() {
   document.getElementById("sign-out").hidden = !signedIn;
   const who = document.getElementById("who");
   who.hidden = !signedIn;
-  who.textContent = signedIn ? `${state.me.name} · ${state.me.role}` : "";
+  who.textContent = signedIn ? `${state.me.name} · ${t(`role.${state.me.role}`)}` : "";
   const view = location.hash.startsWith("#/qa") || location.hash.startsWith("#/certificate") ? "qa" : "operator";
   for (const tab of document.querySelectorAll("#tabs a")) tab.classList.toggle("active", tab.dataset.view === view);
 }
@@ -101,7 +109,7 @@ async function route() {
   else if (view === "run" && id) state.cleanup = runView(root, id);
   else if (view === "qa") state.cleanup = qaView(root);
   else if (view === "certificate" && id) state.cleanup = certificateView(root, id);
-  else state.cleanup = operatorView(root);
+  else state.cleanup = operatorView(root, view === "operator" && id ? decodeURIComponent(id) : null);
 }
 
 document.getElementById("sign-out").addEventListener("click", async () => {

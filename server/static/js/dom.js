@@ -1,4 +1,7 @@
-// Small DOM helpers: h() builds elements, so views are plain functions with no framework.
+// Small DOM helpers: h() builds elements, so views are plain functions with no framework; numbers,
+// dates and durations formatted in the chosen language (24-hour clock).
+
+import { lang, t } from "./i18n.js";
 
 export function h(tag, attrs = {}, ...children) {
   const el = document.createElement(tag);
@@ -32,15 +35,28 @@ export function fmt(value, digits = 3) {
   return Number(value).toFixed(digits);
 }
 
+function locale() { return lang() === "zh" ? "zh-CN" : "en-GB"; }
+
+/** A timestamp (ISO 8601) as date and 24-hour time in the chosen language: "15 Dec 2026, 13:40:39". */
 export function fmtTime(iso) {
   if (!iso) return "–";
   const d = new Date(iso);
-  return Number.isNaN(d.getTime()) ? iso : d.toLocaleString();
+  if (Number.isNaN(d.getTime())) return iso;
+  return new Intl.DateTimeFormat(locale(), { year: "numeric", month: "short", day: "numeric", hour: "2-digit",
+    minute: "2-digit", second: "2-digit", hourCycle: "h23" }).format(d);
+}
+
+/** A calendar date (YYYY-MM-DD) in the chosen language, without shifting it by the time zone. */
+export function fmtDate(isoDate) {
+  if (!isoDate) return "–";
+  const d = new Date(`${isoDate}T12:00:00`);
+  if (Number.isNaN(d.getTime())) return isoDate;
+  return new Intl.DateTimeFormat(locale(), { year: "numeric", month: "short", day: "numeric" }).format(d);
 }
 
 export function fmtDuration(seconds) {
-  if (seconds === null || seconds === undefined) return "–";
+  if (seconds === null || seconds === undefined || Number.isNaN(seconds)) return "–";
   const s = Math.max(0, Math.round(seconds));
   const m = Math.floor(s / 60);
-  return m ? `${m} min ${String(s % 60).padStart(2, "0")} s` : `${s} s`;
+  return m ? t("time.minutesSeconds", { m, s: String(s % 60).padStart(2, "0") }) : t("time.seconds", { s });
 }

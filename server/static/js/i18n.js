@@ -85,6 +85,106 @@ const STRINGS = {
   },
 };
 
+// ----- the operator's station (issue 13): merged into STRINGS below; keep this block together -----
+const STATION = {
+  en: {
+    "nav.language": "Language",
+    "signin.help": "Sign in with the name and password your administrator gave you.",
+    "role.operator": "Operator", "role.qa": "QA", "role.admin": "Administrator",
+    "msg.runStarted": "Run {id} started", "msg.network": "The server does not answer: check the network cable, then try again.",
+    "msg.httpError": "The server refused the request ({status}).",
+    "time.minutesSeconds": "{m} min {s} s", "time.seconds": "{s} s",
+    "stand.chosen": "Chosen", "stand.progress": "{done} of {total} poses",
+    "stand.runLine": "Probe {probe} · {operator} · {done} / {total}",
+    "stand.unreachableHint": "Stand {stand} does not answer: check its cable and power.",
+    "start.chooseStand": "Choose a stand…", "start.probeOnStand": "Probe on this stand:", "start.useSerial": "Use {serial}",
+    "start.serialPlaceholder": "Scan or type the serial",
+    "start.serialTooLong": "This serial has {length} characters; a serial has at most 64. Scan the label again.",
+    "start.serialControl": "This serial has a character that cannot be printed. Scan the label again.",
+    "start.standBusy": "Stand {stand} is busy with run {run} ({operator}). Wait for it to finish, or choose another stand.",
+    "start.standOverdue": "Stand {stand} may not calibrate probes: its own calibration was due on {date}.",
+    "start.notAllowed": "Your role ({role}) may watch the stands but not start runs. Sign in as an operator to start one.",
+    "start.sequenceOption": "{name} ({poses} poses)",
+    "phase.calibration": "Calibration", "phase.verification": "Verification",
+    "quantity.inclination": "Inclination error", "quantity.toolface": "Toolface error", "quantity.azimuth": "Azimuth error",
+    "quantity.inclination.symbol": "Δθ", "quantity.toolface.symbol": "Δφ", "quantity.azimuth.symbol": "Δψ",
+    "decision.none": "Not decided yet", "decision.noDecision": "No decision",
+    "run.titleId": "Run {id}", "run.stateLabel": "State", "run.decisionLabel": "Decision",
+    "run.facts": "Stand {stand} · Probe {probe} · {sequence} · Operator {operator} · Started {started}",
+    "run.timeLeft": "Time left: {time}", "run.phaseCount": "{phase} ({count} poses)",
+    "run.currentOf": "{phase} {n} / {count}", "run.currentPosition": "Position #{position}", "run.position": "Position",
+    "run.pausing": "Pausing…", "run.retryNow": "Retry now",
+    "run.statusPaused": "Paused. The stand holds still; press Resume to go on.",
+    "run.statusSuspended": "Suspended: {reason}",
+    "run.statusSuspendedRetry": "Suspended: {reason} Retrying in {seconds} s.",
+    "run.abortTitle": "Abort run {id}?", "run.abortButton": "Abort the run",
+    "run.abortMessage": "The stand stops and this run cannot be continued. Say why: it goes into the record.",
+    "run.legend.over": "over the limit", "run.tileError": "{symbol} {error}°",
+    "run.openCertificateNumber": "Certificate {number}", "run.nextProbe": "Next probe",
+    "run.maxErrors": "Largest error: inclination {inclination}°, toolface {toolface}°",
+    "toast.pause": "Pausing after this pose", "toast.pausing": "Pausing after this pose…",
+    "toast.resume": "Resuming", "toast.retry": "Asking the stand and the probe again now",
+    "toast.abort": "Aborting: the stand stops",
+    "verdict.exceeded": "{quantity} up to {worst}° exceeded the limit of ±{limit}° at {count} verification poses: {poses}.",
+    "verdict.within": "Every verification pose is within its limits.",
+    "verdict.fitFailed": "The calibration poses do not fit the probe's error model well enough.",
+    "verdict.nextLabel": "Next:",
+    "verdict.nextPass": "Take the probe off the stand and attach its certificate.",
+    "verdict.nextFail": "Remount the probe and run it again. If it fails a second time, set it aside and call QA.",
+    "verdict.nextFailed": "Fix what the reason above says, then start the probe again.",
+    "verdict.nextAborted": "Remount the probe if needed and start it again when ready.",
+  },
+  zh: {
+    "nav.language": "语言",
+    "signin.help": "请使用管理员提供的用户名和密码登录。",
+    "role.operator": "操作员", "role.qa": "质检", "role.admin": "管理员",
+    "msg.runStarted": "运行 {id} 已开始", "msg.network": "服务器无应答：请检查网线后重试。",
+    "msg.httpError": "服务器拒绝了请求（{status}）。",
+    "time.minutesSeconds": "{m} 分 {s} 秒", "time.seconds": "{s} 秒",
+    "stand.chosen": "已选择", "stand.progress": "已完成 {done} / {total} 个位置",
+    "stand.runLine": "探管 {probe} · {operator} · {done} / {total}",
+    "stand.unreachableHint": "标定台 {stand} 无应答：请检查其电缆和电源。",
+    "start.chooseStand": "请选择标定台…", "start.probeOnStand": "此标定台上的探管：", "start.useSerial": "使用 {serial}",
+    "start.serialPlaceholder": "扫描或输入序列号",
+    "start.serialTooLong": "此序列号有 {length} 个字符；序列号最多 64 个字符。请重新扫描标签。",
+    "start.serialControl": "此序列号包含无法打印的字符。请重新扫描标签。",
+    "start.standBusy": "标定台 {stand} 正在执行运行 {run}（{operator}）。请等待其结束，或选择其他标定台。",
+    "start.standOverdue": "标定台 {stand} 不能标定探管：其自身校准已于 {date} 到期。",
+    "start.notAllowed": "您的角色（{role}）可以查看标定台，但不能开始运行。请以操作员身份登录后开始。",
+    "start.sequenceOption": "{name}（{poses} 个位置）",
+    "phase.calibration": "标定", "phase.verification": "验证",
+    "quantity.inclination": "倾角误差", "quantity.toolface": "工具面向角误差", "quantity.azimuth": "方位角误差",
+    "quantity.inclination.symbol": "Δθ", "quantity.toolface.symbol": "Δφ", "quantity.azimuth.symbol": "Δψ",
+    "decision.none": "尚未判定", "decision.noDecision": "无判定",
+    "run.titleId": "运行 {id}", "run.stateLabel": "状态", "run.decisionLabel": "判定",
+    "run.facts": "标定台 {stand} · 探管 {probe} · {sequence} · 操作员 {operator} · 开始于 {started}",
+    "run.timeLeft": "剩余时间：{time}", "run.phaseCount": "{phase}（{count} 个位置）",
+    "run.currentOf": "{phase} {n} / {count}", "run.currentPosition": "位置 #{position}", "run.position": "位置",
+    "run.pausing": "正在暂停…", "run.retryNow": "立即重试",
+    "run.statusPaused": "已暂停。标定台保持静止；按“继续”以继续。",
+    "run.statusSuspended": "已挂起：{reason}",
+    "run.statusSuspendedRetry": "已挂起：{reason} {seconds} 秒后重试。",
+    "run.abortTitle": "中止运行 {id}？", "run.abortButton": "中止运行",
+    "run.abortMessage": "标定台将停止，此次运行无法继续。请说明原因：将记入记录。",
+    "run.legend.over": "超出限值", "run.tileError": "{symbol} {error}°",
+    "run.openCertificateNumber": "证书 {number}", "run.nextProbe": "下一支探管",
+    "run.maxErrors": "最大误差：倾角 {inclination}°，工具面向角 {toolface}°",
+    "toast.pause": "将在此位置测完后暂停", "toast.pausing": "将在此位置测完后暂停…",
+    "toast.resume": "正在继续", "toast.retry": "正在重新连接标定台和探管",
+    "toast.abort": "正在中止：标定台将停止",
+    "verdict.exceeded": "{quantity}最大 {worst}°，在 {count} 个验证位置超出 ±{limit}° 的限值：{poses}。",
+    "verdict.within": "所有验证位置均在限值以内。",
+    "verdict.fitFailed": "标定位置的数据与探管误差模型拟合不佳。",
+    "verdict.nextLabel": "下一步：",
+    "verdict.nextPass": "将探管从标定台取下，并附上其证书。",
+    "verdict.nextFail": "重新安装探管并再次运行。如第二次仍不合格，请将其放在一边并联系质检。",
+    "verdict.nextFailed": "按上面的原因排除问题，然后重新开始该探管。",
+    "verdict.nextAborted": "如有需要请重新安装探管，准备好后重新开始。",
+  },
+};
+for (const code of Object.keys(STATION)) Object.assign(STRINGS[code], STATION[code]);
+// ----- end of the operator's station block -----
+
 const STORAGE_KEY = "rig.lang";
 let current = localStorage.getItem(STORAGE_KEY)
   || ((navigator.language || "en").toLowerCase().startsWith("zh") ? "zh" : "en");
@@ -92,9 +192,14 @@ const listeners = new Set();
 
 export function lang() { return current; }
 
-export function t(key) {
-  return (STRINGS[current] && STRINGS[current][key]) || STRINGS.en[key] || key;
+/** The text of `key` in the chosen language, with {name} filled from `params`. */
+export function t(key, params = null) {
+  const text = (STRINGS[current] && STRINGS[current][key]) || STRINGS.en[key] || key;
+  return params ? text.replace(/\{(\w+)\}/g, (whole, name) => (name in params ? String(params[name]) : whole)) : text;
 }
+
+/** Every key and text, by language (for the tests: every key has both texts). */
+export function catalogue() { return STRINGS; }
 
 export function setLang(code) {
   if (!STRINGS[code]) return;
@@ -110,6 +215,7 @@ export function onLangChange(listener) { listeners.add(listener); }
 export function applyStatic(root = document) {
   document.documentElement.lang = current === "zh" ? "zh-CN" : "en";
   for (const el of root.querySelectorAll("[data-i18n]")) el.textContent = t(el.dataset.i18n);
+  for (const el of root.querySelectorAll("[data-i18n-label]")) el.setAttribute("aria-label", t(el.dataset.i18nLabel));
   for (const button of document.querySelectorAll("[data-lang]")) {
     button.classList.toggle("active", button.dataset.lang === current);
     button.setAttribute("aria-pressed", String(button.dataset.lang === current));

@@ -1,13 +1,20 @@
-// The operator view: a card per stand with its live state, and the start form whose probe
-// serial field takes a barcode scanner's input (a scanner types fast and ends with Enter).
+// The operator view: a card per stand with its live state, and the start form whose probe serial field
+// takes a barcode scanner's input (a scanner types fast and ends with Enter).
+//
+// The form is stable: the chosen stand changes only when the operator changes it (the select, a card's
+// button, or "Next probe" on a run's page, which comes back as #/operator/STAND). If the chosen stand
+// becomes busy, overdue or unreachable, the form says so and Start is disabled; nothing switches.
 
 import { api } from "./api.js";
-import { h, fmt } from "./dom.js";
+import { h, fmt, fmtDate } from "./dom.js";
 import { t } from "./i18n.js";
 import { toast, navigate, session } from "./app.js";
 
 const POLL_MS = 2000;
 const SCAN_MAX_GAP_MS = 40;  // keystrokes closer than this come from a scanner, not a hand
+const SERIAL_MAX_LENGTH = 64;
+const STAND_KEY = "rig.stand";  // this terminal's stand, remembered across visits
+const CONTROL_CHARACTERS = /[\u0000-\u001f\u007f-\u009f]/;
 
 function stateBadge(state) {
   return h("span", { class: `badge state-${state}` }, t(`state.${state}`));
@@ -18,28 +25,49 @@ function angles(a) {
   return `${fmt(a.inclination_deg, 2)}° / ${fmt(a.toolface_deg, 2)}°`;
 }
 
-function standCard(status, onSelect) {
+/** Why a run cannot start on this stand now, in words (null when it can). */
+function standProblem(status) {
+  if (!status) return null;
+  if (status.active_run_id) {
+    return t("start.standBusy", { stand: status.name, run: status.active_run_id, operator: status.run?.operator || "–" });
+  }
+  if (status.overdue) return t("start.standOverdue", { stand: status.name, date: fmtDate(status.reference_due_date) });
+  if (status.reachable === false) return t("stand.unreachableHint", { stand: status.name });
+  return null;
+}
+
+/** What is wrong with a serial as typed or scanned (null: nothing, or still empty). */
+export function serialProblem(value) {
+  const serial = value.trim();
+  if (serial.length > SERIAL_MAX_LENGTH) return t("start.serialTooLong", { length: serial.length });
+  if (CONTROL_CHARACTERS.test(serial)) return t("start.serialControl");
+  return null;
+}
+
+function standCard(status, chosen, canRun, onSelect) {
   const run = status.run;
   const progress = run && run.poses_total ? Math.round((100 * run.poses_done) / run.poses_total) : 0;
-  const card = h("article", { class: `card stand-card state-${status.state}`, dataset: { stand: status.stand_id } },
-    h("header", { class: "row between" },
-      h("div", {}, h("h3", {}, status.name), h("div", { class: "muted mono" }, status.stand_id)),
-      stateBadge(status.state)),
-    h("dl", { class: "facts" },
-      h("dt", {}, t("stand.probe")), h("dd", { class: "mono probe-hint" }, status.probe_serial_hint || (run && run.probe_serial) || "–"),
-      h("dt", {}, t("stand.angles")), h("dd", { class: "mono" }, angles(status.angles)),
-      h("dt", {}, t("stand.due")), h("dd", { class: status.overdue ? "bad" : "" }, status.reference_due_date || "–")),
-    run ? h("div", { class: "progress", title: `${run.poses_done}/${run.poses_total}` },
-      h("div", { class: "bar", style: `width:${progress}%` })) : null,
-    run ? h("p", { class: "muted" }, `${t("run.probe")} ${run.probe_serial} · ${run.operator} · ${run.poses_done}/${run.poses_total ?? "?"}`) : null,
-    status.overdue ? h("p", { class: "bad" }, t("stand.overdue")) : null,
-    status.reachable === false ? h("p", { class: "bad" }, `${t("stand.unreachable")}: ${status.error || ""}`) : null,
-    h("div", { class: "row end" },
-      status.active_run_id
-        ? h("a", { class: "button primary", href: `#/run/${status.active_run_id}` }, t("stand.watch"))
-        : h("button", { type: "button", class: "ghost", disabled: status.overdue || status.reachable === false,
-          onclick: () => onSelect(status) }, t("stand.select"))));
-  return card;
+  const isChosen = status.stand_id === chosen;
+  return h("article", { class: `card stand-card state-${status.state}${isChosen ? " chosen" : ""}`,
+    dataset: { stand: status.stand_id } },
+  h("header", { class: "row between" },
+    h("div", {}, h("h3", {}, status.name), h("div", { class: "muted mono" }, status.stand_id)),
+    stateBadge(status.state)),
+  h("dl", { class: "facts" },
+    h("dt", {}, t("stand.probe")), h("dd", { class: "mono probe-hint" }, status.probe_serial_hint || (run && run.probe_serial) || "–"),
+    h("dt", {}, t("stand.angles")), h("dd", { class: "mono" }, angles(status.angles)),
+    h("dt", {}, t("stand.due")), h("dd", { class: status.overdue ? "bad" : "" }, fmtDate(status.reference_due_date))),
+  run ? h("div", { class: "progress", title: t("stand.progress", { done: run.poses_done, total: run.poses_total ?? "?" }) },
+    h("div", { class: "bar", style: `width:${progress}%` })) : null,
+  run ? h("p", { class: "muted" }, t("stand.runLine", { probe: run.probe_serial, operator: run.operator,
+    done: run.poses_done, total: run.poses_total ?? "?" })) : null,
+  status.overdue ? h("p", { class: "bad" }, t("stand.overdue")) : null,
+  status.reachable === false ? h("p", { class: "bad" }, t("stand.unreachableHint", { stand: status.name })) : null,
+  h("div", { class: "row end" },
+    status.active_run_id
+      ? h("a", { class: "button primary", href: `#/run/${status.active_run_id}` }, t("stand.watch"))
+      : canRun ? h("button", { type: "button", class: isChosen ? "primary" : "ghost", "aria-pressed": String(isChosen),
+        onclick: () => onSelect(status.stand_id) }, isChosen ? t("stand.chosen") : t("stand.select")) : null));
 }
 
 /** Tell a scanner's burst from typing: the gaps between the last keystrokes before Enter. */
@@ -59,70 +87,109 @@ function scannerWatcher(input, onScan) {
   });
 }
 
-export function operatorView(main) {
+export function operatorView(main, standFromRoute = null) {
   const me = session().me;
+  const canRun = me.permissions.includes("run");
   let statuses = [];
   let timer = null;
-  let sequences = [];
+  let optionIds = "";
+  let starting = false;
+  let chosen = standFromRoute || localStorage.getItem(STAND_KEY) || "";
 
   const standSelect = h("select", { id: "stand", name: "stand", required: true });
+  const standNote = h("p", { class: "bad note", id: "stand-note", role: "status", hidden: true });
   const serial = h("input", { id: "serial", name: "serial", required: true, autocomplete: "off", spellcheck: "false",
-    inputmode: "text", maxlength: "64", class: "serial", placeholder: "SIM00001" });
+    inputmode: "text", class: "serial", placeholder: t("start.serialPlaceholder"), "aria-describedby": "serial-help" });
+  const serialError = h("p", { class: "bad note", id: "serial-error", role: "alert", hidden: true });
   const scannedBadge = h("span", { class: "badge scanned", hidden: true }, t("start.scanned"));
   const hint = h("div", { class: "hint-row" });
   const sequenceSelect = h("select", { id: "sequence", name: "sequence" });
   const operator = h("input", { id: "operator", name: "operator", value: me.name, maxlength: "100" });
+  const startError = h("p", { class: "bad note", id: "start-error", role: "alert", hidden: true });
   const submit = h("button", { type: "submit", class: "primary big", id: "start" }, t("start.submit"));
-  const canRun = me.permissions.includes("run");
 
-  const form = h("form", { class: "card start-form", id: "start-form" },
+  const form = canRun ? h("form", { class: "card start-form", id: "start-form", novalidate: true },
     h("h2", {}, t("start.title")),
     h("label", {}, h("span", {}, t("start.stand")), standSelect),
+    standNote,
     h("label", {}, h("span", {}, t("start.serial"), " ", scannedBadge), serial,
-      h("small", { class: "muted" }, t("start.serialHint"))),
+      h("small", { class: "muted", id: "serial-help" }, t("start.serialHint"))),
+    serialError,
     hint,
     h("label", {}, h("span", {}, t("start.sequence")), sequenceSelect),
     h("label", {}, h("span", {}, t("start.operator")), operator),
-    submit);
-  if (!canRun) for (const el of form.querySelectorAll("input, select, button")) el.disabled = true;
+    startError,
+    submit)
+    : h("div", { class: "card start-form", id: "start-form-readonly" },
+      h("h2", {}, t("start.title")),
+      h("p", { id: "no-run-permission" }, t("start.notAllowed", { role: t(`role.${me.role}`) })));
 
   const cards = h("div", { class: "cards", id: "stand-cards" });
   main.replaceChildren(h("section", { class: "operator" }, form,
     h("section", {}, h("h2", {}, t("stands.title")), cards)));
 
-  function selectStand(status) {
-    standSelect.value = status.stand_id;
-    renderHint();
+  const chosenStatus = () => statuses.find((s) => s.stand_id === chosen);
+
+  function choose(standId) {
+    chosen = standId;
+    if (standId) localStorage.setItem(STAND_KEY, standId);
+    standSelect.value = standId;
+    startError.hidden = true;
+    render();
     serial.focus();
   }
 
+  function renderOptions() {
+    const ids = statuses.map((s) => s.stand_id).join("\n");
+    if (ids !== optionIds) {
+      optionIds = ids;
+      standSelect.replaceChildren(h("option", { value: "" }, t("start.chooseStand")),
+        ...statuses.map((s) => h("option", { value: s.stand_id })));
+    }
+    for (const option of standSelect.options) {
+      const status = statuses.find((s) => s.stand_id === option.value);
+      if (status) option.textContent = status.active_run_id ? `${status.name} · ${t(`state.${status.state}`)}` : status.name;
+    }
+    const known = statuses.some((s) => s.stand_id === chosen);
+    if (standSelect.value !== (known ? chosen : "")) standSelect.value = known ? chosen : "";
+  }
+
   function renderHint() {
-    const status = statuses.find((s) => s.stand_id === standSelect.value);
+    const status = chosenStatus();
     hint.replaceChildren();
-    if (status && status.probe_serial_hint) {
-      hint.append(h("span", { class: "muted" }, `${t("stand.probe")}: `),
+    if (status && status.probe_serial_hint && !status.active_run_id) {
+      hint.append(h("span", { class: "muted" }, t("start.probeOnStand")),
         h("button", { type: "button", class: "chip mono", id: "use-hint",
-          onclick: () => { serial.value = status.probe_serial_hint; serial.focus(); } },
-        `${t("start.useHint")} ${status.probe_serial_hint}`));
+          onclick: () => { serial.value = status.probe_serial_hint; validate(); serial.focus(); } },
+        t("start.useSerial", { serial: status.probe_serial_hint })));
     }
   }
 
-  function renderStands() {
-    const chosen = standSelect.value;
-    standSelect.replaceChildren(...statuses.map((s) => h("option", {
-      value: s.stand_id, disabled: Boolean(s.active_run_id) || s.overdue || s.reachable === false,
-    }, `${s.name}${s.active_run_id ? ` · ${t(`state.${s.state}`)}` : ""}`)));
-    const free = statuses.filter((s) => !s.active_run_id && !s.overdue && s.reachable !== false);
-    if (statuses.some((s) => s.stand_id === chosen && !s.active_run_id)) standSelect.value = chosen;
-    else if (free.length) standSelect.value = free[0].stand_id;
-    cards.replaceChildren(...statuses.map((s) => standCard(s, selectStand)));
-    renderHint();
+  function validate() {
+    const problem = serialProblem(serial.value);
+    serialError.hidden = !problem;
+    serialError.textContent = problem || "";
+    serial.setAttribute("aria-invalid", String(Boolean(problem)));
+    const blocked = standProblem(chosenStatus());
+    standNote.hidden = !blocked;
+    standNote.textContent = blocked || "";
+    submit.disabled = starting || !chosen || Boolean(blocked) || Boolean(problem) || !serial.value.trim();
+    return !submit.disabled;
+  }
+
+  function render() {
+    if (canRun) {
+      renderOptions();
+      renderHint();
+      validate();
+    }
+    cards.replaceChildren(...statuses.map((s) => standCard(s, chosen, canRun, choose)));
   }
 
   async function poll() {
     try {
       statuses = await api("/stands/status");
-      renderStands();
+      render();
     } catch (error) {
       if (error.status === 401) return navigate("#/signin");
     }
@@ -131,27 +198,38 @@ export function operatorView(main) {
 
   async function start(event) {
     event?.preventDefault();
-    if (!standSelect.value) { standSelect.focus(); return; }
+    if (!chosen) { standSelect.focus(); return; }
     if (!serial.value.trim()) { serial.focus(); return; }
-    submit.disabled = true;
+    if (!validate()) { serial.select(); return; }
+    starting = true;
+    validate();
+    startError.hidden = true;
     try {
       const run = await api("/runs", { method: "POST", body: {
-        stand_id: standSelect.value, probe_serial: serial.value.trim(),
+        stand_id: chosen, probe_serial: serial.value.trim(),
         sequence: sequenceSelect.value || "yan2017-36", operator: operator.value.trim() || null } });
-      toast(`${t("msg.started")}: #${run.id}`);
+      toast(t("msg.runStarted", { id: run.id }));
       navigate(`#/run/${run.id}`);
     } catch (error) {
-      toast(error.message, true);
+      if (error.status === 401) { navigate("#/signin"); return; }
+      startError.hidden = false;
+      startError.textContent = error.message;
+      startError.dataset.code = error.code || "";
+      if (error.code === "stand_busy") { clearTimeout(timer); poll(); }
+      serial.focus();
       serial.select();
     } finally {
-      submit.disabled = false;
+      starting = false;
+      validate();
     }
   }
 
-  form.addEventListener("submit", start);
-  standSelect.addEventListener("change", renderHint);
-  scannerWatcher(serial, () => { scannedBadge.hidden = false; });
-  serial.addEventListener("input", () => { scannedBadge.hidden = true; });
+  if (canRun) {
+    form.addEventListener("submit", start);
+    standSelect.addEventListener("change", () => choose(standSelect.value));
+    scannerWatcher(serial, () => { scannedBadge.hidden = false; });
+    serial.addEventListener("input", () => { scannedBadge.hidden = true; startError.hidden = true; validate(); });
+  }
 
   // A scanner types into whatever has focus: send stray keystrokes to the serial field.
   function redirectKeys(event) {
@@ -162,13 +240,16 @@ export function operatorView(main) {
   }
   document.addEventListener("keydown", redirectKeys, true);
 
-  api("/sequences?purpose=calibration").then((found) => {
-    sequences = found;
-    sequenceSelect.replaceChildren(...sequences.map((s) => h("option", { value: s.name }, `${s.name} (${s.poses})`)));
-    if (sequences.some((s) => s.name === "yan2017-36")) sequenceSelect.value = "yan2017-36";
-  }).catch(() => {});
+  if (canRun) {
+    api("/sequences?purpose=calibration").then((found) => {
+      sequenceSelect.replaceChildren(...found.map((s) => h("option", { value: s.name },
+        t("start.sequenceOption", { name: s.name, poses: s.poses }))));
+      if (found.some((s) => s.name === "yan2017-36")) sequenceSelect.value = "yan2017-36";
+    }).catch(() => {});
+    render();
+    serial.focus();
+  }
   poll();
-  serial.focus();
 
   return () => { clearTimeout(timer); document.removeEventListener("keydown", redirectKeys, true); };
 }

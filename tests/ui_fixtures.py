@@ -1,0 +1,99 @@
+"""What the browser tests and scripts/screenshots.py share: launching Debian's Chromium through Playwright
+(no `playwright install`), signing in, the runs every view needs, and the list of views.
+
+The views are found, not listed by hand where they can be: the header's tabs of each role give every
+top-level view (new views show up in the layout tests and the screenshots by being in the header).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from pathlib import Path
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+SIZES = {"1024x768": (1024, 768), "1440x900": (1440, 900)}
+LANGUAGES = ("en", "zh")
+
+#: Limits that no real probe meets: the simulated probe's run FAILs (verification errors over the limit).
+FAILING_OPTIONS = {"max_inclination_error_deg": 0.002, "max_toolface_error_deg": 0.002}
+
+
+def launch(playwright):
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+
+
+def chromium_available() -> bool:
+    return Path(CHROMIUM).exists()
+
+
+def sign_in(page, server, role: str) -> None:
+    page.goto(server.url + "/#/signin")
+    page.wait_for_selector("#signin-form")
+    page.fill("#signin-name", role)
+    page.fill("#signin-password", server.passwords[role])
+    page.click("#signin-submit")
+    page.wait_for_selector("#sign-out:not([hidden])")
+
+
+def set_language(page, code: str) -> None:
+    page.click(f'[data-lang="{code}"]')
+    page.wait_for_function(f"document.documentElement.lang === '{'zh-CN' if code == 'zh' else 'en'}'")
+
+
+def wait_idle(server, stand: str, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while server.get(f"/api/stands/{stand}/status", "operator").json()["active_run_id"] is not None:
+        assert time.monotonic() < deadline, f"stand {stand} stayed busy"
+        time.sleep(0.1)
+
+
+def completed_run(server, stand: str, options: dict | None = None, role: str = "operator") -> dict:
+    """A run on `stand` with its simulated probe, to the end (options: e.g. FAILING_OPTIONS, as admin)."""
+    wait_idle(server, stand)
+    body = {"stand_id": stand, "probe_serial": server.probe_serials[stand]}
+    if options:
+        body["options"] = options
+    response = server.post("/api/runs", role, json=body)
+    assert response.status_code == 201, response.text
+    return server.wait_for_run(response.json()["id"], timeout_s=60)
+
+
+def fail_run(server, stand: str = "sim-1") -> dict:
+    run = completed_run(server, stand, FAILING_OPTIONS, role="admin")
+    assert run["state"] == "completed" and run["certificates"][0]["result"] == "fail", run["state"]
+    return run
+
+
+def header_views(page) -> list[str]:
+    """The hash of every view in the header's tabs (of the signed-in role)."""
+    return page.eval_on_selector_all("#tabs a[href^='#/']", "links => links.map(a => a.getAttribute('href'))")
+
+
+def page_overflow(page) -> dict:
+    """How far the page is wider than the window (0 = no sideways scroll)."""
+    return page.evaluate("""() => ({scroll: document.documentElement.scrollWidth, inner: window.innerWidth,
+        body: document.body.scrollWidth})""")
+
+
+def small_targets(page) -> list[str]:
+    """Visible buttons, button-links, inputs and selects less than 44 px tall or wide."""
+    return page.evaluate("""() => {
+      const small = [];
+      for (const el of document.querySelectorAll('button, a.button, input:not([type=hidden]), select, #tabs a')) {
+        const r = el.getBoundingClientRect();
+        if (r.width === 0 && r.height === 0) continue;  // hidden
+        if (r.height < 44 || r.width < 44) small.push(`${el.tagName.toLowerCase()}#${el.id || ''}.${el.className} ${Math.round(r.width)}x${Math.round(r.height)} "${(el.innerText || el.value || '').slice(0, 30)}"`);
+      }
+      return small;
+    }""")
+
+
+def run_hash(run_id: int) -> str:
+    return f"#/run/{run_id}"
+
+
+def slug(hash_: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", hash_.lower()).strip("-") or "home"
