@@ -29,7 +29,8 @@ DESCRIPTION = """Calibration-stand automation for borehole survey probes.
 
 Sign in as a person with `POST /api/session` (sets an HttpOnly cookie), or as a machine with
 `Authorization: Bearer TOKEN` (`rig tokens create --user NAME`). Roles: operator (runs), qa
-(certificates: reissue, revoke, export), admin (stands, users). Errors are `{"detail": "..."}`.
+(certificates: reissue, revoke, export), admin (stands, users). Errors are `{"code", "params", "detail"}`,
+the detail in the language of `Accept-Language` (zh-CN or en).
 """
 
 

@@ -105,6 +105,9 @@ _DOMAIN = [
     (EngineUnavailable, 503, [], "run_engine_unavailable"),
 ]
 
+#: (class, status) of the domain errors, first match wins (the engine wire's tests check it).
+_STATUS_OF = [(error_class, status) for error_class, status, _patterns, _fallback in _DOMAIN]
+
 #: HTTPExceptions raised with a plain string in the routes: their own code where the message is known.
 #: (Transitional: new code raises ApiError with its code instead.)
 _PLAIN = {

@@ -47,7 +47,7 @@ export function serialProblem(value) {
 function standCard(status, chosen, canRun, onSelect) {
   const run = status.run;
   const progress = run && run.poses_total ? Math.round((100 * run.poses_done) / run.poses_total) : 0;
-  const isChosen = status.stand_id === chosen;
+  const isChosen = canRun && status.stand_id === chosen;
   return h("article", { class: `card stand-card state-${status.state}${isChosen ? " chosen" : ""}`,
     dataset: { stand: status.stand_id } },
   h("header", { class: "row between" },
