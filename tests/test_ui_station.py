@@ -228,3 +228,87 @@ def test_a_role_that_may_not_start_runs_is_told_why_not_shown_a_grey_form(server
     page.locator("#no-run-permission").wait_for()
     assert "QA" in page.locator("#no-run-permission").inner_text()
     assert page.locator("main input:disabled, main select:disabled, main button:disabled").count() == 0
+
+
+def simulator_control(server) -> str:
+    found = re.search(r"simulator control (\S+)", "".join(server.output))
+    assert found, server.output
+    return found.group(1)
+
+
+def test_a_suspended_run_shows_one_button_and_says_why_and_when_it_retries(server, page):
+    from rig.sim import send
+    control = simulator_control(server)
+    wait_idle(server, "sim-2")
+    sign_in(page, server, "operator")
+    response = server.post("/api/runs", "operator", json={"stand_id": "sim-2", "probe_serial": server.probe_serials["sim-2"]})
+    run_id = response.json()["id"]
+    page.goto(f"{server.url}/#/run/{run_id}")
+    page.wait_for_function("document.querySelectorAll('.tile.done').length >= 3")
+    send(control, {"cmd": "fault", "stand": "sim-2", "fault": "probe_disconnect", "value": True})
+    try:
+        page.wait_for_function("document.getElementById('run-state').textContent === 'Suspended'", timeout=30000)
+        page.wait_for_function("/Retrying in \\d+ s/.test(document.getElementById('run-status').textContent)")
+        status = page.locator("#run-status").inner_text()
+        assert "The probe on stand sim-2 does not answer" in status, status
+        assert "serial://" not in status and "/dev/" not in status and "Error" not in status
+        assert page.locator("#retry").is_visible() and page.locator("#abort").is_visible()
+        assert not page.locator("#pause").is_visible() and not page.locator("#resume").is_visible()
+    finally:
+        send(control, {"cmd": "clear", "stand": "sim-2"})
+    page.click("#retry")
+    expect_toast(page, "Asking the stand and the probe again now")
+    page.wait_for_function("document.getElementById('run-state').textContent === 'Running'", timeout=30000)
+    assert page.locator("#pause").is_visible() and not page.locator("#retry").is_visible()
+    server.post(f"/api/runs/{run_id}/abort", "operator")
+    server.wait_for_run(run_id)
+
+
+def test_time_left_comes_from_remaining_s_and_is_not_shown_without_it(server, page):
+    """remaining_s is the server's (the motion model); the UI shows it, counts it down, says Paused when it is
+    null, and shows nothing while the server does not send it (never the old per-pose average ETA)."""
+    wait_idle(server, "sim-2")
+    sign_in(page, server, "operator")
+    response = server.post("/api/runs", "operator", json={"stand_id": "sim-2", "probe_serial": server.probe_serials["sim-2"]})
+    run_id = response.json()["id"]
+    server.post(f"/api/runs/{run_id}/pause", "operator")
+    deadline = time.monotonic() + 15
+    while server.get(f"/api/runs/{run_id}", "operator").json()["state"] != "paused":
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    page.goto(f"{server.url}/#/run/{run_id}")
+    page.locator("#resume:visible").wait_for()
+    time.sleep(0.5)
+    assert page.locator("#time-left").is_hidden()  # no remaining_s from this server: nothing, not a guess
+
+    def with_remaining(route, value):
+        answer = route.fetch()
+        body = answer.json()
+        body["remaining_s"] = value
+        route.fulfill(response=answer, json=body)
+    page.route(f"**/api/runs/{run_id}", lambda route: with_remaining(route, None))
+    page.reload()
+    page.locator("#resume:visible").wait_for()
+    page.wait_for_function("document.getElementById('time-left').textContent === 'Paused'")
+    page.unroute(f"**/api/runs/{run_id}")
+    page.route(f"**/api/runs/{run_id}", lambda route: with_remaining(route, 125))
+    server.post(f"/api/runs/{run_id}/resume", "operator")
+    page.wait_for_function("/^Time left: 2 min 0[0-5] s$/.test(document.getElementById('time-left').textContent)")
+    server.post(f"/api/runs/{run_id}/abort", "operator")
+    server.wait_for_run(run_id)
+
+
+def test_certificate_numbers_stay_on_one_line_and_the_placeholder_is_no_serial(server, page):
+    run = fail_run(server, "sim-1")
+    sign_in(page, server, "qa")
+    page.goto(f"{server.url}/#/certificate/{run['certificates'][0]['id']}")
+    page.locator("#certificate-table td a").first.wait_for()
+    line_height = page.eval_on_selector("#certificate-number", "el => parseFloat(getComputedStyle(el).lineHeight) || 30")
+    assert page.eval_on_selector("#certificate-number", "el => el.getBoundingClientRect().height") < 1.6 * line_height
+    heights = page.eval_on_selector_all("#certificate-table td a", "els => els.map(a => a.getClientRects().length)")
+    assert heights and all(rects == 1 for rects in heights), heights
+    page.click("#sign-out")
+    sign_in(page, server, "operator")
+    page.locator("#serial").wait_for()
+    placeholder = page.get_attribute("#serial", "placeholder")
+    assert placeholder and not re.fullmatch(r"[A-Z0-9-]{4,}", placeholder), placeholder
