@@ -76,7 +76,7 @@ def _match(text: str, patterns: list[tuple[str, str]]) -> tuple[str, dict] | Non
 
 
 def _number(value: str):
-    return int(value) if value.isdigit() else value
+    return int(value) if value.isascii() and value.isdigit() and len(value) < 19 else value  # "³" is a digit too
 
 
 #: Domain errors: (class, status, [(pattern of its message, code)], fallback code). First class that matches

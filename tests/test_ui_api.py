@@ -75,6 +75,7 @@ def test_every_error_has_a_code_params_and_a_detail_in_the_callers_language(serv
         (server.get("/api/certificates/999999", "qa", headers={"Accept-Language": "zh-CN"}), 404,
          "certificate_not_found", "证书"),
         (server.get("/api/no-such-route", "operator"), 404, "not_found", None),
+        (server.get("/api/certificates/%C2%B3", "qa"), 404, "certificate_not_found", "³"),  # a digit int() refuses
     ]
     for response, status, code, text in cases:
         assert response.status_code == status, (code, response.text)
