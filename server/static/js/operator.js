@@ -173,7 +173,7 @@ export function operatorView(main, standFromRoute = null) {
     const blocked = standProblem(chosenStatus());
     standNote.hidden = !blocked;
     standNote.textContent = blocked || "";
-    submit.disabled = starting || !chosen || Boolean(blocked) || Boolean(problem) || !serial.value.trim();
+    submit.disabled = starting || !chosenStatus() || Boolean(blocked) || Boolean(problem) || !serial.value.trim();
     return !submit.disabled;
   }
 
@@ -198,7 +198,7 @@ export function operatorView(main, standFromRoute = null) {
 
   async function start(event) {
     event?.preventDefault();
-    if (!chosen) { standSelect.focus(); return; }
+    if (!chosenStatus()) { standSelect.focus(); return; }
     if (!serial.value.trim()) { serial.focus(); return; }
     if (!validate()) { serial.select(); return; }
     starting = true;
