@@ -17,7 +17,7 @@ import pytest
 
 from tests.api_fixtures import server  # noqa: F401
 from tests.ui_fixtures import (LANGUAGES, SIZES, chromium_available, completed_run, fail_run, header_views, launch,
-                               page_overflow, sign_in, small_targets)
+                               page_overflow, sign_in, small_targets, wait_idle)
 
 STATIC = Path(__file__).resolve().parents[1] / "server" / "static"
 VIEW_FILES = sorted(path for path in (STATIC / "js").glob("*.js") if path.name != "i18n.js")
@@ -140,6 +140,21 @@ def views(server):
 def test_every_view_fits_without_sideways_scroll_and_has_big_targets(server, browser, views, size):
     width, height = SIZES[size]
     problems = []
+    wait_idle(server, "sim-2")
+    live = server.post("/api/runs", "operator", json={"stand_id": "sim-2", "probe_serial": server.probe_serials["sim-2"]})
+    assert live.status_code == 201, live.text
+    live_id = live.json()["id"]
+    server.post(f"/api/runs/{live_id}/pause", "operator")  # a paused run: the live bar with its controls
+    views = views + [("run-paused", "operator", f"#/run/{live_id}")]
+    try:
+        check_views(server, browser, views, size, width, height, problems)
+    finally:
+        server.post(f"/api/runs/{live_id}/abort", "operator")
+        server.wait_for_run(live_id)
+    assert problems == [], "\n".join(problems)
+
+
+def check_views(server, browser, views, size, width, height, problems) -> None:
     for lang in LANGUAGES:
         for role in (None, "operator", "qa", "admin"):
             context = browser.new_context(viewport={"width": width, "height": height})
@@ -155,7 +170,9 @@ def test_every_view_fits_without_sideways_scroll_and_has_big_targets(server, bro
                 page.goto(f"{server.url}/{hash_}")
                 page.wait_for_selector("main > *")
                 page.wait_for_load_state("networkidle")
-                if name.startswith("run-"):
+                if name == "run-paused":
+                    page.wait_for_selector("#resume:visible, #pause:visible")
+                elif name.startswith("run-"):
                     page.wait_for_selector("#outcome svg.plot")
                 if name == "certificate":
                     page.wait_for_selector("#certificate-number")
@@ -166,7 +183,6 @@ def test_every_view_fits_without_sideways_scroll_and_has_big_targets(server, bro
                 if small:
                     problems.append(f"{lang} {size} {name}: touch targets under 44 px: {small}")
             context.close()
-    assert problems == [], "\n".join(problems)
 
 
 def test_dates_and_numbers_are_formatted_in_the_chosen_language_not_the_browsers():
