@@ -58,8 +58,13 @@ def test_a_wrong_or_bad_serial_is_refused_in_words_and_nothing_is_created(server
     wait_idle(server, "sim-1")
     sign_in(page, server, "operator")
     page.locator('[data-stand="sim-1"]').wait_for()
-    choose_stand(page, "sim-1")
     before = runs_count(server)
+    assert page.locator("#stand").input_value() == ""  # nothing is chosen for the operator
+    page.locator("#serial").type(server.probe_serials["sim-1"], delay=2)
+    page.keyboard.press("Enter")
+    assert "Choose the stand" in page.locator("#start-error").inner_text() and runs_count(server) == before
+    choose_stand(page, "sim-1")
+    page.fill("#serial", "")
     page.locator("#serial").click()
     page.keyboard.type("B" * 64, delay=2)
     page.keyboard.press("Enter")

@@ -229,6 +229,16 @@ export function operatorView(main, standFromRoute = null) {
     standSelect.addEventListener("change", () => choose(standSelect.value));
     scannerWatcher(serial, () => { scannedBadge.hidden = false; });
     serial.addEventListener("input", () => { scannedBadge.hidden = true; startError.hidden = true; validate(); });
+    // Enter (a scanner's last key) while Start cannot start: say why instead of doing nothing.
+    serial.addEventListener("keydown", (event) => {
+      if (event.key !== "Enter" || !submit.disabled || starting) return;
+      event.preventDefault();
+      if (!chosenStatus()) {
+        startError.hidden = false;
+        startError.textContent = t("start.chooseStandFirst");
+        startError.dataset.code = "";
+      }
+    });
   }
 
   // A scanner types into whatever has focus: send stray keystrokes to the serial field.
