@@ -22,8 +22,10 @@ from rig.store import (RUN_STATES, committed_values, find_certificates, list_run
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
+from server.api.run_checks import check_probe_on_stand, reason_message
 from server.api.run_procedure import check_stand_for, choose_procedure, instructions_of, printed_name
-from server.models import Run, RunCommandResult, RunDetail, RunReject, RunRelease, RunStart, RunStarted
+from server.models import (AbortRequest, Run, RunCommandResult, RunDetail, RunReject, RunRelease, RunStart,
+                           RunStarted)
 from server.permissions import READ, RELEASE, RUN
 from server.run_stream import run_event_stream
 
@@ -58,6 +60,7 @@ def start(body: RunStart, request: Request, principal: Principal = Depends(requi
         procedure = choose_procedure(db, body.procedure, body.sequence)
         check_stand_for(db, body.stand_id, procedure)
         operator = printed_name(db, principal.name)
+    check_probe_on_stand(runtime, body.stand_id, body.probe_serial)  # the right probe, before any record exists
     options = {**runtime.run_defaults(), **procedure.options(), **requested}
     try:
         run_id = engine.start_run(body.stand_id, body.probe_serial.strip(), procedure.calibration, operator=operator,
@@ -105,12 +108,13 @@ def _plan(run: dict) -> list[dict]:
 def run(request: Request, run_id: int = RunId, principal: Principal = Depends(require(READ))) -> dict:
     with request_db(request) as db:
         row = run_state(db, run_id)
-        return {**row, "plan": _plan(row), "readings": committed_values(db, run_id),  # no JSON columns to decode
+        return {**row, "plan": _plan(row), "reason_message": reason_message(request, row),
+                "readings": committed_values(db, run_id),  # no JSON columns to decode
                 "superseded_readings": superseded_values(db, run_id),
                 "certificates": find_certificates(db, run_id=run_id), "instructions": instructions_of(db, row)}
 
 
-def _command(request: Request, principal: Principal, run_id: int, action: str) -> dict:
+def _command(request: Request, principal: Principal, run_id: int, action: str, reason: str | None = None) -> dict:
     engine = _engine(request)
     with request_db(request) as db:
         run_state(db, run_id)  # 404 for an unknown run, before the engine is asked
@@ -119,9 +123,11 @@ def _command(request: Request, principal: Principal, run_id: int, action: str) -
     elif action == "resume":
         state = engine.resume(run_id)
     else:
-        state = engine.abort(run_id, by=principal.name)
+        # The journal's reason is "aborted by <by>": the operator's own reason goes into it after the name.
+        state = engine.abort(run_id, by=f"{principal.name}: {reason}" if reason else principal.name)
     with request_db(request) as db:
-        record(db, principal, f"run.{action}", run_id, state=state)
+        extra = {"reason": reason} if reason else {}
+        record(db, principal, f"run.{action}", run_id, state=state, **extra)
     return {"id": run_id, "state": state}
 
 
@@ -141,9 +147,12 @@ def resume(request: Request, run_id: int = RunId, principal: Principal = Depends
 
 
 @router.post("/runs/{run_id}/abort", response_model=RunCommandResult, responses=_COMMAND_ERRORS,
-             summary="Abort a run; the stand is commanded to stop (operator, admin)")
-def abort(request: Request, run_id: int = RunId, principal: Principal = Depends(require(RUN))) -> dict:
-    return _command(request, principal, run_id, "abort")
+             summary="Abort a run, with an optional reason for the record; the stand is commanded to stop "
+                     "(operator, admin)")
+def abort(request: Request, body: AbortRequest | None = None, run_id: int = RunId,
+          principal: Principal = Depends(require(RUN))) -> dict:
+    reason = " ".join((body.reason or "").split()) if body else ""
+    return _command(request, principal, run_id, "abort", reason or None)
 
 
 @router.post("/runs/{run_id}/release", response_model=RunCommandResult, responses=_COMMAND_ERRORS,
