@@ -56,6 +56,33 @@ MESSAGES: dict[str, dict[str, str]] = {
     "role_forbidden": {"en": "User {user} has the role {role}, which may not do this; it needs the role {roles}.",
                        "zh": "用户 {user} 的角色是 {role}，无权执行此操作；需要以下角色之一：{roles}。"},
 
+    # ----- procedures, who decides, release by QA ---------------------------------------------------------
+    "option_set_by_procedure": {
+        "en": "{options}: set by the procedure; ask QA for a procedure version.",
+        "zh": "{options}：由标定规程规定；如需更改，请联系质量部门发布新的规程版本。"},
+    "operator_not_signed_in_user": {
+        "en": "A run is started in the name of the signed-in user ({user}): sign in as the person who runs the "
+              "calibration.",
+        "zh": "标定以当前登录用户（{user}）的名义进行：请以实际操作人员的身份登录。"},
+    "unknown_procedure": {"en": "Unknown procedure {name}: choose one of the procedures offered.",
+                          "zh": "未知的标定规程 {name}：请从提供的规程中选择。"},
+    "unknown_sequence": {"en": "Unknown sequence {name}, or no procedure calibrates with it: choose a procedure.",
+                         "zh": "未知的序列 {name}，或没有规程使用该序列：请选择一个标定规程。"},
+    "procedure_sequence_mismatch": {
+        "en": "Procedure {procedure} calibrates with {calibration}, not {sequence}: choose the procedure alone.",
+        "zh": "规程 {procedure} 使用序列 {calibration}，而不是 {sequence}：请只选择规程。"},
+    "procedure_ambiguous": {"en": "Several procedures calibrate with {sequence} ({procedures}): choose one of them.",
+                            "zh": "有多个规程使用序列 {sequence}（{procedures}）：请选择其中一个。"},
+    "procedure_invalid": {"en": "The procedure cannot be used: {reason}",
+                          "zh": "该标定规程无法使用：{reason}"},
+    "procedure_version_conflict": {"en": "{reason}", "zh": "规程版本号冲突：{reason}"},
+    "stand_unreferenced": {
+        "en": "Stand {stand} has no reference calibration on record, and procedure {procedure} needs one: an "
+              "administrator records the stand's reference certificate.",
+        "zh": "标定台 {stand} 没有登记的参考校准证书，而规程 {procedure} 要求有：请管理员登记该标定台的参考证书。"},
+    "release_own_run": {"en": "You started this run: another QA user releases or rejects it.",
+                        "zh": "此标定由您发起：须由另一位质量人员放行或驳回。"},
+
     # ----- stands ---------------------------------------------------------------------------------------
     "stand_busy": {"en": "Stand {stand} is busy with run {run_id}: wait for it to finish, or choose another stand.",
                    "zh": "标定台 {stand} 正在执行运行 {run_id}：请等待其结束，或选择其他标定台。"},

@@ -83,7 +83,7 @@ def test_start_errors_say_what_to_do(server, finished_run):
     unknown = start(server, stand="nowhere")
     assert unknown.status_code == 404 and "sim-1" in unknown.json()["detail"]
     bad_sequence = start(server, stand="sim-1", sequence="no-such-sequence")
-    assert bad_sequence.status_code == 422 and "unknown sequence" in bad_sequence.json()["detail"]
+    assert bad_sequence.status_code == 422 and bad_sequence.json()["code"] == "unknown_sequence"
     verification_only = start(server, stand="sim-1", sequence="verify-production")
     assert verification_only.status_code == 422
     missing = server.post("/api/runs", "operator", json={"probe_serial": "X"})

@@ -91,7 +91,11 @@ def test_decision_options_in_a_request_are_refused(server, options):
     before = run_count(server)
     response = start(server, options=options)
     assert response.status_code == 403, response.text
+    assert response.json()["code"] == "option_set_by_procedure"
     assert "set by the procedure; ask QA for a procedure version" in response.json()["detail"]
+    zh = server.post("/api/runs", "operator", headers={"Accept-Language": "zh-CN"},
+                     json={"stand_id": "sim-1", "probe_serial": server.probe_serials["sim-1"], "options": options})
+    assert zh.status_code == 403 and "标定规程" in zh.json()["detail"]
     assert run_count(server) == before
 
 
@@ -110,7 +114,7 @@ def test_sequences_and_procedures_are_names_and_nothing_leaks(server, name):
         response = start(server, **{field: name})
         assert response.status_code == 422, response.text
         detail = response.json()["detail"]
-        assert f"unknown {field}" in detail
+        assert response.json()["code"] == f"unknown_{field}"
         assert "/work" not in detail and "No such file" not in detail and "TOML" not in detail
     assert run_count(server) == before
 

@@ -17,8 +17,25 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
 SIZES = {"1024x768": (1024, 768), "1440x900": (1440, 900)}
 LANGUAGES = ("en", "zh")
 
-#: Limits that no real probe meets: the simulated probe's run FAILs (verification errors over the limit).
-FAILING_OPTIONS = {"max_inclination_error_deg": 0.002, "max_toolface_error_deg": 0.002}
+#: A procedure QA adds for the tests: limits no real probe meets, so the simulated probe's run FAILs
+#: (verification errors over the limit). Operators cannot send limits: only a procedure sets them.
+FAILING_PROCEDURE = "test-tight-limits"
+FAILING_PROCEDURE_TOML = f"""
+name = "{FAILING_PROCEDURE}"
+version = 1
+description = "tests: the production poses with limits no probe meets"
+calibration = "yan2017-36"
+verification = ["verify-production"]
+model = "yan2017"
+samples_per_pose = 64
+
+[decision]
+max_inclination_error_deg = 0.002
+max_toolface_error_deg = 0.002
+
+[instructions]
+fail = "Remount the probe and run it again. If it fails a second time, set it aside and call QA."
+"""
 
 
 def launch(playwright):
@@ -50,19 +67,21 @@ def wait_idle(server, stand: str, timeout_s: float = 30.0) -> None:
         time.sleep(0.1)
 
 
-def completed_run(server, stand: str, options: dict | None = None, role: str = "operator") -> dict:
-    """A run on `stand` with its simulated probe, to the end (options: e.g. FAILING_OPTIONS, as admin)."""
+def completed_run(server, stand: str, procedure: str | None = None, role: str = "operator") -> dict:
+    """A run on `stand` with its simulated probe, to the end (procedure: e.g. FAILING_PROCEDURE)."""
     wait_idle(server, stand)
     body = {"stand_id": stand, "probe_serial": server.probe_serials[stand]}
-    if options:
-        body["options"] = options
+    if procedure:
+        body["procedure"] = procedure
     response = server.post("/api/runs", role, json=body)
     assert response.status_code == 201, response.text
     return server.wait_for_run(response.json()["id"], timeout_s=60)
 
 
 def fail_run(server, stand: str = "sim-1") -> dict:
-    run = completed_run(server, stand, FAILING_OPTIONS, role="admin")
+    added = server.post("/api/procedures", "qa", json={"toml": FAILING_PROCEDURE_TOML})
+    assert added.status_code in (201, 409), added.text  # 409: an earlier test added it to this server
+    run = completed_run(server, stand, FAILING_PROCEDURE)
     assert run["state"] == "completed" and run["certificates"][0]["result"] == "fail", run["state"]
     return run
 

@@ -6,7 +6,7 @@ else is "unknown", whether or not a file of that name exists, so no answer descr
 
 from __future__ import annotations
 
-from fastapi import HTTPException
+from server.errors import ApiError
 
 from rig import procedures as procedure_files
 from rig.procedures import DEFAULT_PROCEDURE, Procedure
@@ -20,32 +20,32 @@ def choose_procedure(db, procedure: str | None, sequence: str | None) -> Procedu
     if procedure is not None:
         found = _named(db, procedure)
         if sequence is not None and sequence != found.calibration:
-            raise HTTPException(422, f"procedure {found.name} calibrates with {found.calibration}, not "
-                                     f"{_shown(sequence)}; send the procedure alone")
+            raise ApiError(422, "procedure_sequence_mismatch", procedure=found.name, calibration=found.calibration,
+                           sequence=_shown(sequence))
         return found
     if sequence is None:
         return _named(db, DEFAULT_PROCEDURE)
     if not procedure_files.is_name(sequence):
-        raise HTTPException(422, f"unknown sequence: {NOT_A_NAME}")
+        raise ApiError(422, "unknown_sequence", name=NOT_A_NAME)
     using = [row["name"] for row in list_procedures(db) if row.get("calibration") == sequence]
     if not using:
-        raise HTTPException(422, f"unknown sequence {_shown(sequence)}, or no procedure calibrates with it; "
-                                 "choose a procedure (GET /api/procedures)")
+        raise ApiError(422, "unknown_sequence", name=_shown(sequence))
     if DEFAULT_PROCEDURE in using or len(using) == 1:
         return _named(db, DEFAULT_PROCEDURE if DEFAULT_PROCEDURE in using else using[0])
-    raise HTTPException(422, f"several procedures calibrate with {sequence} ({', '.join(using)}); name one")
+    raise ApiError(422, "procedure_ambiguous", sequence=sequence, procedures=using)
 
 
-NOT_A_NAME = "give its name, letters, digits, '-' and '_' only (GET /api/procedures lists the procedures)"
+#: How a name that is not a bare name is shown back: never echoed, so no answer reflects a path.
+NOT_A_NAME = "(not a name: letters, digits, '-' and '_' only)"
 
 
 def _named(db, name: str) -> Procedure:
     if not procedure_files.is_name(name):
-        raise HTTPException(422, f"unknown procedure: {NOT_A_NAME}")
+        raise ApiError(422, "unknown_procedure", name=NOT_A_NAME)
     try:
         return get_procedure(db, name)
     except NotFound:
-        raise HTTPException(422, f"unknown procedure {_shown(name)}; GET /api/procedures lists them") from None
+        raise ApiError(422, "unknown_procedure", name=_shown(name)) from None
 
 
 def _shown(text: str) -> str:
@@ -57,8 +57,7 @@ def _shown(text: str) -> str:
 def check_stand_for(db, stand_id: str, procedure: Procedure) -> None:
     """Refuse a stand the procedure may not use: no reference calibration on record (unless allowed)."""
     if not procedure.allow_unreferenced_stand and not has_reference_record(get_stand(db, stand_id)):
-        raise HTTPException(409, f"stand {stand_id} has no reference calibration on record, and procedure "
-                                 f"{procedure.name} needs one: an admin records the stand's reference certificate")
+        raise ApiError(409, "stand_unreferenced", stand=stand_id, procedure=procedure.name)
 
 
 def printed_name(db, user: str) -> str:

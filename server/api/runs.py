@@ -21,7 +21,7 @@ from rig.store import (RUN_STATES, committed_values, find_certificates, list_run
                        superseded_values)
 from server.auth import Principal, record, require
 from server.db import request_db
-from server.errors import declared
+from server.errors import ApiError, declared
 from server.api.run_checks import check_probe_on_stand, reason_message
 from server.api.run_procedure import check_stand_for, choose_procedure, instructions_of, printed_name
 from server.models import (AbortRequest, Run, RunCommandResult, RunDetail, RunReject, RunRelease, RunStart,
@@ -47,15 +47,13 @@ def start(body: RunStart, request: Request, principal: Principal = Depends(requi
     runtime = request.app.state.runtime
     engine = _engine(request)
     if body.stand_id not in runtime.stations:
-        raise HTTPException(404, f"stand {body.stand_id!r} is not connected to this server; "
-                                 f"its stands: {', '.join(runtime.stations) or 'none'}")
+        raise ApiError(404, "stand_not_connected", stand=body.stand_id, stands=sorted(runtime.stations) or ["-"])
     requested = body.options.model_dump(exclude_none=True) if body.options else {}
     decided = sorted(set(requested) & set(DECISION_OPTIONS))
     if decided:
-        raise HTTPException(403, f"{', '.join(decided)}: set by the procedure; ask QA for a procedure version")
+        raise ApiError(403, "option_set_by_procedure", options=decided)
     if body.operator not in (None, "") and body.operator.strip() != principal.name:
-        raise HTTPException(403, f"a run is started in the name of the signed-in user ({principal.name}); "
-                                 "sign in as the person who runs the calibration")
+        raise ApiError(403, "operator_not_signed_in_user", user=principal.name)
     with request_db(request) as db:
         procedure = choose_procedure(db, body.procedure, body.sequence)
         check_stand_for(db, body.stand_id, procedure)
@@ -183,7 +181,7 @@ def reject(body: RunReject, request: Request, run_id: int = RunId,
 def _refuse_own_run(db, run_id: int, principal: Principal) -> None:
     """Separation of duties: whoever started a run does not release or reject it."""
     if run_state(db, run_id).get("operator_user") == principal.name:
-        raise HTTPException(403, "you started this run; another QA user releases or rejects it")
+        raise ApiError(403, "release_own_run", run_id=run_id)
 
 
 async def existing_run(request: Request, run_id: int = RunId) -> int:
