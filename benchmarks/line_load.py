@@ -43,14 +43,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from rig.sim.physics import AxisLimits, AxisMotion  # noqa: E402
+from rig.stand.motion import DEFAULT_PROFILE  # noqa: E402
 from benchmarks_index import rebuild  # noqa: E402
 
 RIG = [sys.executable, "-m", "rig.cli.main"]
-#: The simulated stand's axes (rig/sim/stand.py): inclination 20 °/s, 40 °/s²; toolface and azimuth 30 °/s, 60 °/s².
-AXIS_LIMITS = {"inclination": AxisLimits(-90.0, 90.0),
-               "toolface": AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0),
-               "azimuth": AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0)}
 PROBE_RATE_HZ = 100.0  # the simulated probe's nominal rate, × time scale
 TICKS = (1, 4, 16, 32)
 DEFAULT_TIME_SCALE = 2.0  # twice a real line's device traffic (docs/benchmarks-load.md)
@@ -353,13 +349,8 @@ def _ts(text: str) -> float:
 
 
 def motion_time_s(start: tuple[float, float, float], target: tuple[float, float, float]) -> float:
-    """Sim seconds from the move command until every axis has settled (the simulator's own profiles)."""
-    longest = 0.0
-    for name, a, b in zip(("inclination", "toolface", "azimuth"), start, target):
-        axis = AxisMotion(name, AXIS_LIMITS[name], a)
-        axis.command(b, 0.0)
-        longest = max(longest, axis.motion_time_s())
-    return longest
+    """Sim seconds from the move command until every axis has settled (the one motion model the simulator uses)."""
+    return DEFAULT_PROFILE.move_s(start, target)
 
 
 def pose_overheads(db_path: Path) -> dict[int, list[dict]]:

@@ -1,31 +1,24 @@
 """Axis motion of the simulated stand: trapezoidal profiles, a damped overshoot, stalls; pure functions of sim time.
 
 Nothing ticks: every position is computed from the move's start, so the simulator costs nothing
-between requests and the answer does not depend on how often it is asked.
+between requests and the answer does not depend on how often it is asked. The profile, its duration
+and the overshoot's settle are the one motion model's (rig.stand.motion), which the runner's time-left
+estimate and `rig sequences order|time` use too; this module adds what only a simulator needs
+(positions while moving, the overshoot's swing, halts and stalls).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
-#: The in-position window of the simulated stand's controller, degrees.
-IN_POSITION_WINDOW_DEG = 0.002
+from rig.stand.motion import IN_POSITION_WINDOW_DEG, OVERSHOOT_MAX_DEG, AxisProfile, travelled_deg
+
+__all__ = ["AxisLimits", "AxisMotion", "IN_POSITION_WINDOW_DEG", "OVERSHOOT_MAX_DEG", "STALL_DETECT_S"]
+
 #: A stalled axis that should move raises its stall alarm after this long (sim seconds).
 STALL_DETECT_S = 0.5
-
-
-@dataclass
-class AxisLimits:
-    lower_deg: float
-    upper_deg: float
-    speed_deg_s: float = 20.0
-    accel_deg_s2: float = 40.0
-    overshoot_fraction: float = 0.002  # of the move's length, at most OVERSHOOT_MAX_DEG
-    settle_tau_s: float = 0.05
-
-
-OVERSHOOT_MAX_DEG = 0.05
+#: An axis' limits, speed and acceleration: the motion model's axis profile.
+AxisLimits = AxisProfile
 
 
 class AxisMotion:
@@ -49,10 +42,8 @@ class AxisMotion:
         start = self.position_deg(now_s)
         self.start_deg, self.target_deg, self.start_s = start, target_deg, now_s
         distance = abs(target_deg - start)
-        v, a = self.limits.speed_deg_s, self.limits.accel_deg_s2
-        self.duration_s = 2 * math.sqrt(distance / a) if distance < v * v / a else distance / v + v / a
-        self.overshoot_deg = math.copysign(min(OVERSHOOT_MAX_DEG, distance * self.limits.overshoot_fraction),
-                                           target_deg - start)
+        self.duration_s = self.limits.travel_s(distance)
+        self.overshoot_deg = math.copysign(self.limits.overshoot_deg(distance), target_deg - start)
         if self.stalled_at_s is not None:
             self.stalled_at_s, self.stalled_deg = now_s, start
 
@@ -83,20 +74,8 @@ class AxisMotion:
             after = t - self.duration_s
             tau = self.limits.settle_tau_s
             return self.target_deg + self.overshoot_deg * math.exp(-after / tau) * math.sin(after / tau * 2.0)
-        v, a = self.limits.speed_deg_s, self.limits.accel_deg_s2
-        sign = math.copysign(1.0, d)
-        if distance < v * v / a:  # triangular
-            half = self.duration_s / 2
-            s = 0.5 * a * t * t if t < half else distance - 0.5 * a * (self.duration_s - t) ** 2
-        else:
-            t_acc = v / a
-            if t < t_acc:
-                s = 0.5 * a * t * t
-            elif t < self.duration_s - t_acc:
-                s = 0.5 * v * t_acc + v * (t - t_acc)
-            else:
-                s = distance - 0.5 * a * (self.duration_s - t) ** 2
-        return self.start_deg + sign * s
+        s = travelled_deg(t, distance, self.limits.speed_deg_s, self.limits.accel_deg_s2)
+        return self.start_deg + math.copysign(s, d)
 
     def position_deg(self, now_s: float) -> float:
         if self.stalled_at_s is not None:
@@ -121,9 +100,6 @@ class AxisMotion:
                 and now_s - self.stalled_at_s >= STALL_DETECT_S)
 
     def motion_time_s(self) -> float:
-        """Time from command to settled, without stalls (used by the benchmark)."""
-        if self.overshoot_deg == 0.0:
-            return self.duration_s
-        tau = self.limits.settle_tau_s
-        return self.duration_s + tau * math.log(abs(self.overshoot_deg) / IN_POSITION_WINDOW_DEG) if abs(
-            self.overshoot_deg) > IN_POSITION_WINDOW_DEG else self.duration_s
+        """Time from command to settled, without stalls: the motion model's travel plus settle."""
+        distance = abs(self.target_deg - self.start_deg)
+        return self.duration_s + (self.limits.settle_s(distance) if self.overshoot_deg != 0.0 else 0.0)

@@ -24,8 +24,9 @@ from rig.calibration.magnetic import DEFAULT_DIP_DEG, DEFAULT_FIELD_NT
 from rig.calibration.simprobe import STAND_POSE_SIGMA_DEG, SimulatedProbe, perturb_pose
 from rig.calibration.temperature import REFERENCE_TEMPERATURE_C
 from rig.sim.faults import AXES, SLIP_DEG, Faults
-from rig.sim.physics import AxisLimits, AxisMotion
+from rig.sim.physics import AxisMotion
 from rig.stand.commandset import CommandSet, load_command_set
+from rig.stand.motion import DEFAULT_PROFILE, MotionProfile
 from rig.stand.registermap import RegisterMap, load_register_map
 
 MODEL_ID = 0x3353
@@ -59,7 +60,8 @@ class SimClock:
 class SimulatedStand:
     def __init__(self, stand_id: str, seed: int, clock: SimClock, register_map: RegisterMap | None = None,
                  command_set: CommandSet | None = None, probe: SimulatedProbe | None = None, unit_id: int | None = None,
-                 *, magnetometer: bool = False, field_nT: float = DEFAULT_FIELD_NT, dip_deg: float = DEFAULT_DIP_DEG):
+                 *, magnetometer: bool = False, field_nT: float = DEFAULT_FIELD_NT, dip_deg: float = DEFAULT_DIP_DEG,
+                 motion: MotionProfile = DEFAULT_PROFILE):
         self.id = stand_id
         self.clock = clock
         self.map = register_map or load_register_map()
@@ -68,15 +70,12 @@ class SimulatedStand:
         self.probe = probe or SimulatedProbe.random(seed)
         self.faults = Faults()
         self.rng = np.random.default_rng([seed, 0x57A9D])
-        self.axes = {
-            "inclination": AxisMotion("inclination", AxisLimits(-90.0, 90.0)),
-            "toolface": AxisMotion("toolface", AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0)),
-            "azimuth": AxisMotion("azimuth", AxisLimits(0.0, 360.0, speed_deg_s=30.0, accel_deg_s2=60.0)),
-        }
+        self.motion = motion  # the one motion model's numbers for this stand (rig.stand.motion)
+        self.axes = {axis: AxisMotion(axis, motion.axis(axis)) for axis in AXES}
         self.targets = {axis: 0.0 for axis in AXES}  # the target registers, written before a move command
         self.latched_alarms: set[str] = set()
         self.homed = False
-        self.speed_deg_s = 20.0
+        self.speed_deg_s = motion.inclination.speed_deg_s
         self.pose_error_deg = self._draw_pose_error(0.0, 0.0)
         self.moves = 0
         self.stops = 0  # stop commands received: tests check that cleanup commanded one
@@ -213,8 +212,9 @@ class SimulatedStand:
             if not 0.1 <= decoded["speed_deg_s"] <= 60.0:
                 return ILLEGAL_VALUE
             self.speed_deg_s = decoded["speed_deg_s"]
+            self.motion = self.motion.with_speed(self.speed_deg_s)
             for name, axis in self.axes.items():
-                axis.limits.speed_deg_s = self.speed_deg_s * (1.0 if name == "inclination" else 1.5)
+                axis.limits = self.motion.axis(name)
         if "command" in decoded:
             return self._execute(int(decoded["command"]))
         return None
