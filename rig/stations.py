@@ -11,6 +11,7 @@ An integrator describes the line in a TOML file (docs/stations.md), with no code
     reference_due_date = "2027-06-30"
     reference_uncertainty_deg = 0.05
     traceability = "NIM angle standard via certificate NIM-2026-0042"
+    motion = { toolface = { speed_deg_s = 45, accel_deg_s2 = 90 } }   # optional: the axes' speeds (rig.stand.motion)
 
 The simulator gives the same records for its stands (simulated_stations), so the runner, the CLI
 and the server treat a simulated line and a real one alike.
@@ -27,6 +28,7 @@ from urllib.parse import parse_qsl, urlencode
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
 from rig.stand import open_stand
+from rig.stand.motion import MotionProfile, profile_from_config
 from rig.store import upsert_stand
 
 RECORD_KEYS = ("name", "model", "reference_certificate", "reference_due_date", "reference_uncertainty_deg",
@@ -44,6 +46,10 @@ class Station:
     probe_url: str
     record: dict = field(default_factory=dict)  # columns of the stands table
     options: dict = field(default_factory=dict)  # driver options (map, unit, commands, timeout...)
+    motion: dict = field(default_factory=dict)  # the axes' speeds and accelerations, if not the TX-3S defaults
+
+    def motion_profile(self) -> MotionProfile:
+        return profile_from_config(self.motion, f"stand {self.id}: motion")
 
     def url_with_options(self) -> str:
         """The stand URL with its driver options as query parameters: enough, alone, to reconnect."""
@@ -56,7 +62,7 @@ class Station:
         config = {"stands": {self.id: {"url": self.stand_url, **self.options}}}
         probe_name = f"probe on {self.id} ({self.probe_url})"  # errors then say which device, on which stand
         return StandBinding(self.id, lambda: open_stand(self.id, config),
-                            lambda: open_probe(self.probe_url, name=probe_name))
+                            lambda: open_probe(self.probe_url, name=probe_name), self.motion_profile())
 
 
 def load_stations(path: str | Path) -> list[Station]:
@@ -94,8 +100,13 @@ def load_stations(path: str | Path) -> list[Station]:
                 raise StationsError(f"{path}: stand {stand_id}: reference_due_date {due!r} is not YYYY-MM-DD") from None
         record = {key: (str(entry[key]) if key == "reference_due_date" else entry[key])
                   for key in RECORD_KEYS if key in entry}
-        options = {k: v for k, v in entry.items() if k not in RECORD_KEYS and k not in ("url", "probe")}
-        stations.append(Station(stand_id, entry["url"], entry["probe"], record, options))
+        options = {k: v for k, v in entry.items() if k not in RECORD_KEYS and k not in ("url", "probe", "motion")}
+        station = Station(stand_id, entry["url"], entry["probe"], record, options, entry.get("motion") or {})
+        try:
+            station.motion_profile()
+        except ValueError as error:
+            raise StationsError(f"{path}: {error}; see docs/stations.md") from None
+        stations.append(station)
     return stations
 
 

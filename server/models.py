@@ -281,6 +281,11 @@ class RunDetail(Run):
         default_factory=list, description="earlier attempts of poses measured again because the fit flagged them as "
                                           "outliers (attempt 1 where `readings` holds attempt 2), kept for the record")
     certificates: list[CertificateSummary]
+    remaining_s: float | None = Field(
+        None, description="wall seconds left until the run ends: the plan's remaining poses by the stand's motion "
+                          "model (each axis' speed and acceleration), dwell, settle and sampling, scaled by this run's "
+                          "measured pose times; null while paused or suspended, or when the run failed or was "
+                          "aborted; 0 once completed")
 
 
 # ----- certificates ------------------------------------------------------------------------------------

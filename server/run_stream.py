@@ -4,8 +4,9 @@ Two kinds of event reach a browser:
 - journal events ("state", "reading", "note"), each with `id:` = its journal row id. They are read
   from the database, never from memory, so a browser that connects late, or reconnects with
   Last-Event-ID, gets exactly the rows it has not seen, in order.
-- live events ("progress": moving, in position, settling, with stand angles and ETA; "retry"),
-  without an id: they are the runner's live view and are not replayed.
+- live events ("progress": moving, in position, settling, with stand angles and `remaining_s`, the
+  time left as GET /api/runs/{id} gives it (rig.runner.plan.remaining_s); "retry"), without an id:
+  they are the runner's live view and are not replayed.
 
 Why the journal is re-read on each live state or reading event (and once a second when quiet):
 the runner publishes only after it has committed the row, so the read finds it; and a run that

@@ -17,6 +17,7 @@ States: queued → running ⇄ paused / suspended → completed | failed | abort
 from __future__ import annotations
 
 import logging
+import math
 import sqlite3
 import threading
 import time
@@ -25,13 +26,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from rig.probe.base import Probe, ProbeNotSettled
+from rig.probe.base import ACCEL_CHANNELS, DRIFT_LIMIT_G, SPREAD_LIMIT_G, Probe, ProbeNotSettled, ProbeSample, summarise
 from rig.runner.events import EventBus, Subscription
 from rig.runner.finish import finish_run, fit_calibration, outliers
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
-from rig.runner.plan import PlannedPose, RunPlan
+from rig.runner.plan import PlannedPose, RunPlan, remaining_s
+from rig.runner.time_left import measured_pose_seconds
 from rig.stand.base import Stand, WaitCancelled
+from rig.stand.motion import DEFAULT_PROFILE, MotionProfile
 from rig.store import (
     TERMINAL_STATES,
     append_event,
@@ -70,6 +73,7 @@ class StandBinding:
     stand_id: str
     open_stand: Callable[[], Stand]
     open_probe: Callable[[], Probe]
+    motion: MotionProfile = DEFAULT_PROFILE  # the stand's axes, for the time-left estimate
 
 
 class _Control:
@@ -300,6 +304,8 @@ class _RunExecution:
         self.stand: Stand | None = None
         self.probe: Probe | None = None
         self.pose_seconds: list[float] = []
+        self.measured_s: dict[int, float] = {}  # pose index -> wall seconds of its first attempt (time left)
+        self.pose_started = time.monotonic()
 
     def run(self) -> None:
         run = run_state(self.db, self.run_id)
@@ -312,6 +318,7 @@ class _RunExecution:
             self.options = RunOptions.from_dict(run["options"])
             self.plan = RunPlan.make(run["sequence_name"], self.options, run["sequence_sha256"])
             self.binding = self.engine.stands[self.stand_id]
+            self.measured_s = measured_pose_seconds(self.db, self.run_id)
             self._checkpoint()
             self._write_when_possible(lambda: self._set_state(
                 "running", detail={"resumed": run["state"] != "queued",
@@ -359,7 +366,7 @@ class _RunExecution:
     def _measure(self, planned: PlannedPose, attempt: int) -> None:
         pose = planned.pose
         options = self.options
-        started = time.monotonic()
+        started = self.pose_started = time.monotonic()
         self._publish_pose(planned, "moving")
         self.stand.move_to(pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
         try:
@@ -376,7 +383,7 @@ class _RunExecution:
         sample = None
         for settle_attempt in range(1, options.settle_attempts + 1):
             self._checkpoint(pausable=False)
-            sample = self.probe.sample(options.samples_per_pose)
+            sample = self._sample()
             if sample.stationary:
                 break
             self._publish_pose(planned, "settling", spread_g=sample.spread_g, drift_g=sample.drift_g)
@@ -394,11 +401,32 @@ class _RunExecution:
         record_reading(self.db, self.run_id, planned.index, attempt, reading)
         committed = time.monotonic()
         self.pose_seconds.append(committed - started)
+        if attempt == 1:
+            self.measured_s[planned.index] = sampled - started
         self.engine.bus.publish({"type": "timing", "run_id": self.run_id, "pose_index": planned.index,
                                  "move_and_wait_s": in_position - started, "settle_and_sample_s": sampled - in_position,
                                  "commit_s": committed - sampled})
         self._publish_pose(planned, "committed", attempt=attempt, **stand_angles,
                            **{k: reading[k] for k in ("ax", "ay", "az", "ax_std", "ay_std", "az_std")})
+
+    def _sample(self) -> ProbeSample:
+        """One sample of a pose: samples_per_pose readings, or with adaptive sampling until the standard error
+        of the mean (the largest accelerometer channel's std/√n) reaches sampling_target_g·g0, taking at least
+        samples_min and at most samples_max readings. The stationarity verdict is the probe's rule over all of
+        them, so settle detection is what it was."""
+        options = self.options
+        if not options.adaptive_sampling:
+            return self.probe.sample(options.samples_per_pose)
+        target = options.sampling_target_g * options.g0
+        sample = self.probe.sample(options.samples_min)
+        for _ in range(options.samples_max):  # each round adds at least one reading: bounded
+            count = len(sample.raw)
+            std = max(sample.channels[c].std for c in ACCEL_CHANNELS)
+            if count >= options.samples_max or std / math.sqrt(max(count, 1)) <= target:
+                break
+            more = min(options.samples_max - count, max(1, math.ceil((std / target) ** 2) - count))
+            sample = _merged(sample, self.probe.sample(more), self.probe)
+        return sample
 
     # --- control, devices, retries ---------------------------------------------------------------
     def _checkpoint(self, pausable: bool = True) -> None:
@@ -512,8 +540,16 @@ class _RunExecution:
             "pose_index": planned.index, "position": planned.pose.position, "phase": planned.phase,
             "inclination_deg": planned.pose.inclination_deg, "toolface_deg": planned.pose.toolface_deg,
             "azimuth_deg": planned.pose.azimuth_deg, "poses_total": len(self.plan.poses),
-            "eta_s": None if average is None else average * remaining, **extra,
+            "eta_s": None if average is None else average * remaining,
+            "remaining_s": self._remaining_s(planned, stage), **extra,
         })
+
+    def _remaining_s(self, planned: PlannedPose, stage: str) -> float:
+        """The time left (rig.runner.plan.remaining_s), as GET /api/runs/{id} computes it from the journal."""
+        if stage == "committed":
+            return remaining_s(self.plan, self.options, planned.index + 1, self.measured_s, 0.0, self.binding.motion)
+        return remaining_s(self.plan, self.options, planned.index, self.measured_s,
+                           time.monotonic() - self.pose_started, self.binding.motion)
 
 
 class WrongProbe(DeviceError):
@@ -522,6 +558,14 @@ class WrongProbe(DeviceError):
 
 class _Shutdown(Exception):
     pass
+
+
+def _merged(first: ProbeSample, more: ProbeSample, probe: Probe) -> ProbeSample:
+    """Two samples of one pose as one: the statistics and the stationarity verdict over all their readings."""
+    names = list(first.channels)
+    rejected = {key: first.rejected.get(key, 0) + more.rejected.get(key, 0) for key in {*first.rejected, *more.rejected}}
+    return summarise(names, first.raw + more.raw, rejected, getattr(probe, "spread_limit_g", SPREAD_LIMIT_G),
+                     getattr(probe, "drift_limit_g", DRIFT_LIMIT_G))
 
 
 def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, settle_attempts: int) -> dict:

@@ -35,9 +35,17 @@ class RunOptions:
     field_nT: float | None = None  # the site's total field: with dip_deg, the magnetometer is calibrated too
     dip_deg: float | None = None
     max_azimuth_error_deg: float = 0.3  # the decision rule's azimuth limit, with a magnetometer
+    # --- adaptive sampling (throughput): a pose's sampling ends when the standard error of its mean reaches
+    # sampling_target_g (in units of G0; a quarter of an SCA100T class probe's 300 µg sample noise), taking at
+    # least samples_min and at most samples_max readings; samples_per_pose is used when it is off
+    adaptive_sampling: bool = False
+    sampling_target_g: float = 75e-6
+    samples_min: int = 12
+    samples_max: int = 64
 
     def __post_init__(self):
         get_model(self.model)
+        _check_adaptive_sampling(self)
         if self.samples_per_pose < 2:
             raise ValueError("samples_per_pose must be at least 2 (the spread needs two samples)")
         for name in ("move_timeout_s", "time_scale", "g0", "max_inclination_error_deg", "max_toolface_error_deg"):
@@ -71,3 +79,12 @@ class RunOptions:
 
     def scaled(self, seconds: float) -> float:
         return seconds / self.time_scale
+
+
+def _check_adaptive_sampling(options: RunOptions) -> None:
+    """The adaptive-sampling options make sense together (a floor of at least 6: spread and drift need thirds)."""
+    if not options.sampling_target_g > 0:
+        raise ValueError(f"option sampling_target_g must be a positive number of g, not {options.sampling_target_g!r}")
+    if not 6 <= options.samples_min <= options.samples_max:
+        raise ValueError(f"options samples_min ({options.samples_min!r}) and samples_max ({options.samples_max!r}) "
+                         "need 6 <= samples_min <= samples_max")

@@ -14,7 +14,9 @@ from fastapi import APIRouter, Depends, Header, HTTPException, Path, Query, Requ
 from fastapi.sse import EventSourceResponse
 
 from rig.runner import RunOptions, RunPlan
+from rig.runner.time_left import run_remaining_s
 from rig.sequences import SequenceError
+from rig.stand.motion import DEFAULT_PROFILE
 from rig.store import (RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state,
                        superseded_values)
 from server.auth import Principal, record, require
@@ -93,7 +95,14 @@ def run(request: Request, run_id: int = RunId, principal: Principal = Depends(re
         row = run_state(db, run_id)
         return {**row, "plan": _plan(row), "readings": committed_values(db, run_id),  # no JSON columns to decode
                 "superseded_readings": superseded_values(db, run_id),
-                "certificates": find_certificates(db, run_id=run_id)}
+                "certificates": find_certificates(db, run_id=run_id),
+                "remaining_s": run_remaining_s(db, row, _motion(request, row["stand_id"]))}
+
+
+def _motion(request: Request, stand_id: str):
+    """The stand's motion profile (its stations entry's, else the TX-3S defaults the simulator uses)."""
+    station = request.app.state.runtime.stations.get(stand_id)
+    return station.motion_profile() if station is not None else DEFAULT_PROFILE
 
 
 def _command(request: Request, principal: Principal, run_id: int, action: str) -> dict:
