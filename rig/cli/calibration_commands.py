@@ -35,6 +35,7 @@ from rig.calibration.simprobe import (
 from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD, Solution, check_unit, fit_at_angles
 from rig.calibration.temperature import OUTSIDE_RANGE_POLICIES, REFERENCE_TEMPERATURE_C
 from rig.calibration.verification import verify
+from rig.cli import sequence_commands
 from rig.cli.main import CommandError
 
 
@@ -73,10 +74,11 @@ def register(subparsers) -> None:
                               "in column temperature_in_range")
     correct.set_defaults(handler=run_correct)
 
-    seqs = subparsers.add_parser("sequences", help="list the sequences, or show one")
-    seqs.add_argument("action", nargs="?", choices=["list", "show"], default="list")
-    seqs.add_argument("name", nargs="?")
+    seqs = subparsers.add_parser("sequences", help="list the sequences, show one; design, order and time them")
+    seqs.add_argument("action", nargs="?", choices=["list", "show", "design", "order", "time"], default="list")
+    seqs.add_argument("name", nargs="*", metavar="NAME|FILE")
     seqs.add_argument("--json", action="store_true", help="machine-readable output")
+    sequence_commands.add_arguments(seqs)
     seqs.set_defaults(handler=run_sequences)
 
     simulate = subparsers.add_parser("simulate-readings",
@@ -272,10 +274,18 @@ def run_correct(args) -> int:
 
 
 def run_sequences(args) -> int:
+    if args.action == "design":
+        return sequence_commands.run_design(args)
+    if args.action == "order":
+        return sequence_commands.run_order(args)
+    if args.action == "time":
+        from rig.cli.run_commands import _parse_options
+
+        return sequence_commands.run_time(args, _parse_options(args.option))
     if args.action == "show":
-        if not args.name:
+        if len(args.name) != 1:
             raise CommandError("say which: rig sequences show NAME (rig sequences lists the names)")
-        sequence = sequences.load(args.name)
+        sequence = sequences.load(args.name[0])
         if args.json:
             print(json.dumps(sequence.to_dict(), indent=2))
             return 0
