@@ -67,6 +67,13 @@ def certificate_reading(row: dict, include_raw_samples: bool = True) -> dict:
     return reading
 
 
+def _measured_order(readings: list[dict]) -> list[list[int]]:
+    """[pose_index, attempt] of the readings in the order they were measured (by their time): a travel-ordered
+    or designed sequence, and any pose measured again, are on the record as the stand did them."""
+    timed = sorted(readings, key=lambda r: (r.get("at") or "", r.get("pose_index") or 0, r.get("attempt") or 1))
+    return [[int(r.get("pose_index") or 0), int(r.get("attempt") or 1)] for r in timed]
+
+
 def _conditions(readings: list[dict], extra: dict | None) -> dict:
     temperatures = [r["temperature_c"] for r in readings if r.get("temperature_c") is not None]
     conditions = {
@@ -189,7 +196,7 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
         },
         "run": {"id": run.get("id", run.get("run_id")), "created_at": run.get("created_at"),
                 "first_reading_at": min(times) if times else None, "last_reading_at": max(times) if times else None,
-                "options": run.get("options") or {}},
+                "measured_order": _measured_order(readings), "options": run.get("options") or {}},
         "operator": run.get("operator"),
         "authorised_by": authoriser,
         "conditions": _conditions(readings, conditions),
