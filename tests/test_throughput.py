@@ -1,0 +1,217 @@
+"""Throughput: the one motion model, `rig sequences design|order|time`, adaptive sampling, yan2017-fast.
+
+The CLI tests run `rig` as a process; the runs talk to `rig sim` over 127.0.0.1 (tests/runner_fixtures.py).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import sqlite3
+import tomllib
+from contextlib import closing
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rig import sequences, store
+from rig.calibration.design import DesignError, d_optimal, rank_check
+from rig.calibration.models import YAN2017
+from rig.runner.options import RunOptions
+from rig.runner.plan import RunPlan, pose_times
+from rig.sim.physics import AxisMotion
+from rig.stand.motion import DEFAULT_PROFILE, AxisProfile, MotionProfile, profile_from_config
+from tests.runner_fixtures import TIME_SCALE, calibrate_args, rig, sim_process
+
+REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.timeout(240)
+
+
+# ----- the motion model -----------------------------------------------------------------------------------
+def test_the_simulator_moves_by_the_motion_model():
+    """A simulated axis settles exactly when the model says the move is done (one model, not two)."""
+    for target in (0.5, 10.0, 90.0, 180.0):
+        axis = AxisMotion("inclination", DEFAULT_PROFILE.inclination, 0.0)
+        axis.command(target, 0.0)
+        model_s = DEFAULT_PROFILE.move_s((0.0, 0.0, 0.0), (target, 0.0, 0.0))
+        assert axis.motion_time_s() == pytest.approx(model_s)
+        assert not axis.settled(model_s - 1e-3) and axis.settled(model_s + 1e-6)
+
+
+def test_axes_move_together_and_the_slowest_decides():
+    # toolface 180° at 30 °/s, 60 °/s²: 6.5 s; inclination 10° in 1 s: the move takes the toolface's time
+    move = DEFAULT_PROFILE.move((0.0, 0.0, 0.0), (10.0, 180.0, 0.0))
+    assert move.travel_s == pytest.approx(180 / 30 + 30 / 60)
+    # a toolface on a cable turns the long way from 350° to 10°; one that wraps takes 20°
+    cable = DEFAULT_PROFILE.move_s((0.0, 350.0, 0.0), (0.0, 10.0, 0.0))
+    wrapping = profile_from_config({"toolface": {"wraps": True}}).move_s((0.0, 350.0, 0.0), (0.0, 10.0, 0.0))
+    assert cable > 10.0 and wrapping < 2.0
+
+
+def test_stations_motion_tables_are_checked():
+    faster = profile_from_config({"inclination": {"speed_deg_s": 40, "accel_deg_s2": 80}})
+    assert faster.inclination.speed_deg_s == 40 and faster.toolface == DEFAULT_PROFILE.toolface
+    for bad, message in [({"tilt": {}}, "unknown axis"), ({"toolface": {"speed": 3}}, "unknown key"),
+                         ({"toolface": {"speed_deg_s": -1}}, "positive"), ({"toolface": {"wraps": 1}}, "true or false")]:
+        with pytest.raises(ValueError, match=message):
+            profile_from_config(bad)
+
+
+# ----- design -----------------------------------------------------------------------------------------------
+def test_design_with_too_few_poses_is_refused_with_the_reason(tmp_path):
+    out = tmp_path / "seven.toml"
+    result = rig("sequences", "design", "--model", "yan2017", "--poses", "7", "-o", str(out))
+    assert result.returncode == 1
+    assert "8 coefficients per axis" in result.stderr and "at least 8 poses" in result.stderr
+    assert not out.exists()
+    with pytest.raises(DesignError, match="cannot determine"):
+        d_optimal(YAN2017, 5)
+
+
+def test_design_is_full_rank_within_the_range_and_reproducible(tmp_path):
+    out = tmp_path / "mine-18.toml"
+    result = rig("sequences", "design", "--model", "yan2017", "--poses", "18", "--seed", "3",
+                 "--inclination-range", "-60", "60", "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    designed = sequences.load(out)
+    assert designed.name == "mine-18" and len(designed.poses) == 18
+    assert np.all(np.abs(designed.inclinations_deg) <= 60)
+    assert rank_check(YAN2017, designed.inclinations_deg, designed.toolfaces_deg) == (8, 8, 8)
+    again = tmp_path / "again.toml"
+    rig("sequences", "design", "--poses", "18", "--seed", "3", "--inclination-range", "-60", "60", "-o", str(again))
+    assert [p for p in sequences.load(again).poses] == list(designed.poses)
+
+
+def test_rank_check_finds_a_set_that_cannot_determine_the_model():
+    # Table 1's first half only: inclination sweep at toolface 0 leaves x's terms undetermined
+    table1 = sequences.load("yan2017-36")
+    ranks = rank_check(YAN2017, table1.inclinations_deg[:18], table1.toolfaces_deg[:18])
+    assert min(ranks) < 8
+    assert rank_check(YAN2017, table1.inclinations_deg, table1.toolfaces_deg) == (8, 8, 8)
+
+
+def test_yan2017_fast_is_the_documented_design_in_travel_order():
+    fast = sequences.load("yan2017-fast")
+    design = d_optimal(YAN2017, 24, seed=1)
+    assert sorted((p.inclination_deg, p.toolface_deg) for p in fast.poses) == sorted(
+        zip(design.inclination_deg.tolist(), design.toolface_deg.tolist()))
+    verify = sequences.load("verify-fast")
+    assert verify.purpose == "verification" and len(verify.poses) >= 9
+    assert np.all(np.abs(verify.inclinations_deg) <= 75) and len(set(verify.toolfaces_deg)) >= 3
+    fitted = {(p.inclination_deg, p.toolface_deg) for p in (*fast.poses, *sequences.load("yan2017-36").poses)}
+    assert not fitted & {(p.inclination_deg, p.toolface_deg) for p in verify.poses}
+
+
+# ----- order and time ---------------------------------------------------------------------------------------
+def _motion_s(sequence) -> float:
+    return DEFAULT_PROFILE.path_s([(p.inclination_deg, p.toolface_deg, p.azimuth_deg) for p in sequence.poses])
+
+
+def test_order_keeps_the_poses_and_reduces_the_modelled_motion_time(tmp_path):
+    for name in ("verify-production", "yan2017-sphere-24"):
+        out = tmp_path / f"{name}-travel.toml"
+        result = rig("sequences", "order", name, "-o", str(out))
+        assert result.returncode == 0, result.stderr
+        before, after = sequences.load(name), sequences.load(out)
+        angles = lambda seq: sorted((p.inclination_deg, p.toolface_deg, p.azimuth_deg) for p in seq.poses)  # noqa: E731
+        assert angles(after) == angles(before)
+        assert after.purpose == before.purpose and len(after.poses) == len(before.poses)
+        assert _motion_s(after) < 0.7 * _motion_s(before), (name, _motion_s(before), _motion_s(after))
+        was, now = (float(x) for x in re.search(r"motion ([\d.]+) s -> ([\d.]+) s", result.stdout).groups())
+        assert now < was
+
+
+def test_order_uses_the_stands_speeds_from_the_stations_file(tmp_path):
+    stations = tmp_path / "stations.toml"
+    stations.write_text('[stands.s1]\nurl = "modbus-tcp://127.0.0.1:1"\nprobe = "serial:///dev/null"\n'
+                        '[stands.s1.motion]\ntoolface = { speed_deg_s = 60, accel_deg_s2 = 120, wraps = true }\n')
+    out = tmp_path / "fast-table.toml"
+    result = rig("sequences", "order", "verify-production", "--stations", str(stations), "--stand", "s1",
+                 "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "stand s1" in result.stdout
+    bad = rig("sequences", "order", "verify-production", "--stations", str(stations), "--stand", "nope",
+              "-o", str(out))
+    assert bad.returncode == 1 and "no stand 'nope'" in bad.stderr
+
+
+def test_time_prints_the_table_of_motion_dwell_settle_sampling():
+    result = rig("sequences", "time", "yan2017-36", "verify-production")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[1].split() == ["sequence", "poses", "motion_s", "dwell_s", "settle_s", "sampling_s", "total_s"]
+    rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in lines[2:]}
+    assert set(rows) == {"yan2017-36", "verify-production", "total"}
+    for values in rows.values():
+        assert values[-1] == pytest.approx(sum(values[1:5]), abs=0.11)
+    assert rows["total"][0] == 54
+    plan = RunPlan.make("yan2017-36", RunOptions())
+    modelled = sum(t.total_s for t in pose_times([p.pose for p in plan.poses], RunOptions()))
+    assert rows["total"][-1] == pytest.approx(modelled, abs=0.1)
+    # dwell 0.2 s and 64 readings at 100 Hz a pose
+    assert rows["yan2017-36"][2] == pytest.approx(36 * 0.2, abs=0.05)
+    assert rows["yan2017-36"][4] == pytest.approx(36 * 0.64, abs=0.05)
+    adaptive = rig("sequences", "time", "yan2017-fast", "verify-fast", "--option", "adaptive_sampling=true")
+    fast_total = float(adaptive.stdout.splitlines()[-1].split()[-1])
+    assert fast_total <= 0.5 * rows["total"][-1]
+    bad = rig("sequences", "time", "yan2017-36", "--option", "samples_min=2")
+    assert bad.returncode == 1 and "samples_min" in bad.stderr
+
+
+# ----- runs: adaptive sampling, the fast procedure ----------------------------------------------------------
+def _counts(db: Path) -> list[int]:
+    with closing(sqlite3.connect(db)) as conn:
+        return [row[0] for row in conn.execute("SELECT count FROM pose_readings ORDER BY id")]
+
+
+@pytest.fixture(scope="module")
+def sim():
+    with sim_process(stands=1, seed=5) as endpoints:
+        yield endpoints
+
+
+@pytest.mark.parametrize("target_g, expected", [(1e-3, "floor"), (1e-6, "cap"), (75e-6, "between")])
+def test_adaptive_sampling_stops_between_floor_and_cap(sim, tmp_path, target_g, expected):
+    db = tmp_path / "adaptive.db"
+    args = calibrate_args(sim, db, "modbus_tcp", 0, "--sequence", "yan2017-sphere-12", "--option", "verification=",
+                          "--option", "adaptive_sampling=true", "--option", f"sampling_target_g={target_g}",
+                          "--option", "samples_min=12", "--option", "samples_max=40", "--quiet")
+    result = rig(*args, env={"RIG_KEY_DIR": str(tmp_path / "keys")})
+    assert result.returncode in (0, 3), result.stdout + result.stderr
+    counts = _counts(db)
+    assert counts and all(12 <= c <= 40 for c in counts)
+    if expected == "floor":
+        assert set(counts) == {12}
+    elif expected == "cap":
+        assert set(counts) == {40}
+    else:  # 300 µg noise at a 75 µg target: (300/75)² = 16 readings, give or take the noise's own spread
+        assert 12 < float(np.median(counts)) < 40
+
+
+def test_yan2017_fast_through_rig_calibrate_completes_with_a_certificate(sim, tmp_path):
+    """The procedure file's calibration, verification and run options, as `rig calibrate` runs them."""
+    procedure = tomllib.loads((REPO / "procedures" / "yan2017-fast.toml").read_text())
+    options = {key: procedure[key] for key in ("model", "samples_per_pose", "adaptive_sampling", "sampling_target_g",
+                                               "samples_min", "samples_max")}
+    options.update(procedure["decision"])
+    options.pop("max_azimuth_error_deg")
+    RunOptions.from_dict(options)  # every key the procedure sets is a run option
+    db = tmp_path / "fast.db"
+    extra = ["--sequence", procedure["calibration"], "--option", f"verification={procedure['verification'][0]}"]
+    for key, value in options.items():
+        extra += ["--option", f"{key}={str(value).lower() if isinstance(value, bool) else value}"]
+    result = rig(*calibrate_args(sim, db, "modbus_tcp", 0, *extra), env={"RIG_KEY_DIR": str(tmp_path / "keys")})
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "PASS" in result.stdout
+    with closing(store.open_db(db)) as conn:
+        (summary,) = store.find_certificates(conn, run_id=1)
+        certificate = store.get_certificate(conn, summary["id"])["certificate"]
+    assert certificate["method"]["sequence_name"] == "yan2017-fast"
+    assert certificate["method"]["sequence_sha256"] == sequences.load("yan2017-fast").sha256
+    assert certificate["run"]["options"]["adaptive_sampling"] is True
+    order = certificate["run"]["measured_order"]
+    assert [index for index, _ in order] == list(range(24 + 9))  # the travel order, as the stand measured it
+    counts = [r["count"] for r in certificate["readings"]]
+    assert all(12 <= c <= 64 for c in counts) and float(np.median(counts)) < 40
+    assert math.isfinite(certificate["uncertainty"]["inclination"]["expanded_deg"])
