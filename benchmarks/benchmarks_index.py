@@ -1,6 +1,6 @@
 """docs/benchmarks.md: every benchmark's last results in one page, made from docs/benchmarks-*.md.
 
-Each benchmark script keeps its own file (docs/benchmarks-paper.md, -drivers, -magnetic, -load, -soak, -soak-server, -outliers)
+Each benchmark script keeps its own file (docs/benchmarks-paper.md, -drivers, -magnetic, -load, -soak, -soak-server, -outliers, -throughput)
 and calls rebuild() after writing it, so docs/benchmarks.md always holds the latest of each, in the
 order below, with links to the scripts that made them.
 
@@ -22,6 +22,8 @@ SECTIONS = [
     ("benchmarks-soak-server", "benchmarks/soak_server.py",
      "200 consecutive runs through rig serve: both processes' memory, files, threads"),
     ("benchmarks-outliers", "benchmarks/outliers.py", "outlier flags on clean runs and on a slipped probe"),
+    ("benchmarks-throughput", "benchmarks/throughput.py",
+     "stand time per certificate: designed poses, travel order, adaptive sampling; time left"),
 ]
 
 

@@ -185,7 +185,7 @@ def test_adaptive_sampling_stops_between_floor_and_cap(sim, tmp_path, target_g, 
         assert set(counts) == {12}
     elif expected == "cap":
         assert set(counts) == {40}
-    else:  # 300 µg noise at a 75 µg target: (300/75)² = 16 readings, give or take the noise's own spread
+    else:  # 300 µg noise at a 75 µg target: 1.2·(300/75)² ≈ 20 readings, give or take the noise's own spread
         assert 12 < float(np.median(counts)) < 40
 
 

@@ -31,7 +31,7 @@ from rig.runner.events import EventBus, Subscription
 from rig.runner.finish import finish_run, fit_calibration, outliers
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
-from rig.runner.plan import PlannedPose, RunPlan, remaining_s
+from rig.runner.plan import PlannedPose, RunPlan, adaptive_count, remaining_s
 from rig.runner.time_left import measured_pose_seconds
 from rig.stand.base import Stand, WaitCancelled
 from rig.stand.motion import DEFAULT_PROFILE, MotionProfile
@@ -305,6 +305,7 @@ class _RunExecution:
         self.probe: Probe | None = None
         self.pose_seconds: list[float] = []
         self.measured_s: dict[int, float] = {}  # pose index -> wall seconds of its first attempt (time left)
+        self.noise_estimate: float | None = None  # the probe's per-reading noise at the last pose (adaptive sampling)
         self.pose_started = time.monotonic()
 
     def run(self) -> None:
@@ -411,21 +412,28 @@ class _RunExecution:
 
     def _sample(self) -> ProbeSample:
         """One sample of a pose: samples_per_pose readings, or with adaptive sampling until the standard error
-        of the mean (the largest accelerometer channel's std/√n) reaches sampling_target_g·g0, taking at least
-        samples_min and at most samples_max readings. The stationarity verdict is the probe's rule over all of
-        them, so settle detection is what it was."""
+        of the mean reaches sampling_target_g·g0, taking at least samples_min and at most samples_max readings.
+
+        The standard error is the accelerometer channels' pooled standard deviation over √n (pooled: three
+        channels' worth of degrees of freedom, so a noisy estimate of it does not call for readings the mean
+        does not need). The first request is sized from the noise the probe showed at the previous pose, with
+        ADAPTIVE_MARGIN to spare, so most poses take one request; a pose whose noise is higher asks for the
+        readings it still needs. The stationarity verdict is the probe's own rule over all the readings, so
+        settle detection is what it was."""
         options = self.options
         if not options.adaptive_sampling:
             return self.probe.sample(options.samples_per_pose)
         target = options.sampling_target_g * options.g0
-        sample = self.probe.sample(options.samples_min)
+        first = options.samples_min if self.noise_estimate is None else adaptive_count(options, self.noise_estimate)
+        sample = self.probe.sample(first)
         for _ in range(options.samples_max):  # each round adds at least one reading: bounded
             count = len(sample.raw)
-            std = max(sample.channels[c].std for c in ACCEL_CHANNELS)
-            if count >= options.samples_max or std / math.sqrt(max(count, 1)) <= target:
+            noise = _pooled_std(sample)
+            if count >= options.samples_max or noise / math.sqrt(max(count, 1)) <= target:
                 break
-            more = min(options.samples_max - count, max(1, math.ceil((std / target) ** 2) - count))
+            more = min(options.samples_max - count, max(1, adaptive_count(options, noise) - count))
             sample = _merged(sample, self.probe.sample(more), self.probe)
+        self.noise_estimate = _pooled_std(sample)
         return sample
 
     # --- control, devices, retries ---------------------------------------------------------------
@@ -558,6 +566,11 @@ class WrongProbe(DeviceError):
 
 class _Shutdown(Exception):
     pass
+
+
+def _pooled_std(sample: ProbeSample) -> float:
+    """The accelerometer channels' pooled standard deviation of one reading, in the probe's unit."""
+    return math.sqrt(sum(sample.channels[c].std ** 2 for c in ACCEL_CHANNELS) / len(ACCEL_CHANNELS))
 
 
 def _merged(first: ProbeSample, more: ProbeSample, probe: Probe) -> ProbeSample:

@@ -36,10 +36,11 @@ class RunOptions:
     dip_deg: float | None = None
     max_azimuth_error_deg: float = 0.3  # the decision rule's azimuth limit, with a magnetometer
     # --- adaptive sampling (throughput): a pose's sampling ends when the standard error of its mean reaches
-    # sampling_target_g (in units of G0; a quarter of an SCA100T class probe's 300 µg sample noise), taking at
-    # least samples_min and at most samples_max readings; samples_per_pose is used when it is off
+    # sampling_target_g (in units of G0; a third of an SCA100T class probe's 300 µg sample noise, a fifth of the
+    # 0.02° stand pose error's 350 µg), taking at least samples_min and at most samples_max readings;
+    # samples_per_pose is used when it is off
     adaptive_sampling: bool = False
-    sampling_target_g: float = 75e-6
+    sampling_target_g: float = 100e-6
     samples_min: int = 12
     samples_max: int = 64
 

@@ -81,12 +81,24 @@ class PoseTime:
         return self.motion_s + self.dwell_s + self.settle_s + self.sampling_s
 
 
+#: Adaptive sampling asks for this many times the readings its target needs at the noise seen so far, so
+#: that a noise estimate a little low does not cost a second request to the probe.
+ADAPTIVE_MARGIN = 1.2
+
+
+def adaptive_count(options: RunOptions, noise: float) -> int:
+    """Readings whose mean reaches the target at this per-reading noise (in the probe's unit), with the margin,
+    between samples_min and samples_max: n = ⌈margin·(σ/target)²⌉ from σ/√n ≤ target."""
+    target = options.sampling_target_g * options.g0
+    needed = math.ceil(ADAPTIVE_MARGIN * (noise / target) ** 2)
+    return min(options.samples_max, max(options.samples_min, needed))
+
+
 def expected_samples(options: RunOptions, noise_g: float = NOMINAL_PROBE_NOISE_G) -> int:
     """Readings a pose takes: samples_per_pose, or with adaptive sampling those its target needs for this noise."""
     if not options.adaptive_sampling:
         return options.samples_per_pose
-    needed = math.ceil((noise_g / options.sampling_target_g) ** 2)
-    return min(options.samples_max, max(options.samples_min, needed))
+    return adaptive_count(options, noise_g * options.g0)
 
 
 def pose_times(poses: list[Pose], options: RunOptions, profile: MotionProfile = DEFAULT_PROFILE,

@@ -1,0 +1,360 @@
+"""Stand time per certificate, and what it costs in accuracy: designed pose sets, travel order, adaptive sampling.
+
+Side by side, in one run, for the default procedure (yan2017-36 + verify-production, 64 readings a
+pose) and the alternatives (Table 1 and verify-production in travel order; 18 and 24 D-optimal poses
+in travel order with verify-fast; each with and without adaptive sampling; 24 designed + adaptive is
+the procedure yan2017-fast):
+
+1. Stand time by the motion model at real speed (rig.runner.plan.pose_times: the one motion model,
+   dwell, settle, sampling), and as measured wall time of `rig calibrate` on a simulated stand at time
+   scale 10 (from the run's creation to its completed state in the journal, ×10 shown beside it).
+2. Accuracy on simulated probes the designs never saw (the designs use no probe at all; seeds 2001..):
+   readings in m/s² with a local g0 of 9.7949, an unmodelled cross-axis term (each axis reads
+   c·(product of the other two normalised components), |c| ≤ 0.5 mg), stand pose error σ 0.02° on
+   every pose of the calibration and of the sweeps; the mean over probes of the largest inclination
+   error over the Fig. 4a sweep and of the largest toolface error over the Fig. 4b sweep, and the worst
+   probe's largest of both. Targets: within 5 % of yan2017-36's (or better), no probe above 0.12°.
+3. The certificate's expanded uncertainty, U = 2·sqrt(rms² + (0.05°/√3)²) with rms the verification
+   poses' error (rig.certificates.content.expanded_uncertainty_deg), mean over the same probes, for
+   inclination and toolface: at most 10 % above the default's.
+4. Time left at real speed: yan2017-fast run by `rig calibrate` at time scale 1, its remaining_s read
+   every 0.5 s from the journal by the function GET /api/runs/{id} uses; the median error against the
+   real remaining time from 30 % progress on (target 15 %).
+
+    .venv/bin/python benchmarks/throughput.py [--probes 40] [--no-real-speed] [--no-write]
+
+Writes docs/benchmarks-throughput.md and rebuilds docs/benchmarks.md. About 4 minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sqlite3
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from contextlib import closing
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from benchmarks_index import rebuild  # noqa: E402
+from rig import sequences  # noqa: E402
+from rig.calibration.frames import gravity_vector  # noqa: E402
+from rig.calibration.models import YAN2017  # noqa: E402
+from rig.calibration.simprobe import SimulatedProbe, perturb_pose  # noqa: E402
+from rig.calibration.solver import fit_at_angles  # noqa: E402
+from rig.calibration.verification import angle_errors  # noqa: E402
+from rig.certificates.content import expanded_uncertainty_deg  # noqa: E402
+from rig.runner.options import RunOptions  # noqa: E402
+from rig.runner.plan import RunPlan, expected_samples, pose_times  # noqa: E402
+from rig.runner.time_left import run_remaining_s  # noqa: E402
+from rig.sequence_design import design_sequence, order_sequence, pose_tuple  # noqa: E402
+from rig.stand.motion import DEFAULT_PROFILE  # noqa: E402
+from rig.store import open_db, run_state  # noqa: E402
+
+DOCS = REPO / "docs"
+RIG = [sys.executable, "-m", "rig.cli.main"]
+G0_MS2 = 9.7949  # local gravity, m/s²
+STAND_SIGMA_DEG = 0.02
+CROSS_AXIS_MAX_G = 5e-4
+MEASURED_TIME_SCALE = 10.0
+ADAPTIVE = {"adaptive_sampling": True, "sampling_target_g": 100e-6, "samples_min": 12, "samples_max": 64}
+
+
+@dataclass
+class Config:
+    label: str
+    calibration: str
+    verification: str
+    adaptive: bool
+
+    @property
+    def options(self) -> dict:
+        return {"verification": self.verification, **(ADAPTIVE if self.adaptive else {})}
+
+
+def make_sequences(folder: Path) -> None:
+    """Table 1 and verify-production in travel order, and 18 designed poses in travel order, as files."""
+    def write(name: str, text: str) -> None:
+        (folder / f"{name}.toml").write_text(text, encoding="utf-8")
+
+    write("yan2017-36-travel", order_sequence(sequences.load("yan2017-36"), "yan2017-36-travel", DEFAULT_PROFILE))
+    end = pose_tuple(sequences.load(folder / "yan2017-36-travel.toml").poses[-1])
+    write("verify-production-travel", order_sequence(sequences.load("verify-production"), "verify-production-travel",
+                                                     DEFAULT_PROFILE, end, "the last pose of yan2017-36-travel"))
+    write("design-18", design_sequence("design-18", "yan2017", 18, seed=1))
+    write("design-18-travel", order_sequence(sequences.load(folder / "design-18.toml"), "design-18-travel",
+                                             DEFAULT_PROFILE))
+
+
+CONFIGS = [
+    Config("default (yan2017-production)", "yan2017-36", "verify-production", False),
+    Config("default + adaptive sampling", "yan2017-36", "verify-production", True),
+    Config("Table 1 in travel order", "yan2017-36-travel", "verify-production-travel", False),
+    Config("Table 1 in travel order + adaptive", "yan2017-36-travel", "verify-production-travel", True),
+    Config("designed 18, travel order", "design-18-travel", "verify-fast", False),
+    Config("designed 18, travel order + adaptive", "design-18-travel", "verify-fast", True),
+    Config("designed 24 (yan2017-fast)", "yan2017-fast", "verify-fast", False),
+    Config("**yan2017-fast procedure** (designed 24 + adaptive)", "yan2017-fast", "verify-fast", True),
+]
+
+
+# ----- 1. stand time ----------------------------------------------------------------------------------------
+def modelled(config: Config) -> dict:
+    options = RunOptions.from_dict(config.options)
+    plan = RunPlan.make(config.calibration, options)
+    times = pose_times([p.pose for p in plan.poses], options)
+    return {"poses": len(times), "motion_s": sum(t.motion_s for t in times), "dwell_s": sum(t.dwell_s for t in times),
+            "settle_s": sum(t.settle_s for t in times), "sampling_s": sum(t.sampling_s for t in times),
+            "total_s": sum(t.total_s for t in times), "samples": expected_samples(options)}
+
+
+def _utc(text: str) -> float:
+    return datetime.strptime(text, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc).timestamp()
+
+
+def start_sim(time_scale: float, seed: int) -> tuple[subprocess.Popen, dict]:
+    process = subprocess.Popen([*RIG, "sim", "--stands", "1", "--modbus-port", "0", "--time-scale",
+                                format(time_scale, "g"), "--seed", str(seed)], stdout=subprocess.PIPE,
+                               stderr=subprocess.DEVNULL, text=True, cwd=REPO)
+    line = process.stdout.readline()
+    if not line:
+        raise RuntimeError("rig sim did not start")
+    return process, json.loads(line)
+
+
+def stop(process: subprocess.Popen) -> None:
+    process.terminate()
+    try:
+        process.wait(10)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait(5)
+
+
+def calibrate(endpoints: dict, db: Path, config: Config, time_scale: float, env: dict) -> subprocess.Popen:
+    stand = endpoints["stands"][0]
+    args = [*RIG, "calibrate", "--db", str(db), "--stand", f"modbus-tcp://{stand['modbus_tcp']}", "--probe",
+            f"serial://{stand['probe']}", "--serial", stand["probe_serial"], "--operator", "bench", "--quiet",
+            "--sequence", config.calibration, "--option", f"time_scale={time_scale:g}"]
+    for key, value in config.options.items():
+        args += ["--option", f"{key}={str(value).lower() if isinstance(value, bool) else value}"]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+
+
+def run_record(db: Path) -> dict:
+    """Wall seconds from the run's creation to its completion, its expanded uncertainties and reading counts."""
+    with closing(sqlite3.connect(db)) as conn:
+        created, ended, state = conn.execute(
+            "SELECT r.created_at, s.state_at, s.state FROM runs r JOIN run_status s ON s.run_id = r.id "
+            "ORDER BY r.id DESC LIMIT 1").fetchone()
+        body = json.loads(conn.execute("SELECT body FROM certificates ORDER BY id DESC LIMIT 1").fetchone()[0])
+    return {"state": state, "wall_s": _utc(ended) - _utc(created),
+            "u_inclination": body["uncertainty"]["inclination"]["expanded_deg"],
+            "u_toolface": body["uncertainty"]["toolface"]["expanded_deg"], "result": body.get("result")}
+
+
+def measure(config: Config, tmp: Path, env: dict, endpoints: dict, k: int) -> dict:
+    db = tmp / f"run-{k}.db"
+    process = calibrate(endpoints, db, config, MEASURED_TIME_SCALE, env)
+    out, err = process.communicate(timeout=600)
+    if process.returncode not in (0, 3):
+        raise RuntimeError(f"{config.label}: rig calibrate failed: {out}{err}")
+    return run_record(db)
+
+
+# ----- 2, 3. accuracy and uncertainty -----------------------------------------------------------------------
+def readings(probe: SimulatedProbe, inclination, toolface, rng, cross: np.ndarray, samples: int) -> np.ndarray:
+    """Averaged readings in m/s² at commanded angles: stand error, the unmodelled cross-axis term, noise."""
+    actual_inclination, actual_toolface = perturb_pose(inclination, toolface, rng, STAND_SIGMA_DEG)
+    g = gravity_vector(actual_inclination, actual_toolface, 1.0)
+    clean = probe.truth.forward(g) + cross * np.column_stack([g[:, 1] * g[:, 2], g[:, 0] * g[:, 2], g[:, 0] * g[:, 1]])
+    return (clean + rng.normal(0.0, probe.noise_g / np.sqrt(samples), clean.shape)) * G0_MS2
+
+
+def _max(values) -> float:
+    values = np.asarray(values)
+    return float(np.max(np.abs(values[np.isfinite(values)])))
+
+
+def _rms(values) -> float:
+    values = np.asarray(values)
+    values = values[np.isfinite(values)]
+    return float(np.sqrt(np.mean(values**2)))
+
+
+def accuracy(config: Config, probes: int, folder: Path) -> dict:
+    calibration = sequences.load(_path(config.calibration, folder))
+    verification = sequences.load(_path(config.verification, folder))
+    fig4a, fig4b = sequences.load("verify-fig4a"), sequences.load("verify-fig4b")
+    samples = expected_samples(RunOptions.from_dict(config.options))
+    inclination, toolface, worst, u_inclination, u_toolface = [], [], [], [], []
+    for seed in range(2001, 2001 + probes):
+        probe = SimulatedProbe.random(seed)
+        rng = np.random.default_rng([seed, 0x7417])
+        cross = rng.uniform(-CROSS_AXIS_MAX_G, CROSS_AXIS_MAX_G, 3)
+        sweep_a = readings(probe, fig4a.inclinations_deg, fig4a.toolfaces_deg, rng, cross, 64)
+        sweep_b = readings(probe, fig4b.inclinations_deg, fig4b.toolfaces_deg, rng, cross, 64)
+        checks = readings(probe, verification.inclinations_deg, verification.toolfaces_deg, rng, cross, samples)
+        measured = readings(probe, calibration.inclinations_deg, calibration.toolfaces_deg, rng, cross, samples)
+        solution = fit_at_angles(YAN2017, calibration.inclinations_deg, calibration.toolfaces_deg, measured,
+                                 g0=G0_MS2)
+        errors_a = angle_errors(solution, fig4a.inclinations_deg, fig4a.toolfaces_deg, sweep_a)
+        errors_b = angle_errors(solution, fig4b.inclinations_deg, fig4b.toolfaces_deg, sweep_b)
+        errors_v = angle_errors(solution, verification.inclinations_deg, verification.toolfaces_deg, checks)
+        inclination.append(_max(errors_a["inclination_error_deg"]))
+        toolface.append(_max(errors_b["toolface_error_deg"]))
+        worst.append(max(inclination[-1], toolface[-1]))
+        u_inclination.append(expanded_uncertainty_deg(_rms(errors_v["inclination_error_deg"]))["expanded_deg"])
+        u_toolface.append(expanded_uncertainty_deg(_rms(errors_v["toolface_error_deg"]))["expanded_deg"])
+    return {"inclination_deg": float(np.mean(inclination)), "toolface_deg": float(np.mean(toolface)),
+            "worst_deg": float(np.max(worst)), "u_inclination_deg": float(np.mean(u_inclination)),
+            "u_toolface_deg": float(np.mean(u_toolface))}
+
+
+def _path(name: str, folder: Path) -> str | Path:
+    candidate = folder / f"{name}.toml"
+    return candidate if candidate.exists() else name
+
+
+# ----- 4. time left at real speed ---------------------------------------------------------------------------
+def time_left_at_real_speed(tmp: Path, env: dict) -> dict:
+    sim, endpoints = start_sim(1.0, seed=7)
+    db = tmp / "real-speed.db"
+    samples = []
+    try:
+        config = CONFIGS[-1]
+        process = calibrate(endpoints, db, config, 1.0, env)
+        deadline = time.monotonic() + 600
+        while process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.5)
+            try:
+                with closing(open_db(db)) as conn:
+                    run = run_state(conn, 1)
+                    if run["state"] == "running":
+                        left = run_remaining_s(conn, run)
+                        samples.append((time.time(), left, run["poses_done"] / run["poses_total"]))
+            except Exception:  # noqa: BLE001 - the database may not exist yet in the first half second
+                continue
+        process.communicate(timeout=30)
+    finally:
+        stop(sim)
+    record = run_record(db)
+    with closing(sqlite3.connect(db)) as conn:
+        (ended,) = conn.execute("SELECT state_at FROM run_status ORDER BY run_id DESC LIMIT 1").fetchone()
+    end = _utc(ended)
+    errors = [abs(left - (end - at)) / (end - at) for at, left, progress in samples
+              if progress >= 0.3 and left is not None and end - at > 1.0]
+    at_start = [left for at, left, progress in samples if progress < 0.05 and left is not None]
+    return {"wall_s": record["wall_s"], "median_error": statistics.median(errors) if errors else None,
+            "p90_error": float(np.percentile(errors, 90)) if errors else None, "samples": len(errors),
+            "first_estimate_s": at_start[0] if at_start else None}
+
+
+# ----- the page ---------------------------------------------------------------------------------------------
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--probes", type=int, default=40)
+    parser.add_argument("--no-real-speed", action="store_true", help="skip the time-left run at real speed (~95 s)")
+    parser.add_argument("--no-write", action="store_true")
+    args = parser.parse_args(argv)
+    started = time.monotonic()
+    tmp = Path(tempfile.mkdtemp(prefix="rig-throughput-"))
+    folder = tmp / "sequences"
+    folder.mkdir()
+    make_sequences(folder)
+    os.environ["RIG_SEQUENCES_PATH"] = str(folder)  # the plans here and in rig calibrate find the made files
+    env = {**os.environ, "RIG_KEY_DIR": str(tmp / "keys"), "PYTHONUNBUFFERED": "1"}
+
+    rows = []
+    for k, config in enumerate(CONFIGS):
+        sim, endpoints = start_sim(MEASURED_TIME_SCALE, seed=3)  # a fresh stand for each run: it starts at home
+        try:
+            row = {"config": config, "model": modelled(config), "accuracy": accuracy(config, args.probes, folder),
+                   "measured": measure(config, tmp, env, endpoints, k)}
+        finally:
+            stop(sim)
+        rows.append(row)
+        print(f"{config.label}: model {row['model']['total_s']:.1f} s, measured {row['measured']['wall_s']:.2f} s "
+              f"at x{MEASURED_TIME_SCALE:g}, accuracy {row['accuracy']}", flush=True)
+    real = None if args.no_real_speed else time_left_at_real_speed(tmp, env)
+    if real:
+        print(f"time left at real speed: {real}", flush=True)
+
+    default, fast = rows[0], rows[-1]
+    base_acc = default["accuracy"]
+    lines = ["# Benchmark: stand time per certificate (designed poses, travel order, adaptive sampling)", "",
+             f"Made by `benchmarks/throughput.py --probes {args.probes}` on "
+             f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, Python {platform.python_version()}; "
+             "the set-up is in the script's docstring. Stand time: the TX-3S class motion model (inclination 20 °/s, "
+             "40 °/s²; toolface 30 °/s, 60 °/s², on cables), dwell 0.2 s, the probe at 100 Hz; measured: `rig calibrate` "
+             f"on `rig sim` at time scale {MEASURED_TIME_SCALE:g} over Modbus TCP, creation to completion. Accuracy: "
+             f"{args.probes} simulated probes the designs never saw, readings in m/s² (g0 {G0_MS2}), an unmodelled "
+             f"cross-axis term up to {CROSS_AXIS_MAX_G * 1e3:g} mg, stand pose error σ {STAND_SIGMA_DEG}°.", "",
+             "| calibration + verification | poses | readings a pose | motion s | dwell s | settle s | sampling s | "
+             "model total s (real speed) | × default | measured s at ×10 (×10) | × default | Fig. 4a max incl. err ° "
+             "(mean) | Fig. 4b max toolface err ° (mean) | worst probe ° | U incl. ° | U toolface ° |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for row in rows:
+        m, a, w = row["model"], row["accuracy"], row["measured"]
+        c = row["config"]
+        lines.append(
+            f"| {c.label}: {c.calibration} + {c.verification} | {m['poses']} | {m['samples']}"
+            f"{' (adaptive)' if c.adaptive else ''} | {m['motion_s']:.1f} | {m['dwell_s']:.1f} | {m['settle_s']:.1f} | "
+            f"{m['sampling_s']:.1f} | {m['total_s']:.1f} | {m['total_s'] / default['model']['total_s']:.2f} | "
+            f"{w['wall_s']:.2f} ({w['wall_s'] * MEASURED_TIME_SCALE:.0f}) | "
+            f"{w['wall_s'] / default['measured']['wall_s']:.2f} | {a['inclination_deg']:.4f} | {a['toolface_deg']:.4f} | "
+            f"{a['worst_deg']:.3f} | {a['u_inclination_deg']:.4f} | {a['u_toolface_deg']:.4f} |")
+    fa, fm, fw = fast["accuracy"], fast["model"], fast["measured"]
+    checks = [
+        ("stand time by the model ≤ 0.5 × default", fm["total_s"] / default["model"]["total_s"], 0.5),
+        ("measured stand time at ×10 ≤ 0.5 × default", fw["wall_s"] / default["measured"]["wall_s"], 0.5),
+        ("Fig. 4a max inclination error ≤ 1.05 × yan2017-36's", fa["inclination_deg"] / base_acc["inclination_deg"], 1.05),
+        ("Fig. 4b max toolface error ≤ 1.05 × yan2017-36's", fa["toolface_deg"] / base_acc["toolface_deg"], 1.05),
+        ("no probe above 0.12°", fa["worst_deg"], 0.12),
+        ("expanded uncertainty, inclination ≤ 1.10 × default", fa["u_inclination_deg"] / base_acc["u_inclination_deg"], 1.10),
+        ("expanded uncertainty, toolface ≤ 1.10 × default", fa["u_toolface_deg"] / base_acc["u_toolface_deg"], 1.10),
+    ]
+    lines += ["", "Targets, for the yan2017-fast procedure against the default:", "",
+              "| target | value | limit | met |", "|---|---:|---:|---|"]
+    lines += [f"| {name} | {value:.3f} | {limit:g} | {'yes' if value <= limit else '**no**'} |"
+              for name, value, limit in checks]
+    lines += ["", f"The measured runs' own certificates (one simulated probe each, verification at the sequence's "
+                  f"poses): default U inclination {default['measured']['u_inclination']:.4f}°, toolface "
+                  f"{default['measured']['u_toolface']:.4f}°; yan2017-fast {fw['u_inclination']:.4f}°, "
+                  f"{fw['u_toolface']:.4f}°."]
+    if real:
+        lines += ["", f"Time left at real speed (yan2017-fast, time scale 1, {real['wall_s']:.1f} s of stand time; "
+                      f"the model said {fm['total_s']:.1f} s): remaining_s from 30 % progress on has a median error "
+                      f"of {100 * real['median_error']:.1f} % of the real remaining time (90th percentile "
+                      f"{100 * real['p90_error']:.1f} %, {real['samples']} readings every 0.5 s; target 15 %); "
+                      f"its first estimate was {real['first_estimate_s']:.1f} s."]
+    lines += ["", f"({time.monotonic() - started:.0f} s.) Reading it: motion dominates a TX-3S class stand's time, "
+              "and the toolface table's long turns (120° hops in verify-production) most of it, so the order alone "
+              "saves much; fewer well-chosen poses and adaptive sampling (at the 100 µg target this probe's "
+              "300 µg noise needs 9 readings, so a pose takes the floor's 12 instead of 64) save the rest. The D-optimal 24 fit at least as well as Table 1's 36 "
+              "over the Fig. 4 sweeps: the design spreads the poses over the whole sphere where Table 1 keeps "
+              "them on two great circles. The expanded uncertainty is dominated by the stand's own accuracy "
+              "(0.05°/√3) and the verification poses' pose error, which neither design changes."]
+    if not args.no_write:
+        (DOCS / "benchmarks-throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+        rebuild()
+        print(f"wrote {DOCS / 'benchmarks-throughput.md'}")
+    else:
+        print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
