@@ -239,6 +239,8 @@ def time_left_at_real_speed(tmp: Path, env: dict) -> dict:
         deadline = time.monotonic() + 600
         while process.poll() is None and time.monotonic() < deadline:
             time.sleep(0.5)
+            if not db.exists() or time.monotonic() < deadline - 598:  # let rig calibrate make the database first
+                continue
             try:
                 with closing(open_db(db)) as conn:
                     run = run_state(conn, 1)

@@ -21,8 +21,8 @@ from rig.calibration.models import YAN2017
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan, pose_times
 from rig.sim.physics import AxisMotion
-from rig.stand.motion import DEFAULT_PROFILE, AxisProfile, MotionProfile, profile_from_config
-from tests.runner_fixtures import TIME_SCALE, calibrate_args, rig, sim_process
+from rig.stand.motion import DEFAULT_PROFILE, profile_from_config
+from tests.runner_fixtures import calibrate_args, rig, sim_process
 
 REPO = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(240)
