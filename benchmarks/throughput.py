@@ -21,7 +21,7 @@ the procedure yan2017-fast):
    every 0.5 s from the journal by the function GET /api/runs/{id} uses; the median error against the
    real remaining time from 30 % progress on (target 15 %).
 
-    .venv/bin/python benchmarks/throughput.py [--probes 40] [--no-real-speed] [--no-write]
+    .venv/bin/python benchmarks/throughput.py [--probes 100] [--no-real-speed] [--no-write]
 
 Writes docs/benchmarks-throughput.md and rebuilds docs/benchmarks.md. About 4 minutes.
 """
@@ -69,6 +69,7 @@ G0_MS2 = 9.7949  # local gravity, m/s²
 STAND_SIGMA_DEG = 0.02
 CROSS_AXIS_MAX_G = 5e-4
 MEASURED_TIME_SCALE = 10.0
+WORST_LIMIT_DEG = 0.12
 ADAPTIVE = {"adaptive_sampling": True, "sampling_target_g": 100e-6, "samples_min": 12, "samples_max": 64}
 
 
@@ -219,7 +220,8 @@ def accuracy(config: Config, probes: int, folder: Path) -> dict:
         u_inclination.append(expanded_uncertainty_deg(_rms(errors_v["inclination_error_deg"]))["expanded_deg"])
         u_toolface.append(expanded_uncertainty_deg(_rms(errors_v["toolface_error_deg"]))["expanded_deg"])
     return {"inclination_deg": float(np.mean(inclination)), "toolface_deg": float(np.mean(toolface)),
-            "worst_deg": float(np.max(worst)), "u_inclination_deg": float(np.mean(u_inclination)),
+            "worst_deg": float(np.max(worst)), "above": int(np.sum(np.asarray(worst) > WORST_LIMIT_DEG)),
+            "u_inclination_deg": float(np.mean(u_inclination)),
             "u_toolface_deg": float(np.mean(u_toolface))}
 
 
@@ -267,7 +269,7 @@ def time_left_at_real_speed(tmp: Path, env: dict) -> dict:
 # ----- the page ---------------------------------------------------------------------------------------------
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--probes", type=int, default=40)
+    parser.add_argument("--probes", type=int, default=100)
     parser.add_argument("--no-real-speed", action="store_true", help="skip the time-left run at real speed (~95 s)")
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
@@ -306,8 +308,8 @@ def main(argv=None) -> int:
              f"cross-axis term up to {CROSS_AXIS_MAX_G * 1e3:g} mg, stand pose error σ {STAND_SIGMA_DEG}°.", "",
              "| calibration + verification | poses | readings a pose | motion s | dwell s | settle s | sampling s | "
              "model total s (real speed) | × default | measured s at ×10 (×10) | × default | Fig. 4a max incl. err ° "
-             "(mean) | Fig. 4b max toolface err ° (mean) | worst probe ° | U incl. ° | U toolface ° |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "(mean) | Fig. 4b max toolface err ° (mean) | worst probe ° | probes above 0.12° | U incl. ° | U toolface ° |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for row in rows:
         m, a, w = row["model"], row["accuracy"], row["measured"]
         c = row["config"]
@@ -317,14 +319,16 @@ def main(argv=None) -> int:
             f"{m['sampling_s']:.1f} | {m['total_s']:.1f} | {m['total_s'] / default['model']['total_s']:.2f} | "
             f"{w['wall_s']:.2f} ({w['wall_s'] * MEASURED_TIME_SCALE:.0f}) | "
             f"{w['wall_s'] / default['measured']['wall_s']:.2f} | {a['inclination_deg']:.4f} | {a['toolface_deg']:.4f} | "
-            f"{a['worst_deg']:.3f} | {a['u_inclination_deg']:.4f} | {a['u_toolface_deg']:.4f} |")
+            f"{a['worst_deg']:.3f} | {a['above']} of {args.probes} | {a['u_inclination_deg']:.4f} | "
+            f"{a['u_toolface_deg']:.4f} |")
     fa, fm, fw = fast["accuracy"], fast["model"], fast["measured"]
     checks = [
         ("stand time by the model ≤ 0.5 × default", fm["total_s"] / default["model"]["total_s"], 0.5),
         ("measured stand time at ×10 ≤ 0.5 × default", fw["wall_s"] / default["measured"]["wall_s"], 0.5),
         ("Fig. 4a max inclination error ≤ 1.05 × yan2017-36's", fa["inclination_deg"] / base_acc["inclination_deg"], 1.05),
         ("Fig. 4b max toolface error ≤ 1.05 × yan2017-36's", fa["toolface_deg"] / base_acc["toolface_deg"], 1.05),
-        ("no probe above 0.12°", fa["worst_deg"], 0.12),
+        (f"no probe above 0.12° (default's worst: {base_acc['worst_deg']:.3f}°, {base_acc['above']} of {args.probes} "
+         "above)", fa["worst_deg"], WORST_LIMIT_DEG),
         ("expanded uncertainty, inclination ≤ 1.10 × default", fa["u_inclination_deg"] / base_acc["u_inclination_deg"], 1.10),
         ("expanded uncertainty, toolface ≤ 1.10 × default", fa["u_toolface_deg"] / base_acc["u_toolface_deg"], 1.10),
     ]
@@ -348,7 +352,11 @@ def main(argv=None) -> int:
               "300 µg noise needs 9 readings, so a pose takes the floor's 12 instead of 64) save the rest. The D-optimal 24 fit at least as well as Table 1's 36 "
               "over the Fig. 4 sweeps: the design spreads the poses over the whole sphere where Table 1 keeps "
               "them on two great circles. The expanded uncertainty is dominated by the stand's own accuracy "
-              "(0.05°/√3) and the verification poses' pose error, which neither design changes."]
+              "(0.05°/√3) and the verification poses' pose error, which neither design changes. The worst probe is the "
+              "tail of the stand's pose error (σ 0.02° on each of the 76 + 180 sweep poses, which alone reach about "
+              "0.06°, doubled for toolface at ±60° inclination by the unmodelled cross-axis term and the fit's own "
+              "error): it moves by ±0.02° from one noise draw to the next, for Table 1 as for the designs; the count "
+              "of probes above 0.12° compares the tails."]
     if not args.no_write:
         (DOCS / "benchmarks-throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
         rebuild()
