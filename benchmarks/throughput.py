@@ -11,9 +11,11 @@ the procedure yan2017-fast):
 2. Accuracy on simulated probes the designs never saw (the designs use no probe at all; seeds 2001..):
    readings in m/s² with a local g0 of 9.7949, an unmodelled cross-axis term (each axis reads
    c·(product of the other two normalised components), |c| ≤ 0.5 mg), stand pose error σ 0.02° on
-   every pose of the calibration and of the sweeps; the mean over probes of the largest inclination
-   error over the Fig. 4a sweep and of the largest toolface error over the Fig. 4b sweep, and the worst
-   probe's largest of both. Targets: within 5 % of yan2017-36's (or better), no probe above 0.12°.
+   every pose of the calibration and of the sweeps; each probe calibrated DRAWS times, each time with
+   its own draw of pose errors and noise; the mean over probes (and draws) of the largest inclination
+   error over the Fig. 4a sweep and of the largest toolface error over the Fig. 4b sweep, the worst
+   calibration's largest of both, and how many calibrations exceed 0.12°. Targets: within 5 % of
+   yan2017-36's (or better), no probe above 0.12°.
 3. The certificate's expanded uncertainty, U = 2·sqrt(rms² + (0.05°/√3)²) with rms the verification
    poses' error (rig.certificates.content.expanded_uncertainty_deg), mean over the same probes, for
    inclination and toolface: at most 10 % above the default's.
@@ -70,6 +72,9 @@ STAND_SIGMA_DEG = 0.02
 CROSS_AXIS_MAX_G = 5e-4
 MEASURED_TIME_SCALE = 10.0
 WORST_LIMIT_DEG = 0.12
+#: Calibrations of each probe, each with its own draw of the stand's pose errors and the noise: the worst
+#: case over the probes is the tail of that draw, so one draw a probe would make it a lottery.
+DRAWS = 10
 ADAPTIVE = {"adaptive_sampling": True, "sampling_target_g": 100e-6, "samples_min": 12, "samples_max": 64}
 
 
@@ -201,9 +206,9 @@ def accuracy(config: Config, probes: int, folder: Path) -> dict:
     fig4a, fig4b = sequences.load("verify-fig4a"), sequences.load("verify-fig4b")
     samples = expected_samples(RunOptions.from_dict(config.options))
     inclination, toolface, worst, u_inclination, u_toolface = [], [], [], [], []
-    for seed in range(2001, 2001 + probes):
+    for seed, draw in [(seed, draw) for seed in range(2001, 2001 + probes) for draw in range(DRAWS)]:
         probe = SimulatedProbe.random(seed)
-        rng = np.random.default_rng([seed, 0x7417])
+        rng = np.random.default_rng([seed, 0x7417, draw])
         cross = rng.uniform(-CROSS_AXIS_MAX_G, CROSS_AXIS_MAX_G, 3)
         sweep_a = readings(probe, fig4a.inclinations_deg, fig4a.toolfaces_deg, rng, cross, 64)
         sweep_b = readings(probe, fig4b.inclinations_deg, fig4b.toolfaces_deg, rng, cross, 64)
@@ -304,7 +309,8 @@ def main(argv=None) -> int:
              "the set-up is in the script's docstring. Stand time: the TX-3S class motion model (inclination 20 °/s, "
              "40 °/s²; toolface 30 °/s, 60 °/s², on cables), dwell 0.2 s, the probe at 100 Hz; measured: `rig calibrate` "
              f"on `rig sim` at time scale {MEASURED_TIME_SCALE:g} over Modbus TCP, creation to completion. Accuracy: "
-             f"{args.probes} simulated probes the designs never saw, readings in m/s² (g0 {G0_MS2}), an unmodelled "
+             f"{args.probes} simulated probes the designs never saw, each calibrated {DRAWS} times (its own draw of "
+             "pose errors and noise each time; means over all of them), readings in m/s² (g0 {G0_MS2}), an unmodelled "
              f"cross-axis term up to {CROSS_AXIS_MAX_G * 1e3:g} mg, stand pose error σ {STAND_SIGMA_DEG}°.", "",
              "| calibration + verification | poses | readings a pose | motion s | dwell s | settle s | sampling s | "
              "model total s (real speed) | × default | measured s at ×10 (×10) | × default | Fig. 4a max incl. err ° "
@@ -319,7 +325,7 @@ def main(argv=None) -> int:
             f"{m['sampling_s']:.1f} | {m['total_s']:.1f} | {m['total_s'] / default['model']['total_s']:.2f} | "
             f"{w['wall_s']:.2f} ({w['wall_s'] * MEASURED_TIME_SCALE:.0f}) | "
             f"{w['wall_s'] / default['measured']['wall_s']:.2f} | {a['inclination_deg']:.4f} | {a['toolface_deg']:.4f} | "
-            f"{a['worst_deg']:.3f} | {a['above']} of {args.probes} | {a['u_inclination_deg']:.4f} | "
+            f"{a['worst_deg']:.3f} | {a['above']} of {args.probes * DRAWS} | {a['u_inclination_deg']:.4f} | "
             f"{a['u_toolface_deg']:.4f} |")
     fa, fm, fw = fast["accuracy"], fast["model"], fast["measured"]
     checks = [
@@ -327,8 +333,8 @@ def main(argv=None) -> int:
         ("measured stand time at ×10 ≤ 0.5 × default", fw["wall_s"] / default["measured"]["wall_s"], 0.5),
         ("Fig. 4a max inclination error ≤ 1.05 × yan2017-36's", fa["inclination_deg"] / base_acc["inclination_deg"], 1.05),
         ("Fig. 4b max toolface error ≤ 1.05 × yan2017-36's", fa["toolface_deg"] / base_acc["toolface_deg"], 1.05),
-        (f"no probe above 0.12° (default's worst: {base_acc['worst_deg']:.3f}°, {base_acc['above']} of {args.probes} "
-         "above)", fa["worst_deg"], WORST_LIMIT_DEG),
+        (f"no probe above 0.12° (default's worst: {base_acc['worst_deg']:.3f}°, {base_acc['above']} of "
+         f"{args.probes * DRAWS} calibrations above; yan2017-fast: {fa['above']})", fa["worst_deg"], WORST_LIMIT_DEG),
         ("expanded uncertainty, inclination ≤ 1.10 × default", fa["u_inclination_deg"] / base_acc["u_inclination_deg"], 1.10),
         ("expanded uncertainty, toolface ≤ 1.10 × default", fa["u_toolface_deg"] / base_acc["u_toolface_deg"], 1.10),
     ]
