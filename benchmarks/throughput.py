@@ -75,6 +75,10 @@ WORST_LIMIT_DEG = 0.12
 #: Calibrations of each probe, each with its own draw of the stand's pose errors and the noise: the worst
 #: case over the probes is the tail of that draw, so one draw a probe would make it a lottery.
 DRAWS = 10
+#: The simulated probes' seeds start here (rig sim's probes are seeds 1, 2, ...; the designs use no probe).
+FIRST_PROBE_SEED = 2001
+#: ... and a second set of probes, for the tail (the worst case and the count above 0.12°) once more.
+SECOND_PROBE_SEED = 1001
 ADAPTIVE = {"adaptive_sampling": True, "sampling_target_g": 100e-6, "samples_min": 12, "samples_max": 64}
 
 
@@ -206,7 +210,8 @@ def accuracy(config: Config, probes: int, folder: Path) -> dict:
     fig4a, fig4b = sequences.load("verify-fig4a"), sequences.load("verify-fig4b")
     samples = expected_samples(RunOptions.from_dict(config.options))
     inclination, toolface, worst, u_inclination, u_toolface = [], [], [], [], []
-    for seed, draw in [(seed, draw) for seed in range(2001, 2001 + probes) for draw in range(DRAWS)]:
+    for seed, draw in [(seed, draw) for seed in range(FIRST_PROBE_SEED, FIRST_PROBE_SEED + probes)
+                       for draw in range(DRAWS)]:
         probe = SimulatedProbe.random(seed)
         rng = np.random.default_rng([seed, 0x7417, draw])
         cross = rng.uniform(-CROSS_AXIS_MAX_G, CROSS_AXIS_MAX_G, 3)
@@ -297,6 +302,10 @@ def main(argv=None) -> int:
         rows.append(row)
         print(f"{config.label}: model {row['model']['total_s']:.1f} s, measured {row['measured']['wall_s']:.2f} s "
               f"at x{MEASURED_TIME_SCALE:g}, accuracy {row['accuracy']}", flush=True)
+    global FIRST_PROBE_SEED
+    first, FIRST_PROBE_SEED = FIRST_PROBE_SEED, SECOND_PROBE_SEED  # the tail again, on other probes
+    second = {"default": accuracy(CONFIGS[0], args.probes, folder), "fast": accuracy(CONFIGS[-1], args.probes, folder)}
+    FIRST_PROBE_SEED = first
     real = None if args.no_real_speed else time_left_at_real_speed(tmp, env)
     if real:
         print(f"time left at real speed: {real}", flush=True)
@@ -342,6 +351,12 @@ def main(argv=None) -> int:
               "| target | value | limit | met |", "|---|---:|---:|---|"]
     lines += [f"| {name} | {value:.3f} | {limit:g} | {'yes' if value <= limit else '**no**'} |"
               for name, value, limit in checks]
+    lines += ["", f"The tail once more, on {args.probes} other probes (seeds from {SECOND_PROBE_SEED}), {DRAWS} "
+                  f"calibrations each: the default's worst {second['default']['worst_deg']:.3f}°, "
+                  f"{second['default']['above']} of {args.probes * DRAWS} above 0.12°; yan2017-fast's worst "
+                  f"{second['fast']['worst_deg']:.3f}°, {second['fast']['above']} above; means "
+                  f"{second['default']['inclination_deg']:.4f}° / {second['default']['toolface_deg']:.4f}° and "
+                  f"{second['fast']['inclination_deg']:.4f}° / {second['fast']['toolface_deg']:.4f}°."]
     lines += ["", f"The measured runs' own certificates (one simulated probe each, verification at the sequence's "
                   f"poses): default U inclination {default['measured']['u_inclination']:.4f}°, toolface "
                   f"{default['measured']['u_toolface']:.4f}°; yan2017-fast {fw['u_inclination']:.4f}°, "
@@ -361,8 +376,9 @@ def main(argv=None) -> int:
               "(0.05°/√3) and the verification poses' pose error, which neither design changes. The worst probe is the "
               "tail of the stand's pose error (σ 0.02° on each of the 76 + 180 sweep poses, which alone reach about "
               "0.06°, doubled for toolface at ±60° inclination by the unmodelled cross-axis term and the fit's own "
-              "error): it moves by ±0.02° from one noise draw to the next, for Table 1 as for the designs; the count "
-              "of probes above 0.12° compares the tails."]
+              "error): it moves by ±0.02° from one noise draw to the next, for Table 1 as for the designs, so over "
+              "1000 calibrations neither the default nor yan2017-fast keeps every one below 0.12°; the counts "
+              "above 0.12° compare the tails, on two sets of probes."]
     if not args.no_write:
         (DOCS / "benchmarks-throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
         rebuild()
