@@ -35,7 +35,14 @@ MIN_VERIFICATION_POSES = 9
 #: Run options that decide a result: only a procedure sets them (an API request that sends one gets 403).
 DECISION_OPTIONS = ("model", "verification", "qualification", "samples_per_pose", "g0", "max_inclination_error_deg",
                     "max_toolface_error_deg", "max_azimuth_error_deg", "outlier_threshold", "remeasure_outliers",
-                    "field_nT", "dip_deg", "position_tolerance_deg", "dwell_s", "settle_attempts", "release")
+                    "field_nT", "dip_deg", "position_tolerance_deg", "dwell_s", "settle_attempts", "release",
+                    "adaptive_sampling", "sampling_target_g", "samples_min", "samples_max")
+#: Run options a procedure gives in its own keys and tables ([decision], [field_reference], verification...).
+_PROCEDURE_OWN_OPTIONS = {"model", "verification", "qualification", "samples_per_pose", "g0", "release",
+                          "max_inclination_error_deg", "max_toolface_error_deg", "max_azimuth_error_deg",
+                          "field_nT", "dip_deg"}
+#: Run options that are the line's, not a procedure's: the simulator's clock and the probe's model.
+_LINE_OPTIONS = {"time_scale", "probe_model"}
 
 _TOP_KEYS = {"name", "version", "description", "calibration", "verification", "model", "samples_per_pose", "g0",
              "release", "allow_unreferenced_stand", "block_on_out_of_control", "decision", "field_reference",
@@ -120,7 +127,7 @@ def _parse_cached(raw: bytes, origin: str) -> Procedure:
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise ProcedureError(f"{origin}: not valid TOML: {error}") from None
     run_option_names = _run_option_names()
-    unknown = sorted(set(data) - _TOP_KEYS - (run_option_names - set(DECISION_OPTIONS)))
+    unknown = sorted(set(data) - _TOP_KEYS - (run_option_names - _PROCEDURE_OWN_OPTIONS - _LINE_OPTIONS))
     if unknown:
         raise ProcedureError(f"{origin}: unknown key(s) {', '.join(unknown)}; a procedure has "
                              f"{', '.join(sorted(_TOP_KEYS))}")

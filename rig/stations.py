@@ -11,6 +11,7 @@ An integrator describes the line in a TOML file (docs/stations.md), with no code
     reference_due_date = "2027-06-30"
     reference_uncertainty_deg = 0.05
     traceability = "NIM angle standard via certificate NIM-2026-0042"
+    motion = { toolface = { speed_deg_s = 45, accel_deg_s2 = 90 } }   # optional: the axes' speeds (rig.stand.motion)
 
 One format serves `rig calibrate`, `rig serve`, `rig stand` and `rig probe` (a stand's name also
 names the probe mounted on it). Relative paths (``map``, ``commands``, and ``map=`` / ``commands=`` in
@@ -33,6 +34,7 @@ from urllib.parse import parse_qsl, quote, urlencode
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
 from rig.stand import open_stand
+from rig.stand.motion import MotionProfile, profile_from_config
 from rig.store import upsert_stand
 
 RECORD_KEYS = ("name", "model", "reference_certificate", "reference_due_date", "reference_uncertainty_deg",
@@ -67,6 +69,10 @@ class Station:
     probe_url: str
     record: dict = field(default_factory=dict)  # columns of the stands table
     options: dict = field(default_factory=dict)  # driver options (map, unit, commands, timeout...)
+    motion: dict = field(default_factory=dict)  # the axes' speeds and accelerations, if not the TX-3S defaults
+
+    def motion_profile(self) -> MotionProfile:
+        return profile_from_config(self.motion, f"stand {self.id}: motion")
 
     def url_with_options(self) -> str:
         """The stand URL with its driver options as query parameters: enough, alone, to reconnect."""
@@ -79,7 +85,7 @@ class Station:
         config = {"stands": {self.id: {"url": self.stand_url, **self.options}}}
         probe_name = f"probe on {self.id} ({self.probe_url})"  # errors then say which device, on which stand
         return StandBinding(self.id, lambda: open_stand(self.id, config),
-                            lambda: open_probe(self.probe_url, name=probe_name))
+                            lambda: open_probe(self.probe_url, name=probe_name), self.motion_profile())
 
 
 def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]:
@@ -112,7 +118,7 @@ def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]
             raise StationsError(f"{path}: stand {stand_id} is a bare URL (the old devices-file format); {CONVERT_HINT}")
         if not isinstance(entry, dict) or not entry.get("url") or (need_probe and not entry.get("probe")):
             raise StationsError(f"{path}: stand {stand_id} needs both 'url' (the stand) and 'probe' (its probe's line)")
-        allowed = ("url", "probe", "probe_format", *RECORD_KEYS, *DRIVER_OPTIONS)
+        allowed = ("url", "probe", "probe_format", "motion", *RECORD_KEYS, *DRIVER_OPTIONS)
         for key in entry:
             if key not in allowed:
                 raise StationsError(f"{path}: [stands.{stand_id}]: unknown key {key!r}; the keys are "
@@ -142,7 +148,13 @@ def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]
         probe = entry.get("probe", "")
         if "probe_format" in entry:
             probe = probe_url_with_format(path, stand_id, probe, entry["probe_format"])
-        stations.append(Station(stand_id, _url_from_folder(entry["url"], folder), probe, record, options))
+        station = Station(stand_id, _url_from_folder(entry["url"], folder), probe, record, options,
+                          entry.get("motion") or {})
+        try:
+            station.motion_profile()
+        except ValueError as error:
+            raise StationsError(f"{path}: {error}; see docs/stations.md") from None
+        stations.append(station)
     return stations
 
 

@@ -19,6 +19,7 @@ States: queued → running ⇄ paused / suspended → completed | failed | abort
 from __future__ import annotations
 
 import logging
+import math
 import re
 import sqlite3
 import threading
@@ -28,14 +29,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from rig.probe.base import Probe, ProbeNotSettled
+from rig.probe.base import ACCEL_CHANNELS, DRIFT_LIMIT_G, SPREAD_LIMIT_G, Probe, ProbeNotSettled, ProbeSample, summarise
 from rig.runner.events import EventBus, Subscription
 from rig.runner.finish import finish_run, fit_calibration, outliers
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
-from rig.runner.plan import PlannedPose, RunPlan
+from rig.runner.plan import PlannedPose, RunPlan, adaptive_count, remaining_s
+from rig.runner.time_left import measured_pose_seconds
 from rig.runner.transitions import InvalidTransition
 from rig.stand.base import Stand, WaitCancelled, alarm_error
+from rig.stand.motion import DEFAULT_PROFILE, MotionProfile
 from rig.store import (
     STANDLESS_STATES,
     append_event,
@@ -75,6 +78,7 @@ class StandBinding:
     stand_id: str
     open_stand: Callable[[], Stand]
     open_probe: Callable[[], Probe]
+    motion: MotionProfile = DEFAULT_PROFILE  # the stand's axes, for the time-left estimate
 
 
 class _Control:
@@ -309,6 +313,9 @@ class _RunExecution:
         self.stand: Stand | None = None
         self.probe: Probe | None = None
         self.pose_seconds: list[float] = []
+        self.measured_s: dict[int, float] = {}  # pose index -> wall seconds of its first attempt (time left)
+        self.noise_estimate: float | None = None  # the probe's per-reading noise at the last pose (adaptive sampling)
+        self.pose_started = time.monotonic()
 
     def run(self) -> None:
         run = run_state(self.db, self.run_id)
@@ -321,6 +328,7 @@ class _RunExecution:
             self.options = RunOptions.from_dict(run["options"])
             self.plan = RunPlan.make(run["sequence_name"], self.options, run["sequence_sha256"])
             self.binding = self.engine.stands[self.stand_id]
+            self.measured_s = measured_pose_seconds(self.db, self.run_id)
             self._checkpoint()
             self._write_when_possible(lambda: self._set_state(
                 "running", detail={"resumed": run["state"] != "queued",
@@ -369,7 +377,7 @@ class _RunExecution:
     def _measure(self, planned: PlannedPose, attempt: int) -> None:
         pose = planned.pose
         options = self.options
-        started = time.monotonic()
+        started = self.pose_started = time.monotonic()
         self._publish_pose(planned, "moving")
         self.stand.move_to(pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
         try:
@@ -389,7 +397,7 @@ class _RunExecution:
         sample = None
         for settle_attempt in range(1, options.settle_attempts + 1):
             self._checkpoint(pausable=False)
-            sample = self.probe.sample(options.samples_per_pose)
+            sample = self._sample()
             if sample.stationary:
                 break
             self._publish_pose(planned, "settling", spread_g=sample.spread_g, drift_g=sample.drift_g)
@@ -407,11 +415,39 @@ class _RunExecution:
         record_reading(self.db, self.run_id, planned.index, attempt, reading)
         committed = time.monotonic()
         self.pose_seconds.append(committed - started)
+        if attempt == 1:
+            self.measured_s[planned.index] = sampled - started
         self.engine.bus.publish({"type": "timing", "run_id": self.run_id, "pose_index": planned.index,
                                  "move_and_wait_s": in_position - started, "settle_and_sample_s": sampled - in_position,
                                  "commit_s": committed - sampled})
         self._publish_pose(planned, "committed", attempt=attempt, **stand_angles,
                            **{k: reading[k] for k in ("ax", "ay", "az", "ax_std", "ay_std", "az_std")})
+
+    def _sample(self) -> ProbeSample:
+        """One sample of a pose: samples_per_pose readings, or with adaptive sampling until the standard error
+        of the mean reaches sampling_target_g·g0, taking at least samples_min and at most samples_max readings.
+
+        The standard error is the accelerometer channels' pooled standard deviation over √n (pooled: three
+        channels' worth of degrees of freedom, so a noisy estimate of it does not call for readings the mean
+        does not need). The first request is sized from the noise the probe showed at the previous pose, with
+        ADAPTIVE_MARGIN to spare, so most poses take one request; a pose whose noise is higher asks for the
+        readings it still needs. The stationarity verdict is the probe's own rule over all the readings, so
+        settle detection is what it was."""
+        options = self.options
+        if not options.adaptive_sampling:
+            return self.probe.sample(options.samples_per_pose)
+        target = options.sampling_target_g * options.g0
+        first = options.samples_min if self.noise_estimate is None else adaptive_count(options, self.noise_estimate)
+        sample = self.probe.sample(first)
+        for _ in range(options.samples_max):  # each round adds at least one reading: bounded
+            count = len(sample.raw)
+            noise = _pooled_std(sample)
+            if count >= options.samples_max or noise / math.sqrt(max(count, 1)) <= target:
+                break
+            more = min(options.samples_max - count, max(1, adaptive_count(options, noise) - count))
+            sample = _merged(sample, self.probe.sample(more), self.probe)
+        self.noise_estimate = _pooled_std(sample)
+        return sample
 
     # --- control, devices, retries ---------------------------------------------------------------
     def _checkpoint(self, pausable: bool = True) -> None:
@@ -543,8 +579,16 @@ class _RunExecution:
             "pose_index": planned.index, "position": planned.pose.position, "phase": planned.phase,
             "inclination_deg": planned.pose.inclination_deg, "toolface_deg": planned.pose.toolface_deg,
             "azimuth_deg": planned.pose.azimuth_deg, "poses_total": len(self.plan.poses),
-            "eta_s": None if average is None else average * remaining, **extra,
+            "eta_s": None if average is None else average * remaining,
+            "remaining_s": self._remaining_s(planned, stage), **extra,
         })
+
+    def _remaining_s(self, planned: PlannedPose, stage: str) -> float:
+        """The time left (rig.runner.plan.remaining_s), as GET /api/runs/{id} computes it from the journal."""
+        if stage == "committed":
+            return remaining_s(self.plan, self.options, planned.index + 1, self.measured_s, 0.0, self.binding.motion)
+        return remaining_s(self.plan, self.options, planned.index, self.measured_s,
+                           time.monotonic() - self.pose_started, self.binding.motion)
 
 
 @contextmanager
@@ -586,6 +630,17 @@ class RepeatedFault(RuntimeError):
 
 
 _NUMBERS = re.compile(r"[-+]?\d+(?:\.\d+)?")
+def _pooled_std(sample: ProbeSample) -> float:
+    """The accelerometer channels' pooled standard deviation of one reading, in the probe's unit."""
+    return math.sqrt(sum(sample.channels[c].std ** 2 for c in ACCEL_CHANNELS) / len(ACCEL_CHANNELS))
+
+
+def _merged(first: ProbeSample, more: ProbeSample, probe: Probe) -> ProbeSample:
+    """Two samples of one pose as one: the statistics and the stationarity verdict over all their readings."""
+    names = list(first.channels)
+    rejected = {key: first.rejected.get(key, 0) + more.rejected.get(key, 0) for key in {*first.rejected, *more.rejected}}
+    return summarise(names, first.raw + more.raw, rejected, getattr(probe, "spread_limit_g", SPREAD_LIMIT_G),
+                     getattr(probe, "drift_limit_g", DRIFT_LIMIT_G))
 
 
 def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, settle_attempts: int) -> dict:

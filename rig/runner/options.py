@@ -37,8 +37,18 @@ class RunOptions:
     max_azimuth_error_deg: float = 0.3  # the decision rule's azimuth limit, with a magnetometer
     release: str = "automatic"  # "automatic": the decision rule signs; "qa": the run awaits a QA user's release
 
+    # --- adaptive sampling (throughput): a pose's sampling ends when the standard error of its mean reaches
+    # sampling_target_g (in units of G0; a third of an SCA100T class probe's 300 µg sample noise, a fifth of the
+    # 0.02° stand pose error's 350 µg), taking at least samples_min and at most samples_max readings;
+    # samples_per_pose is used when it is off
+    adaptive_sampling: bool = False
+    sampling_target_g: float = 100e-6
+    samples_min: int = 12
+    samples_max: int = 64
+
     def __post_init__(self):
         get_model(self.model)
+        _check_adaptive_sampling(self)
         if isinstance(self.verification, list):  # JSON gives a list back: keep the options hashable and equal
             object.__setattr__(self, "verification", tuple(self.verification))
         if not isinstance(self.verification, (str, tuple)) or \
@@ -85,3 +95,12 @@ class RunOptions:
 
     def scaled(self, seconds: float) -> float:
         return seconds / self.time_scale
+
+
+def _check_adaptive_sampling(options: RunOptions) -> None:
+    """The adaptive-sampling options make sense together (a floor of at least 6: spread and drift need thirds)."""
+    if not options.sampling_target_g > 0:
+        raise ValueError(f"option sampling_target_g must be a positive number of g, not {options.sampling_target_g!r}")
+    if not 6 <= options.samples_min <= options.samples_max:
+        raise ValueError(f"options samples_min ({options.samples_min!r}) and samples_max ({options.samples_max!r}) "
+                         "need 6 <= samples_min <= samples_max")
