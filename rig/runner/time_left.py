@@ -17,7 +17,7 @@ from rig.stand.motion import DEFAULT_PROFILE, MotionProfile
 from rig.store import next_pose_index
 
 #: States whose time left is not known.
-UNKNOWN_STATES = ("paused", "suspended", "failed", "aborted")
+UNKNOWN_STATES = ("paused", "suspended", "failed", "aborted", "rejected")
 
 
 def measured_pose_seconds(db, run_id: int) -> dict[int, float]:
