@@ -17,11 +17,14 @@ from fastapi.staticfiles import StaticFiles
 from rig import __version__
 from rig.store import open_db
 from server.api import router
+from rig.store.users import check_password_hash
 from server.body_limit import BodySizeLimit
 from server.config import ServerSettings
 from server.errors import install_error_handlers
 from server.rate_limit import LoginRateLimiter, restore_from_audit
+from server.request_timeout import RequestBodyTimeout
 from server.runtime import Runtime
+from server.security_headers import SecurityHeaders, install_docs
 
 STATIC_DIR = Path(__file__).parent / "static"
 
@@ -46,7 +49,10 @@ def create_app(settings: ServerSettings | None = None, runtime: Runtime | None =
         finally:
             runtime.stop()
 
-    app = FastAPI(title="rig", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    # docs_url/redoc_url None: FastAPI's pages load Swagger UI and ReDoc from a CDN; install_docs
+    # serves Swagger UI from the swagger-ui-bundle package instead (server/security_headers.py).
+    app = FastAPI(title="rig", version=__version__, description=DESCRIPTION, lifespan=lifespan,
+                  docs_url=None, redoc_url=None)
     app.state.runtime = runtime
     app.state.login_limits = {
         "name": LoginRateLimiter(settings.login_max_failures_per_name, settings.login_window_s),
@@ -54,9 +60,14 @@ def create_app(settings: ServerSettings | None = None, runtime: Runtime | None =
     }
     with closing(open_db(runtime.db_path)) as db:
         restore_from_audit(app.state.login_limits, db, settings.login_window_s)
+    check_password_hash(None, "")  # make the dummy hash now, so the first unknown-user sign-in costs one scrypt
     install_error_handlers(app)
+    # Outermost last: every answer (also a 408 or 413) gets the security headers.
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(RequestBodyTimeout, timeout_s=settings.request_timeout_s)
+    app.add_middleware(SecurityHeaders)
     app.include_router(router)
+    install_docs(app)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
 
     @app.get("/", include_in_schema=False)

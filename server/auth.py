@@ -1,9 +1,11 @@
 """Who is asking: a bearer token (machines) or a session cookie (people in the browser).
 
-Both are rig.store tokens, kept only as their sha256: a sign-in makes a token labelled
-"browser session" and puts it in an HttpOnly, SameSite=Strict cookie; signing out revokes it. So a
-session can be ended server-side, and the database never holds a usable secret. A session older
-than the server's session_max_age_s is refused even if its cookie survives.
+Both are rig.store tokens, kept only as their sha256: a sign-in makes a token of kind "session" and
+puts it in an HttpOnly, SameSite=Strict cookie; signing out revokes it. So a session can be ended
+server-side, and the database never holds a usable secret. A session older than the server's
+session_max_age_s is refused even if its cookie survives, and a session is never accepted as a
+bearer token (nor a machine token as a cookie). Tokens expire, name their user by id, and die
+with a disabled user (rig.store.users).
 
 `require(permission)` is the dependency every endpoint declares: no credentials -> 401, a role
 without the permission -> 403. Nothing under /api is anonymous except health and signing in.
@@ -23,7 +25,7 @@ from urllib.parse import urlsplit
 from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from rig.store import audit, list_tokens, user_for_token
+from rig.store import BEARER, SESSION, audit, user_for_token
 from server.db import cached_db
 from server.permissions import permissions_of
 
@@ -39,6 +41,8 @@ class Principal:
     role: str
     via: str  # "token" or "session"
     token_id: int
+    user_id: int = 0
+    full_name: str | None = None
 
     @property
     def permissions(self) -> frozenset[str]:
@@ -51,14 +55,15 @@ def _age_s(created_at: str) -> float:
 
 
 def _principal_for(db, token: str, via: str, max_session_age_s: float) -> Principal | None:
-    user = user_for_token(db, token)
+    """The principal of a live token of the right kind: a cookie must hold a session (not older than
+    the server's session age), a bearer header a machine token; a session sent as a bearer token is
+    refused, so it cannot skip its age limit and the Origin check."""
+    user = user_for_token(db, token, kind=SESSION if via == "session" else BEARER)
     if user is None:
         return None
-    if via == "session":
-        rows = [t for t in list_tokens(db, user["name"]) if t["id"] == user["token_id"]]
-        if not rows or rows[0]["label"] != SESSION_LABEL or _age_s(rows[0]["created_at"]) > max_session_age_s:
-            return None
-    return Principal(user["name"], user["role"], via, user["token_id"])
+    if via == "session" and _age_s(user["token_created_at"]) > max_session_age_s:
+        return None
+    return Principal(user["name"], user["role"], via, user["token_id"], user["id"], user["full_name"])
 
 
 def current_principal(request: Request,
@@ -78,7 +83,8 @@ def current_principal(request: Request,
     with cached_db(runtime.db_path) as db:
         principal = _principal_for(db, token, via, runtime.settings.session_max_age_s)
     if principal is None:
-        what = "token is unknown or revoked" if via == "token" else "session has ended"
+        what = ("token is unknown, expired or revoked (a browser session is not a bearer token)" if via == "token"
+                else "session has ended")
         raise HTTPException(401, f"the {what}, or its user is disabled: sign in again or ask an admin for a token",
                             headers={"WWW-Authenticate": "Bearer"})
     return principal

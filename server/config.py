@@ -30,6 +30,13 @@ class ServerSettings:
     login_window_s: float = 60.0
     #: A browser session's lifetime; the cookie and its server-side token expire together.
     session_max_age_s: int = 12 * 3600
-    #: Set the cookie's Secure flag (behind HTTPS); off for http://127.0.0.1 on the line PC.
+    #: Set the cookie's Secure flag (`rig serve --secure-cookies`, behind HTTPS); off for http://127.0.0.1
+    #: on the line PC.
     secure_cookies: bool = False
+    #: Addresses (or networks) of reverse proxies whose X-Forwarded-For / X-Forwarded-Proto are believed
+    #: (`rig serve --forwarded-allow-ips`); empty: nobody's, the peer address is the client's.
+    forwarded_allow_ips: tuple[str, ...] = ()
+    #: A request's headers, and then its body, must each arrive within this many seconds, else 408
+    #: (`rig serve --request-timeout-s`).
+    request_timeout_s: float = 30.0
     resume_unfinished: bool = True

@@ -25,6 +25,7 @@ class Health(BaseModel):
 
 # ----- people and machines -------------------------------------------------------------------------
 class SignIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
     name: str = Field(min_length=1, max_length=100)
     password: str = Field(min_length=1, max_length=200)
 
@@ -32,6 +33,7 @@ class SignIn(BaseModel):
 class User(BaseModel):
     name: str
     role: Role
+    full_name: str | None = Field(default=None, description="the printed name certificates use (None: the name)")
     created_at: str
     disabled: bool
 
@@ -39,15 +41,19 @@ class User(BaseModel):
 class Me(BaseModel):
     name: str
     role: Role
+    full_name: str | None = Field(default=None, description="the printed name certificates use (None: the name)")
     via: Literal["session", "token"]
     permissions: list[str]
 
 
 class NewUser(BaseModel):
+    model_config = ConfigDict(extra="forbid")
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9._@-]+$")
     role: Role
-    password: str | None = Field(default=None, min_length=8, max_length=200,
-                                 description="omit to have one generated (returned once)")
+    password: str | None = Field(default=None, min_length=10, max_length=200,
+                                 description="at least 10 characters; omit to have one generated (returned once)")
+    full_name: str | None = Field(default=None, max_length=64,
+                                  description="the printed name certificates use, e.g. 'Olga Ivanova'")
 
 
 class UserCreated(User):
@@ -55,18 +61,24 @@ class UserCreated(User):
 
 
 class UserUpdate(BaseModel):
-    disabled: bool
+    model_config = ConfigDict(extra="forbid")
+    disabled: bool | None = Field(default=None, description="true ends the user's browser sessions for good")
+    full_name: str | None = Field(default=None, max_length=64, description="the printed name; \"\" clears it")
 
 
 class NewToken(BaseModel):
+    model_config = ConfigDict(extra="forbid")
     label: str | None = Field(default=None, max_length=100)
+    expires_days: int = Field(default=365, ge=1, le=3650, description="the token's lifetime in days")
 
 
 class TokenInfo(BaseModel):
     id: int
     user: str
+    kind: Literal["session", "bearer"] = Field(description="session: a browser sign-in; bearer: a machine token")
     label: str | None
     created_at: str
+    expires_at: str
     revoked_at: str | None
 
 

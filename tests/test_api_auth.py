@@ -206,7 +206,7 @@ def test_cli_users_add_generates_a_password_and_tokens_create_prints_it_last(ser
 
     token = server.rig("tokens", "create", "--user", "chen").stdout.split()[-1]
     me = httpx.get(server.url + "/api/session", headers={"Authorization": f"Bearer {token}"}).json()
-    assert me == {"name": "chen", "role": "operator", "via": "token", "permissions": ["read", "run"]}
+    assert me == {"name": "chen", "role": "operator", "full_name": None, "via": "token", "permissions": ["read", "run"]}
     unknown = server.rig("tokens", "create", "--user", "ghost", check=False)
     assert unknown.returncode == 1 and "no user" in unknown.stderr
 

@@ -35,7 +35,7 @@ def reading(i: int, **extra) -> dict:
 
 def test_schema_from_empty_has_every_table_and_view(tmp_path):
     db = store.open_db(tmp_path / "new.db")
-    assert store.schema_version(db) == store.LATEST_VERSION == 1
+    assert store.schema_version(db) == store.LATEST_VERSION
     tables = set(db.table_names())
     assert {"stands", "probes", "runs", "run_events", "pose_readings", "solutions", "certificates",
             "revocations", "users", "tokens", "audit_log", "stand_leases", "schema_version"} <= tables
@@ -45,7 +45,8 @@ def test_schema_from_empty_has_every_table_and_view(tmp_path):
     assert db.execute("PRAGMA busy_timeout").fetchone()[0] >= 1000
     db.close()
     again = store.open_db(tmp_path / "new.db")  # a second open migrates nothing
-    assert [r["version"] for r in again.query("SELECT version FROM schema_version")] == [1]
+    assert [r["version"] for r in again.query("SELECT version FROM schema_version")] == [
+        m.version for m in store.MIGRATIONS]
     again.close()
 
 
@@ -202,12 +203,12 @@ def test_solution_stored_and_append_only(db):
 def test_users_tokens_audit(db):
     password = store.add_user(db, "ops", "operator")
     assert len(password) >= 12
-    store.add_user(db, "qa", "qa", password="s3cret")
-    assert store.verify_password(db, "qa", "s3cret")["role"] == "qa"
+    store.add_user(db, "qa", "qa", password="s3cret-pass")
+    assert store.verify_password(db, "qa", "s3cret-pass")["role"] == "qa"
     assert store.verify_password(db, "qa", "wrong") is None
-    assert store.verify_password(db, "nobody", "s3cret") is None
+    assert store.verify_password(db, "nobody", "s3cret-pass") is None
     stored = db.execute("SELECT password_hash FROM users WHERE name = 'qa'").fetchone()[0]
-    assert "s3cret" not in stored and stored.startswith("scrypt$")
+    assert "s3cret-pass" not in stored and stored.startswith("scrypt$")
     with pytest.raises(ValueError, match="role"):
         store.add_user(db, "x", "superuser")
     with pytest.raises(store.StoreError, match="already exists"):
@@ -218,7 +219,7 @@ def test_users_tokens_audit(db):
     assert token not in str(list(db.query("SELECT * FROM tokens")))
     store.set_disabled(db, "qa")
     assert store.user_for_token(db, token) is None
-    assert store.verify_password(db, "qa", "s3cret") is None
+    assert store.verify_password(db, "qa", "s3cret-pass") is None
     store.set_disabled(db, "qa", False)
     assert store.revoke_token(db, token) is True
     assert store.user_for_token(db, token) is None

@@ -4,7 +4,8 @@
 copy is the database as of one instant, taken while runs go on writing, checked with PRAGMA
 integrity_check before it is renamed into place. `rig db check` reads a database (the live one or
 a backup) without changing it: integrity_check, foreign_key_check and the schema version; exit 0
-if all is well, 1 with the problems listed.
+if all is well, 1 with the problems listed. It also warns (without failing) when the database, its
+WAL/SHM files, the key folder or a private key in it can be read by other users of the machine.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from rig.cli.main import CommandError
 from rig.store import backup
-from rig.store.connection import BUSY_TIMEOUT_MS, resolve_db_path
+from rig.store.connection import BUSY_TIMEOUT_MS, file_permission_warnings, resolve_db_path
 from rig.store.migrations import LATEST_VERSION
 
 EXIT_OK, EXIT_PROBLEM = 0, 1
@@ -116,9 +117,17 @@ def check_database(path: str | Path) -> dict:
     return report
 
 
+def permission_warnings(path: Path) -> list[str]:
+    """file_permission_warnings for this database and its key folder ($RIG_KEY_DIR or .rig/ beside it)."""
+    from rig.certificates.signing import default_key_dir
+
+    return file_permission_warnings(path, default_key_dir(path))
+
+
 def run_check(args: argparse.Namespace) -> int:
     path = Path(args.path) if args.path else resolve_db_path(args.db)
     report = check_database(path)
+    report["warnings"] = permission_warnings(path) if path.is_file() else []
     if args.json:
         print(json.dumps(report, indent=2))
     elif report["ok"]:
@@ -129,4 +138,7 @@ def run_check(args: argparse.Namespace) -> int:
         print(f"PROBLEMS in {path}:")
         for problem in report["problems"]:
             print(f"  - {problem}")
+    if not args.json:
+        for warning in report["warnings"]:
+            print(f"warning: {warning}")
     return EXIT_OK if report["ok"] else EXIT_PROBLEM

@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "rig.cli.run_commands",
     "rig.cli.device_commands",
     "rig.cli.serve_commands",
+    "rig.cli.user_commands",
     "rig.cli.db_commands",
 ]
 

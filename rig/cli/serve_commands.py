@@ -1,20 +1,23 @@
-"""`rig serve` (the web service), `rig users add|list|disable` and `rig tokens create|list|revoke`.
+"""`rig serve`: the web service (REST API, live events, the browser UI) on uvicorn.
 
-Secrets are printed once and never asked for interactively: `rig users add` without --password
-generates one, and `rig tokens create` prints the token as the last word of its output, so a
-script can take it with `| awk '{print $NF}'`.
+Users and tokens are managed by rig.cli.user_commands. The options that matter behind a reverse
+proxy are --forwarded-allow-ips (whose X-Forwarded-For / X-Forwarded-Proto to believe; by default
+nobody's, so the audit log and the sign-in limit see the real peer) and --secure-cookies (the
+session cookie only over HTTPS); --request-timeout-s closes requests whose headers or body do not
+arrive in time (408). docs/security.md says why.
 """
 
 from __future__ import annotations
 
+import ipaddress
 import socket
 import sys
 from contextlib import closing
 from pathlib import Path
 
+from rig.cli.audit import audit_cli
 from rig.cli.main import CommandError
-from rig.store import (ROLES, NotFound, StoreError, add_user, count_users, create_token, list_tokens, list_users,
-                       open_db, revoke_token, set_disabled)
+from rig.store import add_user, count_users, open_db, write_transaction
 
 FIRST_ADMIN = "admin"
 SIM_PROTOCOLS = ("modbus_tcp", "modbus_rtu", "ascii")
@@ -38,99 +41,16 @@ def register(subparsers) -> None:
                        help="largest request body accepted, KiB (default 1024); larger ones get 413")
     serve.add_argument("--stations", default=None, metavar="FILE", help="the line's stations file (TOML)")
     serve.add_argument("--no-resume", action="store_true", help="do not resume runs a crash left unfinished")
+    serve.add_argument("--forwarded-allow-ips", default="", metavar="LIST",
+                       help="comma-separated addresses or networks of reverse proxies whose X-Forwarded-For and "
+                            "X-Forwarded-Proto headers are believed (default: none; the peer address is the "
+                            "client's, in the audit log and the sign-in limit)")
+    serve.add_argument("--secure-cookies", action="store_true",
+                       help="send the session cookie only over HTTPS (give it behind a TLS proxy)")
+    serve.add_argument("--request-timeout-s", type=float, default=30.0, metavar="S",
+                       help="a request's headers, and then its body, must each arrive within S seconds, "
+                            "else 408 and the connection is closed (default 30)")
     serve.set_defaults(handler=run_serve)
-
-    users = subparsers.add_parser("users", help="manage users: add, list, disable, enable")
-    user_actions = users.add_subparsers(dest="action", metavar="ACTION", required=True)
-    add = user_actions.add_parser("add", help="add a user (a generated password is printed once)")
-    add.add_argument("name")
-    add.add_argument("--role", required=True, choices=ROLES)
-    add.add_argument("--password", default=None, help="the password (default: generate one and print it)")
-    add.set_defaults(handler=run_users_add)
-    for action, help_text in (("list", "list users"), ("disable", "disable a user"), ("enable", "enable a user")):
-        sub = user_actions.add_parser(action, help=help_text)
-        if action != "list":
-            sub.add_argument("name")
-        sub.set_defaults(handler=run_users_list if action == "list" else run_users_disable)
-    for sub in user_actions.choices.values():
-        sub.add_argument("--db", default=None, help="database file (default $RIG_DB, else calibrations.db)")
-
-    tokens = subparsers.add_parser("tokens", help="manage bearer tokens for machines: create, list, revoke")
-    token_actions = tokens.add_subparsers(dest="action", metavar="ACTION", required=True)
-    create = token_actions.add_parser("create", help="make a token (printed once, as the last word)")
-    create.add_argument("--user", required=True)
-    create.add_argument("--label", default=None, help="what the token is for, e.g. 'MES line 2'")
-    create.set_defaults(handler=run_tokens_create)
-    listing = token_actions.add_parser("list", help="list tokens (without their secrets)")
-    listing.add_argument("--user", default=None)
-    listing.set_defaults(handler=run_tokens_list)
-    revoke = token_actions.add_parser("revoke", help="revoke a token by its id")
-    revoke.add_argument("id", type=int)
-    revoke.set_defaults(handler=run_tokens_revoke)
-    for sub in token_actions.choices.values():
-        sub.add_argument("--db", default=None, help="database file (default $RIG_DB, else calibrations.db)")
-
-
-# ----- users and tokens ---------------------------------------------------------------------------
-def _db(args):
-    return closing(open_db(getattr(args, "db", None)))
-
-
-def run_users_add(args) -> int:
-    with _db(args) as db:
-        try:
-            password = add_user(db, args.name, args.role, args.password)
-        except StoreError as error:
-            raise CommandError(str(error)) from None
-    if args.password is None:
-        print(f"user {args.name} ({args.role}) added; password (shown once): {password}")
-    else:
-        print(f"user {args.name} ({args.role}) added")
-    return 0
-
-
-def run_users_list(args) -> int:
-    with _db(args) as db:
-        for user in list_users(db):
-            flag = "  (disabled)" if user["disabled"] else ""
-            print(f"{user['name']:<20} {user['role']:<9} {user['created_at']}{flag}")
-    return 0
-
-
-def run_users_disable(args) -> int:
-    with _db(args) as db:
-        try:
-            set_disabled(db, args.name, args.action == "disable")
-        except NotFound as error:
-            raise CommandError(str(error)) from None
-    print(f"user {args.name} {args.action}d")
-    return 0
-
-
-def run_tokens_create(args) -> int:
-    with _db(args) as db:
-        try:
-            token = create_token(db, args.user, args.label)
-        except NotFound as error:
-            raise CommandError(str(error)) from None
-    print(f"token for {args.user} (shown once; keep it secret): {token}")
-    return 0
-
-
-def run_tokens_list(args) -> int:
-    with _db(args) as db:
-        for token in list_tokens(db, args.user):
-            state = f"revoked {token['revoked_at']}" if token["revoked_at"] else "live"
-            print(f"{token['id']:>5}  {token['user']:<20} {token['created_at']}  {state}  {token['label'] or ''}")
-    return 0
-
-
-def run_tokens_revoke(args) -> int:
-    with _db(args) as db:
-        if not revoke_token(db, token_id=args.id):
-            raise CommandError(f"no live token {args.id}; `rig tokens list` shows them")
-    print(f"token {args.id} revoked")
-    return 0
 
 
 # ----- the service ----------------------------------------------------------------------------------
@@ -139,7 +59,10 @@ def ensure_first_admin(db_path) -> tuple[str, str] | None:
     with closing(open_db(db_path)) as db:
         if count_users(db):
             return None
-        return FIRST_ADMIN, add_user(db, FIRST_ADMIN, "admin")
+        with write_transaction(db):
+            password = add_user(db, FIRST_ADMIN, "admin")
+            audit_cli(db, "user.add", FIRST_ADMIN, role="admin", password_generated=True, first_admin=True)
+        return FIRST_ADMIN, password
 
 
 def _listen(host: str, port: int) -> socket.socket:
@@ -159,6 +82,34 @@ def _listen(host: str, port: int) -> socket.socket:
         raise CommandError(f"cannot listen on {host}:{port} ({error.strerror}); choose another --port") from None
     sock.listen(128)
     return sock
+
+
+def parse_forwarded_allow_ips(text: str) -> tuple[str, ...]:
+    """--forwarded-allow-ips as a tuple of addresses/networks; CommandError for anything else.
+
+    "*" is refused: believing every client's X-Forwarded-For lets anyone choose the address the audit
+    log records and the sign-in limit counts.
+    """
+    items = tuple(item.strip() for item in text.split(",") if item.strip())
+    for item in items:
+        try:
+            ipaddress.ip_network(item, strict=False)
+        except ValueError:
+            raise CommandError(f"--forwarded-allow-ips: {item!r} is not an IP address or network; give the "
+                               "proxy's address, e.g. 127.0.0.1 or 10.0.0.0/24 (\"*\" is not allowed)") from None
+    return items
+
+
+def uvicorn_config(app, settings):
+    """uvicorn's settings: proxy headers only from --forwarded-allow-ips (uvicorn would believe 127.0.0.1
+    by default), and the h11 protocol with a deadline on receiving each request (server/request_timeout.py)."""
+    import uvicorn
+
+    from server.request_timeout import header_timeout_protocol
+
+    proxies = list(settings.forwarded_allow_ips)
+    return uvicorn.Config(app, log_level="warning", access_log=False, proxy_headers=bool(proxies),
+                          forwarded_allow_ips=proxies or None, http=header_timeout_protocol(settings.request_timeout_s))
 
 
 def run_serve(args) -> int:
@@ -182,11 +133,15 @@ def run_serve(args) -> int:
                            f"{', '.join(SIM_PROTOCOLS)}")
     if args.max_body_kib < 1:
         raise CommandError("--max-body-kib must be 1 or more")
+    if not 0 < args.request_timeout_s <= 3600:
+        raise CommandError("--request-timeout-s must be more than 0 and at most 3600")
+    proxies = parse_forwarded_allow_ips(args.forwarded_allow_ips)
     settings = ServerSettings(db_path=Path(args.db) if args.db else None, simulate=args.simulate,
                               time_scale=args.time_scale, seed=args.seed, sim_protocols=protocols,
                               max_body_bytes=args.max_body_kib * 1024,
                               stations_file=Path(args.stations) if args.stations else None,
-                              resume_unfinished=not args.no_resume)
+                              resume_unfinished=not args.no_resume, secure_cookies=args.secure_cookies,
+                              forwarded_allow_ips=proxies, request_timeout_s=args.request_timeout_s)
     sock = _listen(args.host, args.port)
     runtime = Runtime(settings)
     first_admin = ensure_first_admin(runtime.db_path)
@@ -213,7 +168,11 @@ def run_serve(args) -> int:
     else:
         print("rig serve: sign in with your user (add one: rig users add NAME --role operator|qa|admin)", flush=True)
     print(f"rig serve: open http://{shown_host}:{port}/  (API docs: http://{shown_host}:{port}/docs)", flush=True)
-    config = uvicorn.Config(create_app(settings, runtime), log_level="warning", access_log=False)
+    from rig.cli.db_commands import permission_warnings
+
+    for warning in permission_warnings(runtime.db_path):
+        print(f"rig serve: warning: {warning}", file=sys.stderr, flush=True)
+    config = uvicorn_config(create_app(settings, runtime), settings)
     freeze_startup_objects()
     try:
         uvicorn.Server(config).run(sockets=[sock])

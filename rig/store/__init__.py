@@ -18,8 +18,9 @@ from rig.store.runs import (all_readings, append_event, attempts_by_pose, commit
                             run_events, run_state, superseded_values, unfinished_runs)
 from rig.store.schema import ACTIVE_STATES, ROLES, RUN_STATES, TERMINAL_STATES
 from rig.store.stands import ensure_probe, get_probe, get_stand, list_probes, list_stands, upsert_stand
-from rig.store.users import (add_user, audit, audit_entries, count_users, create_token, get_user, list_tokens,
-                             list_users, revoke_token, set_disabled, set_password, user_for_token,
-                             verify_password)
+from rig.store.users import (BEARER, DEFAULT_TOKEN_DAYS, MIN_PASSWORD_LENGTH, SESSION, add_user, audit,
+                             audit_entries, check_password_rule, clean_full_name, count_users, create_token,
+                             delete_user, get_user, list_tokens, list_users, revoke_token, set_disabled,
+                             set_full_name, set_password, user_for_token, verify_password)
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -5,6 +5,9 @@ to the thread that made it: each thread, request or worker opens its own with `o
 closes it when done. `open_db` is cheap (a connect, four pragmas and one SELECT of the schema
 version; see docs/database.md for the measurement), so there is no need to share one.
 
+A database rig creates is 0600 (its WAL and SHM files follow), and rig's .rig/ folder beside it 0700:
+file_permission_warnings() says what is looser (docs/security.md).
+
 Every connection gets WAL (readers never block the writer), foreign keys ON (SQLite's default is
 OFF, per connection) and a busy timeout (a writer waits for another instead of failing at once).
 """
@@ -50,6 +53,7 @@ def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
         raise FileNotFoundError(
             f"the database folder {db_path.parent} does not exist; create it or choose another --db / {DB_ENV}"
         )
+    _create_private(db_path)
     conn = sqlite3.connect(str(db_path), timeout=BUSY_TIMEOUT_MS / 1000)
     db = sqlite_utils.Database(conn)
     conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
@@ -64,6 +68,91 @@ def connect(path: str | os.PathLike | None = None) -> sqlite_utils.Database:
     db.path = db_path  # type: ignore[attr-defined]  # where it lives, for backup and the key folder
     db.writer_lock = _writer_lock(db_path)  # type: ignore[attr-defined]
     return db
+
+
+#: Suffixes of the files SQLite keeps beside the database in WAL mode.
+SIDE_FILES = ("-wal", "-shm")
+#: The folder beside the database that rig keeps its own things in (signing key, run locks).
+RIG_FOLDER = ".rig"
+
+
+def _create_private(db_path: Path) -> None:
+    """Make a new database file 0600 before SQLite opens it, and tighten the .rig folder beside it.
+
+    SQLite gives its -wal and -shm files the mode of the database file, so those are 0600 too. An
+    existing database keeps the mode it has (a site may share it with a backup group on purpose):
+    `rig db check` and `rig serve` warn when it is readable by others. The database's folder is the
+    user's choice and is never changed; only rig's own .rig/ beside it is made 0700.
+    """
+    if str(db_path) in ("", ":memory:") or str(db_path).startswith("file:"):
+        return
+    try:
+        os.close(os.open(db_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    except FileExistsError:
+        pass
+    private_folder(db_path.parent / RIG_FOLDER, create=False)
+
+
+def private_folder(folder: Path, create: bool = True) -> Path:
+    """``folder`` as rig's own private folder: made 0700 (with create), and tightened to 0700 if it is
+    ours and looser. Returns it."""
+    if create:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    try:
+        info = folder.stat()
+    except FileNotFoundError:
+        return folder
+    if info.st_mode & 0o077 and info.st_uid == os.getuid():
+        os.chmod(folder, 0o700)
+    return folder
+
+
+def file_permission_warnings(db_path: str | os.PathLike | None = None, key_dir: str | os.PathLike | None = None
+                             ) -> list[str]:
+    """What others on this machine may read or change: the database and its WAL/SHM files, the key
+    folder and the private keys in it (public keys may be readable), the database folder
+    (if others may write there, they may replace the database). Each warning says what to run."""
+    db_path = resolve_db_path(db_path)
+    warnings: list[str] = []
+    for path in [db_path] + [db_path.with_name(db_path.name + suffix) for suffix in SIDE_FILES]:
+        mode = _mode(path)
+        if mode is not None and mode & 0o077:
+            warnings.append(f"{path} is {'readable' if mode & 0o044 else 'accessible'} by other users "
+                            f"(mode {mode:o}); run `chmod 600 {path}`")
+    folder_mode = _mode(db_path.parent)
+    if folder_mode is not None and folder_mode & 0o022:
+        warnings.append(f"other users may create and replace files in the database folder {db_path.parent} "
+                        f"(mode {folder_mode:o}); run `chmod go-w {db_path.parent}` or move the database")
+    folders = [Path(key_dir)] if key_dir is not None else []
+    folders.append(db_path.parent / RIG_FOLDER)
+    for folder in dict.fromkeys(folders):
+        mode = _mode(folder)
+        if mode is None:
+            continue
+        if mode & 0o077:
+            warnings.append(f"the folder {folder} is open to other users (mode {mode:o}); run `chmod 700 {folder}`")
+        for path in sorted(folder.rglob("*")):
+            file_mode = _mode(path)
+            if path.is_file() and file_mode & 0o077 and _is_private_key(path):
+                warnings.append(f"the private key {path} is readable by other users (mode {file_mode:o}); "
+                                f"run `chmod 600 {path}`")
+    return warnings
+
+
+def _is_private_key(path: Path) -> bool:
+    """A PEM private key (public keys and lock files may be readable by all)."""
+    try:
+        with open(path, "rb") as handle:
+            return b"PRIVATE KEY" in handle.read(65536)
+    except OSError:
+        return False
+
+
+def _mode(path: Path) -> int | None:
+    try:
+        return path.stat().st_mode & 0o777
+    except OSError:
+        return None
 
 
 _writer_locks: dict[str, threading.Lock] = {}

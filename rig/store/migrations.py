@@ -14,7 +14,7 @@ import sqlite_utils
 
 from rig.store.connection import utc_now
 from rig.store.errors import SchemaTooNew
-from rig.store.schema import SCHEMA_V1
+from rig.store.schema import SCHEMA_V1, SCHEMA_V3_USERS_TOKENS
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,8 @@ class Migration:
 MIGRATIONS: list[Migration] = [
     Migration(1, "initial schema: stands, probes, runs, journal, readings, solutions, certificates, users, audit",
               SCHEMA_V1),
+    Migration(3, "users get a never-reused id and a full_name; tokens are bound to the user id, have a kind "
+                 "(session or bearer) and an expiry", SCHEMA_V3_USERS_TOKENS),
 ]
 LATEST_VERSION = MIGRATIONS[-1].version
 

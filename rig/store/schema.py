@@ -248,3 +248,52 @@ SELECT
 FROM stands s
 LEFT JOIN stand_leases l ON l.stand_id = s.id;
 """
+
+
+# Migration 3 (sign-in hardening): the users and tokens tables are rebuilt, because SQLite cannot add
+# a primary key or change a foreign key in place.
+# - users.id is INTEGER PRIMARY KEY AUTOINCREMENT: an id is never handed out twice, even after the
+#   user is deleted, so a token of a deleted user never works for a new user of the same name.
+# - tokens.user_id names the user by that id (no foreign key: a token outlives a deleted user as a
+#   dead row); tokens.user keeps the name it was made for, for listings. kind is 'session' (the
+#   browser cookie) or 'bearer' (a machine token): each is accepted only the way it was made for.
+#   expires_at: every token ends; tokens from before this migration get created_at + 365 days, and
+#   sessions created_at + 12 h (the server's default session age).
+SCHEMA_V3_USERS_TOKENS = f"""
+CREATE TABLE users_v3 (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    name TEXT NOT NULL UNIQUE,
+    role TEXT NOT NULL CHECK (role IN ({_sql_list(ROLES)})),
+    password_hash TEXT,
+    full_name TEXT,
+    created_at TEXT NOT NULL,
+    disabled INTEGER NOT NULL DEFAULT 0 CHECK (disabled IN (0, 1))
+);
+INSERT INTO users_v3 (name, role, password_hash, full_name, created_at, disabled)
+    SELECT name, role, password_hash, NULL, created_at, disabled FROM users ORDER BY created_at, name;
+
+CREATE TABLE tokens_v3 (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    user_id INTEGER NOT NULL,              -- users.id when made; never reused, so never another user's
+    user TEXT NOT NULL,                    -- the user's name when made (for listings)
+    kind TEXT NOT NULL CHECK (kind IN ('session', 'bearer')),
+    token_hash TEXT NOT NULL UNIQUE,       -- sha256 hex of the token; the token itself is never stored
+    label TEXT,
+    created_at TEXT NOT NULL,
+    expires_at TEXT NOT NULL,
+    revoked_at TEXT
+);
+INSERT INTO tokens_v3 (id, user_id, user, kind, token_hash, label, created_at, expires_at, revoked_at)
+    SELECT t.id, u.id, t.user, CASE WHEN t.label = 'browser session' THEN 'session' ELSE 'bearer' END,
+           t.token_hash, t.label, t.created_at,
+           strftime('%Y-%m-%dT%H:%M:%fZ', t.created_at,
+                    CASE WHEN t.label = 'browser session' THEN '+12 hours' ELSE '+365 days' END),
+           t.revoked_at
+    FROM tokens t JOIN users_v3 u ON u.name = t.user ORDER BY t.id;
+
+DROP TABLE tokens;
+DROP TABLE users;
+ALTER TABLE users_v3 RENAME TO users;
+ALTER TABLE tokens_v3 RENAME TO tokens;
+CREATE INDEX tokens_user ON tokens(user_id, kind);
+"""

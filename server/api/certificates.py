@@ -22,6 +22,7 @@ from rig.certificates.render import to_json
 from rig.store import find_certificates, get_certificate, revoke_certificate, stored_certificate
 from server.auth import Principal, record, require
 from server.db import request_db
+from server.downloads import content_disposition
 from server.errors import declared
 from server.models import CertificateDetail, CertificateSummary, Reason, Reissued, Revoked, Verification
 from server.permissions import CERTIFY, EXPORT, READ
@@ -107,7 +108,7 @@ def pdf(certificate_id: str, request: Request, download: bool = False,
     document = _document(request, certificate_id)
     disposition = "attachment" if download else "inline"
     return Response(render_pdf(document), media_type="application/pdf",
-                    headers={"Content-Disposition": f'{disposition}; filename="{document["number"]}.pdf"'})
+                    headers={"Content-Disposition": content_disposition(f"{document['number']}.pdf", disposition)})
 
 
 @router.get("/certificates/{certificate_id}/coefficients", response_class=PlainTextResponse,
@@ -119,7 +120,7 @@ def coefficients(certificate_id: str, request: Request, principal: Principal = D
     with request_db(request) as db:
         record(db, principal, "certificate.export_coefficients", document["number"])
     return PlainTextResponse(text, headers={
-        "Content-Disposition": f'attachment; filename="{document["probe_serial"]}-{document["number"]}.coef"'})
+        "Content-Disposition": content_disposition(f"{document['probe_serial']}-{document['number']}.coef")})
 
 
 @router.get("/certificates/{certificate_id}/export", response_class=JSONResponse,
@@ -130,7 +131,7 @@ def export(certificate_id: str, request: Request, principal: Principal = Depends
     with request_db(request) as db:
         record(db, principal, "certificate.export_json", document["number"])
     return Response(to_json(document), media_type="application/json",
-                    headers={"Content-Disposition": f'attachment; filename="{document["number"]}.json"'})
+                    headers={"Content-Disposition": content_disposition(f"{document['number']}.json")})
 
 
 @router.get("/certificates/{certificate_id}/verify", response_model=Verification, responses=declared(401, 403, 404),

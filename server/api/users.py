@@ -8,7 +8,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 
 from rig.store import (StoreError, add_user, audit_entries, create_token, get_user, list_tokens, list_users,
-                       revoke_token, set_disabled)
+                       revoke_token, set_disabled, set_full_name, write_transaction)
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
@@ -29,21 +29,38 @@ def users(request: Request, principal: Principal = Depends(require(ADMIN))) -> l
 def add(body: NewUser, request: Request, principal: Principal = Depends(require(ADMIN))) -> dict:
     with request_db(request) as db:
         try:
-            password = add_user(db, body.name, body.role, body.password)
+            password = add_user(db, body.name, body.role, body.password, full_name=body.full_name)
         except StoreError as error:
             raise HTTPException(409, str(error)) from None
-        record(db, principal, "user.add", body.name, role=body.role, password_generated=body.password is None)
+        except ValueError as error:  # the password or full name breaks a rule: say which
+            raise HTTPException(422, str(error)) from None
+        record(db, principal, "user.add", body.name, role=body.role, full_name=get_user(db, body.name)["full_name"],
+               password_generated=body.password is None)
         return {**get_user(db, body.name), "password": password}
 
 
 @router.patch("/users/{name}", response_model=User, responses=declared(401, 403, 404, 409, 422),
-              summary="Disable or enable a user (admin)")
+              summary="Disable or enable a user, or set their printed full name (admin)")
 def update(name: str, body: UserUpdate, request: Request, principal: Principal = Depends(require(ADMIN))) -> dict:
+    """Disabling ends the user's browser sessions for good (enabling again does not revive them) and
+    blocks their machine tokens while disabled."""
+    if body.disabled is None and body.full_name is None:
+        raise HTTPException(422, "nothing to change: give disabled and/or full_name")
     if name == principal.name and body.disabled:
         raise HTTPException(409, "you cannot disable yourself; ask another admin")
     with request_db(request) as db:
-        set_disabled(db, name, body.disabled)
-        record(db, principal, "user.disable" if body.disabled else "user.enable", name)
+        get_user(db, name)
+        try:
+            with write_transaction(db):
+                if body.full_name is not None:
+                    set_full_name(db, name, body.full_name)
+                    record(db, principal, "user.full_name", name, full_name=get_user(db, name)["full_name"])
+                if body.disabled is not None:
+                    ended = set_disabled(db, name, body.disabled)
+                    record(db, principal, "user.disable" if body.disabled else "user.enable", name,
+                           **({"sessions_ended": ended} if body.disabled else {}))
+        except ValueError as error:
+            raise HTTPException(422, str(error)) from None
         return get_user(db, name)
 
 
@@ -59,9 +76,10 @@ def tokens(name: str, request: Request, principal: Principal = Depends(require(A
              responses=declared(401, 403, 404, 422), summary="Make a bearer token for a user (admin); shown once")
 def new_token(name: str, body: NewToken, request: Request, principal: Principal = Depends(require(ADMIN))) -> dict:
     with request_db(request) as db:
-        token = create_token(db, name, body.label)
+        token = create_token(db, name, body.label, expires_in_s=body.expires_days * 86400.0)
         info = list_tokens(db, name)[-1]
-        record(db, principal, "token.create", name, token_id=info["id"], label=body.label)
+        record(db, principal, "token.create", name, token_id=info["id"], label=body.label,
+               expires_at=info["expires_at"])
         return {**info, "token": token}
 
 
