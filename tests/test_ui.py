@@ -1,7 +1,11 @@
 """The browser UI in headless Chromium (Debian's /usr/bin/chromium, driven by Playwright; no download):
 an operator signs in, scans a probe serial, watches the pose grid fill and sees PASS; QA opens the
 certificate, downloads the PDF (checked with pdftotext); the Chinese UI renders real glyphs.
-Screenshots go to tests/artifacts/ (git-ignored)."""
+Screenshots go to tests/artifacts/ (git-ignored).
+
+The pages have a Content-Security-Policy without 'unsafe-eval': a wait_for_function that polls must be
+given a function ("() => ..."), which Playwright does not evaluate as a string; a bare expression is
+refused by the page's policy."""
 
 from __future__ import annotations
 
@@ -73,8 +77,8 @@ def test_operator_runs_a_calibration_and_qa_downloads_the_certificate(server, br
     page.keyboard.type(serial, delay=5)  # as a barcode scanner: fast keystrokes, then Enter
     page.keyboard.press("Enter")
     page.wait_for_url(re.compile(r".*#/run/\d+$"))
-    page.wait_for_function("document.querySelectorAll('.tile').length === 54")
-    page.wait_for_function("document.querySelectorAll('.tile.done').length >= 10")
+    page.wait_for_function("() => document.querySelectorAll('.tile').length === 54")
+    page.wait_for_function("() => document.querySelectorAll('.tile.done').length >= 10")
     page.screenshot(path=str(ARTIFACTS / "operator-run-progress.png"), full_page=True)
     verdict = page.locator("#verdict .verdict-word")
     verdict.wait_for(timeout=40000)
@@ -111,7 +115,7 @@ def test_operator_runs_a_calibration_and_qa_downloads_the_certificate(server, br
     assert coefficient_path.read_text().startswith("RIGCOEF 1")
 
     page.click('[data-lang="zh"]')
-    page.wait_for_function("document.documentElement.lang === 'zh-CN'")
+    page.wait_for_function("() => document.documentElement.lang === 'zh-CN'")
     page.wait_for_selector("#certificate-number")
     assert page.locator('#tabs a[data-view="qa"]').inner_text() == "证书"
     assert "签名" in page.locator("main").inner_text()
