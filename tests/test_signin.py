@@ -222,3 +222,37 @@ def test_sign_in_takes_the_same_time_for_unknown_disabled_wrong_and_right(tmp_pa
     fastest, slowest = min(medians.values()), max(medians.values())
     assert slowest <= 1.2 * fastest, {path: f"{1000 * m:.1f} ms" for path, m in medians.items()}
     assert fastest > 0.005  # a real scrypt ran on every path (16 MiB, about 50 ms), not none
+
+
+def test_users_passwd_asks_twice_on_the_terminal(server):
+    """`rig users passwd NAME` without --password, on a real pseudo-terminal: asked twice, changed."""
+    import os
+    import pty
+    import select
+    import subprocess
+
+    from tests.api_fixtures import REPO, RIG
+
+    server.rig("users", "add", "tty.user", "--role", "operator", "--password", "old-password-1")
+    master, slave = pty.openpty()
+    slave_name = os.ttyname(slave)
+    process = subprocess.Popen([*RIG, "users", "passwd", "tty.user", "--db", str(server.db_path)], env=server.env,
+                               stdin=slave, stdout=slave, stderr=slave, cwd=REPO, start_new_session=True,
+                               preexec_fn=lambda: os.close(os.open(slave_name, os.O_RDWR)))  # its controlling tty
+    os.close(slave)
+    seen = b""
+    try:
+        for answer in (b"new-password-22\n", b"new-password-22\n"):
+            deadline = time.monotonic() + 20
+            prompts = seen.count(b":")
+            while seen.count(b":") == prompts and time.monotonic() < deadline:  # wait for the next prompt
+                if select.select([master], [], [], 0.5)[0]:
+                    seen += os.read(master, 4096)
+            os.write(master, answer)
+        assert process.wait(20) == 0, seen
+    finally:
+        if process.poll() is None:
+            process.kill()
+        os.close(master)
+    assert b"new password for tty.user" in seen and b"new-password-22" not in seen  # not echoed
+    assert sign_in(server, "tty.user", "new-password-22").status_code == 200

@@ -16,6 +16,7 @@ from contextlib import closing
 from pathlib import Path
 
 from rig.cli.audit import audit_cli
+from rig.cli.db_commands import permission_warnings
 from rig.cli.main import CommandError
 from rig.store import add_user, count_users, open_db, write_transaction
 
@@ -167,11 +168,11 @@ def run_serve(args) -> int:
               flush=True)
     else:
         print("rig serve: sign in with your user (add one: rig users add NAME --role operator|qa|admin)", flush=True)
-    print(f"rig serve: open http://{shown_host}:{port}/  (API docs: http://{shown_host}:{port}/docs)", flush=True)
-    from rig.cli.db_commands import permission_warnings
-
+    if proxies:
+        print(f"rig serve: X-Forwarded-For and X-Forwarded-Proto believed from {', '.join(proxies)} only", flush=True)
     for warning in permission_warnings(runtime.db_path):
         print(f"rig serve: warning: {warning}", file=sys.stderr, flush=True)
+    print(f"rig serve: open http://{shown_host}:{port}/  (API docs: http://{shown_host}:{port}/docs)", flush=True)
     config = uvicorn_config(create_app(settings, runtime), settings)
     freeze_startup_objects()
     try:
