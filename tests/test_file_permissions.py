@@ -53,7 +53,8 @@ def test_db_check_warns_when_others_can_read_the_database_or_a_key(tmp_path):
     os.chmod(db_path, 0o644)
     keys.mkdir(mode=0o755)
     os.chmod(keys, 0o755)
-    (keys / "signing_key.pem").write_text("-----BEGIN PRIVATE KEY-----\nMC4CAQAwBQYDK2VwBCIEIA==\n-----END PRIVATE KEY-----\n")
+    (keys / "signing_key.pem").write_text("-----BEGIN PRIVATE KEY-----\nMC4CAQAwBQYDK2VwBCIEIA==\n"
+                                          "-----END PRIVATE KEY-----\n")
     os.chmod(keys / "signing_key.pem", 0o644)
     (keys / "signing_key.pub.pem").write_text("-----BEGIN PUBLIC KEY-----\nAAAA\n-----END PUBLIC KEY-----\n")
     os.chmod(keys / "signing_key.pub.pem", 0o644)

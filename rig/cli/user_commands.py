@@ -187,7 +187,7 @@ def run_tokens_create(args) -> int:
         try:
             with write_transaction(db):
                 token = create_token(db, args.user, args.label, expires_in_s=args.expires_days * 86400.0)
-                info = list_tokens(db, args.user)[-1]
+                info = [t for t in list_tokens(db, args.user) if t["kind"] == "bearer"][-1]
                 audit_cli(db, "token.create", args.user, token_id=info["id"], label=args.label,
                           expires_at=info["expires_at"])
         except NotFound as error:

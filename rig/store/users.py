@@ -1,8 +1,8 @@
 """Users, bearer tokens and the audit log.
 
 Passwords are kept only as scrypt hashes with a per-user random salt (`scrypt$n$r$p$salt$hash`),
-at least MIN_PASSWORD_LENGTH characters; tokens only as the sha256 of the token (a token is 32 random bytes, so a fast hash is enough: no
-dictionary to guess from). Neither secret can be read back: `add_user` and `create_token` return
+at least MIN_PASSWORD_LENGTH characters; tokens only as the sha256 of the token (a token is 32
+random bytes, so a fast hash is enough: no dictionary to guess from). Neither secret can be read back: `add_user` and `create_token` return
 the plain value once, to be shown once.
 
 A token is bound to its user's id (never reused), has a kind (a browser "session" or a machine's

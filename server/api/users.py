@@ -76,10 +76,11 @@ def tokens(name: str, request: Request, principal: Principal = Depends(require(A
              responses=declared(401, 403, 404, 422), summary="Make a bearer token for a user (admin); shown once")
 def new_token(name: str, body: NewToken, request: Request, principal: Principal = Depends(require(ADMIN))) -> dict:
     with request_db(request) as db:
-        token = create_token(db, name, body.label, expires_in_s=body.expires_days * 86400.0)
-        info = list_tokens(db, name)[-1]
-        record(db, principal, "token.create", name, token_id=info["id"], label=body.label,
-               expires_at=info["expires_at"])
+        with write_transaction(db):  # so the newest bearer token of the user is this one
+            token = create_token(db, name, body.label, expires_in_s=body.expires_days * 86400.0)
+            info = [t for t in list_tokens(db, name) if t["kind"] == "bearer"][-1]
+            record(db, principal, "token.create", name, token_id=info["id"], label=body.label,
+                   expires_at=info["expires_at"])
         return {**info, "token": token}
 
 
