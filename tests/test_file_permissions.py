@@ -75,3 +75,15 @@ def test_db_check_warns_when_others_can_read_the_database_or_a_key(tmp_path):
         assert all("readable" in w or "open to" in w or "go-w" in w for w in warnings)
     finally:
         os.chmod(tmp_path, 0o700)
+
+
+def test_a_backup_is_as_private_as_the_database(tmp_path):
+    db_path = tmp_path / "rig.db"
+    assert rig("users", "add", "ana", "--role", "operator", "--db", str(db_path)).returncode == 0
+    old_umask = os.umask(0o022)
+    try:
+        made = rig("db", "backup", str(tmp_path / "copy.db"), "--db", str(db_path))
+    finally:
+        os.umask(old_umask)
+    assert made.returncode == 0, made.stderr
+    assert mode(tmp_path / "copy.db") == 0o600

@@ -108,7 +108,10 @@ def uvicorn_config(app, settings):
 
     from server.request_timeout import header_timeout_protocol
 
+    from server.security_headers import SecurityHeaders
+
     proxies = list(settings.forwarded_allow_ips)
+    app = SecurityHeaders(app)  # outside Starlette's error middleware too, so a 500 has the headers as well
     return uvicorn.Config(app, log_level="warning", access_log=False, proxy_headers=bool(proxies),
                           forwarded_allow_ips=proxies or None, http=header_timeout_protocol(settings.request_timeout_s))
 

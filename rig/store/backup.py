@@ -12,7 +12,7 @@ import os
 import sqlite3
 from pathlib import Path
 
-from rig.store.connection import BUSY_TIMEOUT_MS, resolve_db_path
+from rig.store.connection import BUSY_TIMEOUT_MS, create_private_file, resolve_db_path
 
 
 def backup(db_path: str | os.PathLike | None, dest_path: str | os.PathLike) -> Path:
@@ -28,6 +28,7 @@ def backup(db_path: str | os.PathLike | None, dest_path: str | os.PathLike) -> P
         raise ValueError("the backup destination is the database itself; choose another file")
     partial = dest.with_name(dest.name + ".partial")
     partial.unlink(missing_ok=True)
+    create_private_file(partial)  # a copy of the database is as private as the database (0600)
     source = sqlite3.connect(str(source_path), timeout=BUSY_TIMEOUT_MS / 1000)
     try:
         target = sqlite3.connect(str(partial))

@@ -86,11 +86,20 @@ def _create_private(db_path: Path) -> None:
     """
     if str(db_path) in ("", ":memory:") or str(db_path).startswith("file:"):
         return
-    try:
-        os.close(os.open(db_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
-    except FileExistsError:
-        pass
+    create_private_file(db_path)
     private_folder(db_path.parent / RIG_FOLDER, create=False)
+
+
+def create_private_file(path: str | os.PathLike) -> bool:
+    """Create ``path`` empty with mode 0600 (whatever the umask) if it does not exist; True if made.
+
+    For a database or a copy of one (rig.store.backup): SQLite would make it 0644, readable by every
+    user of the machine, password hashes and all."""
+    try:
+        os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    except FileExistsError:
+        return False
+    return True
 
 
 def private_folder(folder: Path, create: bool = True) -> Path:
