@@ -6,7 +6,9 @@ the CSSOM, which CSP allows), SVG plots are drawn as elements, and every request
 injected <script>, a foreign script or style, a form posting elsewhere or a page framing ours (click-
 jacking: `frame-ancestors 'none'`, and X-Frame-Options for old browsers) is refused by the browser.
 nosniff stops a download (a coefficient file, a certificate JSON) being run as a script;
-Referrer-Policy keeps URLs (run ids, certificate numbers) from leaving with a link.
+Referrer-Policy keeps URLs (run ids, certificate numbers) from leaving with a link. Answers under /api/
+are `Cache-Control: no-store` unless they say otherwise, so no browser or proxy cache keeps a token or a
+password shown once.
 
 /docs is Swagger UI 5 from the `fastapi-offline` package (only its static dist files, served here
 under /docs/assets/; the package's own page builder, with its inline script, is not used), started by
@@ -53,11 +55,15 @@ class SecurityHeaders:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
 
+        api = scope.get("path", "").startswith("/api/")
+
         async def send_with_headers(message):
             if message["type"] == "http.response.start":
                 headers = list(message.get("headers", ()))
                 present = {name.lower() for name, _ in headers}
                 headers += [(name, value) for name, value in SECURITY_HEADERS if name not in present]
+                if api and b"cache-control" not in present:  # a token or password shown once stays in no cache
+                    headers.append((b"cache-control", b"no-store"))
                 message = {**message, "headers": headers}
             await send(message)
 

@@ -82,6 +82,9 @@ def test_every_answer_has_the_security_headers(server):
         policy = answer.headers["content-security-policy"]
         assert "frame-ancestors 'none'" in policy and "script-src 'self'" in policy, answer.url
         assert "unsafe-inline" not in policy and "unsafe-eval" not in policy
+    assert answers[3].headers["cache-control"] == "no-store"  # an API answer is never cached
+    made = server.post("/api/users/qa/tokens", "admin", json={"label": "cache check"})
+    assert made.status_code == 201 and made.headers["cache-control"] == "no-store"
 
 
 def test_docs_use_only_this_servers_own_files(server):

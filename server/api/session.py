@@ -79,5 +79,6 @@ def sign_out(request: Request, response: Response, principal: Principal = Depend
             revoke_token(db, token_id=principal.token_id)
         record(db, principal, "session.sign_out", principal.name)
     response = Response(status_code=204)
-    response.delete_cookie(SESSION_COOKIE, path="/", httponly=True, samesite="strict")
+    response.delete_cookie(SESSION_COOKIE, path="/", httponly=True, samesite="strict",
+                           secure=request.app.state.runtime.settings.secure_cookies)
     return response
