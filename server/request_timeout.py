@@ -88,7 +88,10 @@ class RequestBodyTimeout:
 
 
 class _HeaderTimeoutH11Protocol(H11Protocol):
-    """uvicorn's h11 protocol with a deadline on receiving each request (see the module docstring)."""
+    """uvicorn's h11 protocol with a deadline on receiving each request (see the module docstring).
+
+    It uses H11Protocol's attributes conn (the h11 state), cycle, transport and loop, as uvicorn 0.56
+    has them (pinned); tests/test_web_hardening.py sends half a request over a socket to check it."""
 
     timeout_s = DEFAULT_TIMEOUT_S
 
