@@ -203,12 +203,12 @@ def test_solution_stored_and_append_only(db):
 def test_users_tokens_audit(db):
     password = store.add_user(db, "ops", "operator")
     assert len(password) >= 12
-    store.add_user(db, "qa", "qa", password="s3cret")
-    assert store.verify_password(db, "qa", "s3cret")["role"] == "qa"
+    store.add_user(db, "qa", "qa", password="s3cret-pass")
+    assert store.verify_password(db, "qa", "s3cret-pass")["role"] == "qa"
     assert store.verify_password(db, "qa", "wrong") is None
-    assert store.verify_password(db, "nobody", "s3cret") is None
+    assert store.verify_password(db, "nobody", "s3cret-pass") is None
     stored = db.execute("SELECT password_hash FROM users WHERE name = 'qa'").fetchone()[0]
-    assert "s3cret" not in stored and stored.startswith("scrypt$")
+    assert "s3cret-pass" not in stored and stored.startswith("scrypt$")
     with pytest.raises(ValueError, match="role"):
         store.add_user(db, "x", "superuser")
     with pytest.raises(store.StoreError, match="already exists"):
@@ -219,7 +219,7 @@ def test_users_tokens_audit(db):
     assert token not in str(list(db.query("SELECT * FROM tokens")))
     store.set_disabled(db, "qa")
     assert store.user_for_token(db, token) is None
-    assert store.verify_password(db, "qa", "s3cret") is None
+    assert store.verify_password(db, "qa", "s3cret-pass") is None
     store.set_disabled(db, "qa", False)
     assert store.revoke_token(db, token) is True
     assert store.user_for_token(db, token) is None

@@ -24,7 +24,7 @@ import sqlite_utils
 from rig.store.backup import backup_before_upgrade
 from rig.store.connection import db_path_of, utc_now
 from rig.store.errors import SchemaTooNew, StoreError
-from rig.store.schema import SCHEMA_V1, SCHEMA_V2_KEYS_AND_LABORATORY, SCHEMA_V4
+from rig.store.schema import SCHEMA_V1, SCHEMA_V2_KEYS_AND_LABORATORY, SCHEMA_V3_USERS_TOKENS, SCHEMA_V4
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,8 @@ MIGRATIONS: list[Migration] = [
               SCHEMA_V1),
     Migration(2, "signing keys (own: current and retired; foreign: trusted) and the laboratory's identity",
               SCHEMA_V2_KEYS_AND_LABORATORY),
+    Migration(3, "users get a never-reused id and a full_name; tokens are bound to the user id, have a kind "
+                 "(session or bearer) and an expiry", SCHEMA_V3_USERS_TOKENS),
     Migration(4, "procedures (versioned), each run's procedure and signed-in operator, release states "
                  "awaiting_release and rejected", SCHEMA_V4),
 ]
