@@ -83,10 +83,10 @@ def current_principal(request: Request,
     with cached_db(runtime.db_path) as db:
         principal = _principal_for(db, token, via, runtime.settings.session_max_age_s)
     if principal is None:
-        what = ("token is unknown, expired or revoked (a browser session is not a bearer token)" if via == "token"
-                else "session has ended")
-        raise HTTPException(401, f"the {what}, or its user is disabled: sign in again or ask an admin for a token",
-                            headers={"WWW-Authenticate": "Bearer"})
+        from server.errors import ApiError  # server.errors imports this module's neighbours; keep it lazy
+
+        raise ApiError(401, "token_invalid" if via == "token" else "session_ended",
+                       headers={"WWW-Authenticate": "Bearer"})
     return principal
 
 

@@ -48,6 +48,9 @@ MESSAGES: dict[str, dict[str, str]] = {
                        "zh": "用户名或密码错误，或该用户已被停用。"},
     "sign_in_rate_limited": {"en": "Too many failed sign-ins; try again in {wait_s} s.",
                              "zh": "登录失败次数过多；请在 {wait_s} 秒后再试。"},
+    "token_invalid": {"en": "The token is unknown, expired or revoked (a browser session is not a bearer token), or "
+                            "its user is disabled: ask an administrator for a token.",
+                      "zh": "令牌未知、已过期或已撤销（浏览器会话不能用作令牌），或其用户已被停用：请向管理员申请令牌。"},
     "session_ended": {"en": "Your session has ended: sign in again.",
                       "zh": "您的会话已结束：请重新登录。"},
     "cross_site_refused": {"en": "A page of another site ({origin}) may not act for you: open the calibration "
