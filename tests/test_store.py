@@ -35,7 +35,7 @@ def reading(i: int, **extra) -> dict:
 
 def test_schema_from_empty_has_every_table_and_view(tmp_path):
     db = store.open_db(tmp_path / "new.db")
-    assert store.schema_version(db) == store.LATEST_VERSION == 1
+    assert store.schema_version(db) == store.LATEST_VERSION == store.MIGRATIONS[-1].version
     tables = set(db.table_names())
     assert {"stands", "probes", "runs", "run_events", "pose_readings", "solutions", "certificates",
             "revocations", "users", "tokens", "audit_log", "stand_leases", "schema_version"} <= tables
@@ -45,7 +45,8 @@ def test_schema_from_empty_has_every_table_and_view(tmp_path):
     assert db.execute("PRAGMA busy_timeout").fetchone()[0] >= 1000
     db.close()
     again = store.open_db(tmp_path / "new.db")  # a second open migrates nothing
-    assert [r["version"] for r in again.query("SELECT version FROM schema_version")] == [1]
+    assert [r["version"] for r in again.query("SELECT version FROM schema_version")] == [
+        m.version for m in store.MIGRATIONS]
     again.close()
 
 

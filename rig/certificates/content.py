@@ -169,6 +169,8 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
             "id": stand["id"], "name": stand.get("name"), "model": stand.get("model"),
             "reference_certificate": stand.get("reference_certificate"),
             "reference_due_date": stand.get("reference_due_date"),
+            # which of the stand's reference calibrations (its stand_references row) this certificate used
+            "reference_id": stand.get("reference_id"), "reference_recorded_at": stand.get("reference_recorded_at"),
             "attitude_accuracy_deg": stand_accuracy,
             "traceability": stand.get("traceability") or (
                 "the stand's attitude is traceable through its own calibration certificate "

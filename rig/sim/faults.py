@@ -30,6 +30,8 @@ FAULTS = {
     "probe_delay_s": "float: answer every probe command this many wall seconds late",
     "slip": "int: the probe slips in its clamp on the next N moves: those poses land SLIP_DEG off in toolface",
     "vibration_g": "float: the stand vibrates: a 7 Hz swing of this amplitude on every probe axis (never settles)",
+    "pose_error_deg": "float: a worn stand: the standard deviation, degrees, of its per-move pose error on each "
+                      "axis (0: the stand's own, STAND_POSE_SIGMA_DEG = 0.025)",
 }
 
 #: How far a slipped probe sits off its pose, degrees of toolface (a fit flags it as an outlier).
@@ -53,6 +55,7 @@ class Faults:
     probe_delay_s: float = 0.0
     slip: int = 0
     vibration_g: float = 0.0
+    pose_error_deg: float = 0.0
 
     def __post_init__(self):
         self._rng = random.Random(0xFA17)
@@ -69,6 +72,8 @@ class Faults:
             value = int(value)
         elif kind is float:
             value = float(value)
+            if name == "pose_error_deg" and not 0.0 <= value <= 5.0:
+                raise ValueError(f"fault pose_error_deg takes a standard deviation from 0 to 5 degrees, not {value}")
         else:
             value = "" if value in (None, False, "", "none", "off") else str(value)
             if value and value not in AXES:

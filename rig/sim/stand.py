@@ -92,7 +92,9 @@ class SimulatedStand:
 
     # ---- motion ------------------------------------------------------------------------------------
     def _draw_pose_error(self, inclination_deg: float, toolface_deg: float) -> tuple[float, float]:
-        actual_inclination, actual_toolface = perturb_pose(inclination_deg, toolface_deg, self.rng)
+        worn_sigma_deg = self.faults.pose_error_deg  # the pose_error_deg fault: a worn stand
+        actual_inclination, actual_toolface = perturb_pose(inclination_deg, toolface_deg, self.rng,
+                                                           *([worn_sigma_deg] if worn_sigma_deg > 0 else []))
         return float(actual_inclination) - inclination_deg, float(actual_toolface) - toolface_deg
 
     def _apply_faults(self, now_s: float) -> None:

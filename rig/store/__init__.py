@@ -6,7 +6,7 @@ close it when done. Every write function commits by itself, or joins the caller'
 """
 
 from rig.store.backup import backup
-from rig.store.certificates import (certificate_document, certificate_history, find_certificates,
+from rig.store.certificates import (certificate_document, certificate_history, chain_numbers, find_certificates,
                                     get_certificate, latest_solution, next_certificate_number, stored_certificate,
                                     revoke_certificate, store_certificate, store_solution)
 from rig.store.connection import open_db, resolve_db_path, utc_now, write_transaction
@@ -17,7 +17,8 @@ from rig.store.runs import (all_readings, append_event, attempts_by_pose, commit
                             create_run, get_run, list_runs, next_pose_index, record_reading, release_stand,
                             run_events, run_state, superseded_values, unfinished_runs)
 from rig.store.schema import ACTIVE_STATES, ROLES, RUN_STATES, TERMINAL_STATES
-from rig.store.stands import ensure_probe, get_probe, get_stand, list_probes, list_stands, upsert_stand
+from rig.store.stands import (ensure_probe, get_probe, get_stand, last_runs, list_probes, list_stands,
+                              stand_references, upsert_stand)
 from rig.store.users import (add_user, audit, audit_entries, count_users, create_token, get_user, list_tokens,
                              list_users, revoke_token, set_disabled, set_password, user_for_token,
                              verify_password)

@@ -144,27 +144,50 @@ def certificate_document(db: sqlite_utils.Database, id_or_number) -> dict:
 
 def find_certificates(db: sqlite_utils.Database, serial: str | None = None, date_from: str | None = None,
                       date_to: str | None = None, stand_id: str | None = None, result: str | None = None, *,
-                      status: str | None = None, run_id=None, limit: int | None = None,
+                      status: str | None = None, run_id=None, q: str | None = None,
+                      stand_ids: list[str] | None = None, limit: int | None = None,
                       offset: int = 0) -> list[dict]:
-    """Rows of view certificate_status (no body), newest first. Dates are ISO; date_to is inclusive."""
+    """Rows of view certificate_status (no body), newest first. Dates are ISO; date_to is inclusive.
+
+    ``q``: a case-insensitive substring of the certificate number or the probe serial ("sim0" finds
+    SIM00001); ``stand_ids``: any of these stands. Each row also names its neighbours in the chain by
+    number (supersedes_number, superseded_by_number), which people read where ids mean nothing.
+    """
     clauses, params = [], []
     for column, value in (("probe_serial", serial), ("stand_id", stand_id), ("result", result),
                           ("status", status), ("run_id", run_id)):
         if value is not None:
-            clauses.append(f"{column} = ?")
+            clauses.append(f"s.{column} = ?")
             params.append(value)
+    if q:
+        clauses.append("(instr(lower(s.number), lower(?)) > 0 OR instr(lower(s.probe_serial), lower(?)) > 0)")
+        params += [q, q]
+    if stand_ids:
+        clauses.append(f"s.stand_id IN ({', '.join('?' for _ in stand_ids)})")
+        params += list(stand_ids)
     if date_from:
-        clauses.append("issued_at >= ?")
+        clauses.append("s.issued_at >= ?")
         params.append(date.fromisoformat(str(date_from)[:10]).isoformat())
     if date_to:
-        clauses.append("issued_at < ?")
+        clauses.append("s.issued_at < ?")
         params.append((date.fromisoformat(str(date_to)[:10]) + timedelta(days=1)).isoformat())
-    sql = "SELECT * FROM certificate_status" + (" WHERE " + " AND ".join(clauses) if clauses else "")
-    sql += " ORDER BY issued_at DESC, id DESC"
+    sql = ("SELECT s.*, p.number AS supersedes_number, n.number AS superseded_by_number FROM certificate_status s "
+           "LEFT JOIN certificates p ON p.id = s.supersedes LEFT JOIN certificates n ON n.id = s.superseded_by"
+           + (" WHERE " + " AND ".join(clauses) if clauses else ""))
+    sql += " ORDER BY s.issued_at DESC, s.id DESC"
     if limit is not None:
         sql += " LIMIT ? OFFSET ?"
         params += [int(limit), int(offset)]
     return list(db.query(sql, params))
+
+
+def chain_numbers(db: sqlite_utils.Database, status: dict) -> dict:
+    """A certificate_status row with supersedes_number and superseded_by_number added."""
+    def number(row_id):
+        row = db.execute("SELECT number FROM certificates WHERE id = ?", [row_id]).fetchone() if row_id else None
+        return row[0] if row else None
+    return {**status, "supersedes_number": number(status.get("supersedes")),
+            "superseded_by_number": number(status.get("superseded_by"))}
 
 
 def revoke_certificate(db: sqlite_utils.Database, id_or_number, by: str, reason: str) -> int:

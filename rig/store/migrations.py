@@ -14,7 +14,7 @@ import sqlite_utils
 
 from rig.store.connection import utc_now
 from rig.store.errors import SchemaTooNew
-from rig.store.schema import SCHEMA_V1
+from rig.store.schema import SCHEMA_V1, _append_only
 
 
 @dataclass(frozen=True)
@@ -24,9 +24,47 @@ class Migration:
     sql: str
 
 
+#: Migration 5 (qa): a stand's reference calibration as history, and QA's acknowledgements of its control
+#: chart. The `stands` row keeps the reference in force (what runs check); each change also adds a
+#: `stand_references` row, the old ones stay, and a certificate names the row it used (its stand block's
+#: reference_id). The first row of each existing stand is the reference it has now.
+SCHEMA_V5_STAND_HISTORY = f"""
+CREATE TABLE stand_references (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    stand_id TEXT NOT NULL REFERENCES stands(id),
+    reference_certificate TEXT,
+    reference_due_date TEXT,
+    reference_uncertainty_deg REAL NOT NULL,
+    traceability TEXT,
+    recorded_at TEXT NOT NULL,
+    recorded_by TEXT
+);
+CREATE INDEX stand_references_stand ON stand_references(stand_id, id);
+{_append_only("stand_references")}
+
+INSERT INTO stand_references (stand_id, reference_certificate, reference_due_date, reference_uncertainty_deg,
+                              traceability, recorded_at, recorded_by)
+SELECT id, reference_certificate, reference_due_date, reference_uncertainty_deg, traceability, updated_at, NULL
+FROM stands ORDER BY id;
+
+CREATE TABLE stand_trend_acknowledgements (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    stand_id TEXT NOT NULL REFERENCES stands(id),
+    run_id INTEGER REFERENCES runs(id),
+    at TEXT NOT NULL,
+    by TEXT NOT NULL,
+    reason TEXT NOT NULL CHECK (length(trim(reason)) > 0),
+    rebaseline INTEGER NOT NULL DEFAULT 0 CHECK (rebaseline IN (0, 1))
+);
+CREATE INDEX stand_trend_acknowledgements_stand ON stand_trend_acknowledgements(stand_id, id);
+{_append_only("stand_trend_acknowledgements")}
+"""
+
 MIGRATIONS: list[Migration] = [
     Migration(1, "initial schema: stands, probes, runs, journal, readings, solutions, certificates, users, audit",
               SCHEMA_V1),
+    Migration(5, "stand reference history (stand_references) and control-chart acknowledgements",
+              SCHEMA_V5_STAND_HISTORY),
 ]
 LATEST_VERSION = MIGRATIONS[-1].version
 

@@ -2,8 +2,9 @@
 
 A stand carries its own reference calibration (certificate number and due date): a run may not
 start on a stand whose due date has passed. The stand row is configuration, updated in place by
-upsert_stand; what history needs of it is copied into each certificate at issue (and the change is
-worth an audit() entry by the caller).
+upsert_stand; its reference calibration is also history: every change of a reference field adds a
+`stand_references` row (the old ones stay), and get_stand() names the row in force (reference_id),
+which each certificate copies into its stand block (the change is worth an audit() entry by the caller).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from rig.store.errors import NotFound
 
 STAND_FIELDS = ("name", "url", "probe_url", "model", "reference_certificate", "reference_due_date",
                 "reference_uncertainty_deg", "traceability")
+#: The fields of a stand's reference calibration: a change of any adds a stand_references row.
+REFERENCE_FIELDS = ("reference_certificate", "reference_due_date", "reference_uncertainty_deg", "traceability")
 
 
 def _check_date(value: str | None) -> str | None:
@@ -28,8 +31,13 @@ def _check_date(value: str | None) -> str | None:
         raise ValueError(f"reference_due_date {value!r} is not an ISO date; write it as YYYY-MM-DD") from None
 
 
-def upsert_stand(db: sqlite_utils.Database, id: str, name: str | None = None, **fields) -> dict:
-    """Create or update a stand; fields not given keep their value. Returns the stand row."""
+def upsert_stand(db: sqlite_utils.Database, id: str, name: str | None = None, *, by: str | None = None,
+                 **fields) -> dict:
+    """Create or update a stand; fields not given keep their value. Returns the stand row (get_stand).
+
+    A new stand, or a change of its reference calibration (REFERENCE_FIELDS), adds a stand_references row
+    recorded by ``by`` in the same transaction; the earlier rows stay as the stand's history.
+    """
     unknown = set(fields) - set(STAND_FIELDS)
     if unknown:
         raise ValueError(f"unknown stand field(s) {', '.join(sorted(unknown))}; known: {', '.join(STAND_FIELDS)}")
@@ -42,19 +50,57 @@ def upsert_stand(db: sqlite_utils.Database, id: str, name: str | None = None, **
             values = dict(fields, updated_at=now)
             if name is not None:
                 values["name"] = name
+            before = db.execute(f"SELECT {', '.join(REFERENCE_FIELDS)} FROM stands WHERE id = ?", [id]).fetchone()
             db.table("stands").update(id, values)
+            changed = any(key in fields and fields[key] != old for key, old in zip(REFERENCE_FIELDS, before))
         else:
             values = {"id": id, "name": name or id, "created_at": now, "updated_at": now}
             values.update({k: v for k, v in fields.items() if v is not None})
             db.table("stands").insert(values)
+            changed = True
+        if changed:
+            _record_reference(db, id, now, by)
     return get_stand(db, id)
 
 
+def _record_reference(db, stand_id: str, at: str, by: str | None) -> int:
+    """Append the stand's reference calibration as it now stands (a stand_references row)."""
+    return db.execute(
+        f"INSERT INTO stand_references (stand_id, {', '.join(REFERENCE_FIELDS)}, recorded_at, recorded_by) "
+        f"SELECT id, {', '.join(REFERENCE_FIELDS)}, ?, ? FROM stands WHERE id = ?", [at, by, stand_id]).lastrowid
+
+
+def stand_references(db: sqlite_utils.Database, stand_id: str) -> list[dict]:
+    """The stand's reference calibrations, newest first (the first row is the one in force)."""
+    get_stand(db, stand_id)
+    return list(db.query("SELECT * FROM stand_references WHERE stand_id = ? ORDER BY id DESC", [stand_id]))
+
+
 def get_stand(db: sqlite_utils.Database, stand_id: str) -> dict:
-    rows = list(db.query("SELECT * FROM stands WHERE id = ?", [stand_id]))
+    """The stands row, with reference_id and reference_recorded_at: the stand_references row in force."""
+    rows = list(db.query(
+        "SELECT s.*, r.id AS reference_id, r.recorded_at AS reference_recorded_at FROM stands s "
+        "LEFT JOIN stand_references r ON r.id = (SELECT MAX(x.id) FROM stand_references x WHERE x.stand_id = s.id) "
+        "WHERE s.id = ?", [stand_id]))
     if not rows:
         raise NotFound(f"no stand {stand_id!r}; add it with upsert_stand (or the stands configuration)")
     return rows[0]
+
+
+def last_runs(db: sqlite_utils.Database) -> dict[str, dict]:
+    """Each stand's last finished run (aborted, failed or completed): its state, when, and its first certificate.
+
+    Why the first certificate: it is the one the run issued (a reissue names it as its predecessor); the run's
+    result is its result.
+    """
+    rows = db.query(
+        "SELECT rs.stand_id, rs.run_id, rs.state, rs.reason, rs.state_at AS at, rs.probe_serial, "
+        "c.id AS certificate_id, c.number, c.result FROM run_status rs "
+        "LEFT JOIN certificates c ON c.id = (SELECT MIN(x.id) FROM certificates x WHERE x.run_id = rs.run_id) "
+        "WHERE rs.run_id IN (SELECT MAX(r.id) FROM runs r JOIN run_events e ON e.id = ("
+        "  SELECT MAX(y.id) FROM run_events y WHERE y.run_id = r.id AND y.kind = 'state') "
+        "  WHERE e.state IN ('aborted', 'failed', 'completed') GROUP BY r.stand_id)")
+    return {row.pop("stand_id"): row for row in rows}
 
 
 def list_stands(db: sqlite_utils.Database) -> list[dict]:

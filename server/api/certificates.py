@@ -13,13 +13,15 @@ import re
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import JSONResponse, PlainTextResponse, Response
+from pydantic import Field
 
 from rig.certificates import signing
 from rig.certificates.firmware import certificate_coefficient_file
 from rig.certificates.issue import reissue_certificate, trusted_keys_for
-from rig.certificates.pdf import render_pdf
+from rig.certificates.pdf import pdf_stamp, render_pdf
 from rig.certificates.render import to_json
-from rig.store import find_certificates, get_certificate, revoke_certificate, stored_certificate
+from rig.store import (chain_numbers, find_certificates, get_certificate, list_stands, revoke_certificate,
+                       stored_certificate)
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
@@ -29,6 +31,12 @@ from server.permissions import CERTIFY, EXPORT, READ
 router = APIRouter(tags=["certificates"])
 
 CERTIFICATE_ID = "a certificate's id, or its number (RIG-2026-000001)"
+
+
+class CertificateRow(CertificateSummary):
+    """A certificate's status with its chain named by number (people read numbers, not row ids)."""
+    supersedes_number: str | None = Field(default=None, description="number of the certificate this one supersedes")
+    superseded_by_number: str | None = Field(default=None, description="number of the certificate superseding it")
 
 
 def _checked_id(certificate_id: str) -> str:
@@ -53,21 +61,56 @@ def _iso_date(value: str | None, name: str) -> str | None:
         raise HTTPException(422, f"{name} {value!r} is not a date; write it as YYYY-MM-DD") from None
 
 
-@router.get("/certificates", response_model=list[CertificateSummary], responses=declared(401, 403, 422),
-            summary="Search certificates by probe serial, issue date, stand, result and status (newest first)")
+def date_range(date_from: str | None, date_to: str | None) -> tuple[str | None, str | None]:
+    """The two ISO dates of a filter, checked: 422 for a bad date or a range that ends before it starts."""
+    start, end = _iso_date(date_from, "date_from"), _iso_date(date_to, "date_to")
+    if start and end and end < start:
+        raise HTTPException(422, f"date_to {end} is before date_from {start}: the range is reversed; "
+                                 "swap the two dates")
+    return start, end
+
+
+def stand_ids_named(db, names: list[str] | None) -> list[str] | None:
+    """The ids of the stands named (by name or id, any case); 422 naming every name that matches no stand."""
+    wanted = [n.strip() for n in names or [] if n and n.strip()]
+    if not wanted:
+        return None
+    stands = list_stands(db)
+    ids, unknown = [], []
+    for name in wanted:
+        found = [s["id"] for s in stands if name.casefold() in (s["name"].casefold(), s["id"].casefold())]
+        if found:
+            ids += found
+        else:
+            unknown.append(name)
+    if unknown:
+        raise HTTPException(422, f"no stand named {', '.join(repr(n) for n in unknown)}; the stands are "
+                                 f"{', '.join(s['name'] for s in stands) or 'none'}")
+    return ids
+
+
+@router.get("/certificates", response_model=list[CertificateRow], responses=declared(401, 403, 422),
+            summary="Search certificates by number or serial, issue date, stands, result and status (newest first)")
 def search(request: Request,
-           serial: str | None = Query(None, max_length=64, description="the probe's serial"),
+           q: str | None = Query(None, max_length=64, description="part of the certificate number or probe serial, "
+                                                                  "any case (sim0 finds SIM00001)"),
+           serial: str | None = Query(None, max_length=64, description="the probe's serial, exactly"),
            date_from: str | None = Query(None, description="issued on or after (YYYY-MM-DD)"),
            date_to: str | None = Query(None, description="issued on or before (YYYY-MM-DD)"),
+           stand: list[str] | None = Query(None, description="a stand's name (repeat for several)"),
            stand_id: str | None = Query(None, max_length=100),
            result: str | None = Query(None, pattern="^(pass|fail)$"),
            status: str | None = Query(None, pattern="^(valid|superseded|revoked)$"),
            run_id: int | None = Query(None, ge=1, le=2**62),
            limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, ge=0, le=2**62),
            principal: Principal = Depends(require(READ))) -> list[dict]:
+    start, end = date_range(date_from, date_to)
+    if stand and any(len(name) > 200 for name in stand):
+        raise HTTPException(422, "a stand name is at most 200 characters")
     with request_db(request) as db:
-        return find_certificates(db, serial or None, _iso_date(date_from, "date_from"), _iso_date(date_to, "date_to"),
-                                 stand_id or None, result, status=status, run_id=run_id, limit=limit, offset=offset)
+        return find_certificates(db, serial or None, start, end, stand_id or None, result, status=status,
+                                 run_id=run_id, q=(q or "").strip() or None, stand_ids=stand_ids_named(db, stand),
+                                 limit=limit, offset=offset)
 
 
 @router.get("/certificates/{certificate_id}", response_model=CertificateDetail, responses=declared(401, 403, 404),
@@ -75,6 +118,7 @@ def search(request: Request,
 def certificate(certificate_id: str, request: Request, principal: Principal = Depends(require(READ))) -> Response:
     with request_db(request) as db:
         status, body, signature = stored_certificate(db, _checked_id(certificate_id))
+        status = chain_numbers(db, status)
     return Response(_detail_json(status, body, signature), media_type="application/json")
 
 
@@ -85,7 +129,7 @@ def _detail_json(status: dict, body: str, signature: dict) -> str:
     was most of this request's time under load. The body is the canonical JSON of an object (never empty:
     a certificate has its fields), so the signature goes in before its closing brace.
     """
-    summary = CertificateSummary.model_validate(status).model_dump_json()
+    summary = CertificateRow.model_validate(status).model_dump_json()
     document = body[:-1] + ',"signature":' + json.dumps(signature, ensure_ascii=False) + "}"
     return summary[:-1] + ',"certificate":' + document + "}"
 
@@ -101,12 +145,17 @@ _JSON_FILE = {200: {"content": {"application/json": {}}, "description": "the sig
 
 
 @router.get("/certificates/{certificate_id}/pdf", response_class=Response,
-            responses={**_PDF, **declared(401, 403, 404)}, summary="The certificate as PDF")
+            responses={**_PDF, **declared(401, 403, 404, 422)},
+            summary="The certificate as PDF, in Chinese or English, stamped REVOKED or SUPERSEDED BY when it is")
 def pdf(certificate_id: str, request: Request, download: bool = False,
+        lang: str = Query("en", pattern="^(zh|en)$", description="zh: the Chinese certificate (校准证书); en"),
         principal: Principal = Depends(require(READ))) -> Response:
-    document = _document(request, certificate_id)
+    with request_db(request) as db:
+        row = chain_numbers(db, fetch(db, certificate_id))
+    document = row.pop("certificate")
     disposition = "attachment" if download else "inline"
-    return Response(render_pdf(document), media_type="application/pdf",
+    # The stamp says what the certificate is now; the signed JSON it renders stays as issued.
+    return Response(render_pdf(document, lang=lang, stamp=pdf_stamp(row)), media_type="application/pdf",
                     headers={"Content-Disposition": f'{disposition}; filename="{document["number"]}.pdf"'})
 
 

@@ -17,6 +17,7 @@ from rig.runner import RunOptions, RunPlan
 from rig.sequences import SequenceError
 from rig.store import (RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state,
                        superseded_values)
+from server.api.certificates import date_range
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
@@ -72,6 +73,7 @@ def runs(request: Request, stand_id: str | None = Query(None, max_length=100),
     unknown = [s for s in state or [] if s not in RUN_STATES]
     if unknown:
         raise HTTPException(422, f"state {', '.join(unknown)} is not one of {', '.join(RUN_STATES)}")
+    date_from, date_to = date_range(date_from, date_to)  # 422 for a reversed range
     with request_db(request) as db:
         return list_runs(db, stand_id=stand_id, probe_serial=probe_serial, state=state or None, operator=operator,
                          date_from=date_from, date_to=date_to, limit=limit, offset=offset)
