@@ -9,6 +9,8 @@ API); `stand_blocked` says why new runs must wait, for a procedure that asks to 
 
 from __future__ import annotations
 
+import threading
+
 import sqlite_utils
 
 from rig.calibration.control_chart import BASELINE_RUNS, judge
@@ -30,6 +32,32 @@ ORDER BY rs.state_at, rs.run_id
 """
 
 
+_cache_lock = threading.Lock()
+_points_cache: dict[tuple, list[dict]] = {}
+
+
+def _points(db: sqlite_utils.Database, stand_id: str) -> list[dict]:
+    """The stand's points (before judging), cached until the stand gets another certificate.
+
+    Why cached: the stand cards ask for every stand's health every few seconds, and each point is read
+    out of a certificate body (~170 kB of JSON); a new point always comes with a new certificate.
+    """
+    path = db.execute("PRAGMA database_list").fetchone()[2]
+    newest = db.execute("SELECT MAX(id), COUNT(*) FROM certificates WHERE stand_id = ?", [stand_id]).fetchone()
+    key = (path, stand_id, newest[0], newest[1])
+    with _cache_lock:
+        if key in _points_cache:
+            return [dict(point) for point in _points_cache[key]]
+    points = list(db.query(_POINTS_SQL, [stand_id]))
+    with _cache_lock:
+        for old in [k for k in _points_cache if k[:2] == key[:2]]:
+            del _points_cache[old]
+        if len(_points_cache) > 256:
+            _points_cache.clear()
+        _points_cache[key] = points
+    return [dict(point) for point in points]
+
+
 def acknowledgements(db: sqlite_utils.Database, stand_id: str) -> list[dict]:
     """QA's acknowledgements of the stand's chart, oldest first."""
     rows = list(db.query("SELECT * FROM stand_trend_acknowledgements WHERE stand_id = ? ORDER BY id", [stand_id]))
@@ -42,7 +70,7 @@ def stand_trend(db: sqlite_utils.Database, stand_id: str) -> dict:
     """{"stand_id", "points": [...oldest first], "limits": {...}, "out_of_control", "unacknowledged",
     "acknowledgements", "blocked_reason"} for one stand (NotFound for an unknown stand)."""
     get_stand(db, stand_id)
-    points = list(db.query(_POINTS_SQL, [stand_id]))
+    points = _points(db, stand_id)
     acks = acknowledgements(db, stand_id)
     order = {point["run_id"]: index for index, point in enumerate(points)}
     baseline_start = 0

@@ -1,6 +1,7 @@
 """Searching the audit log: by user, action, target and date, newest first (the QA and admin audit view).
 
-Writing entries stays with rig.store.users.audit(); this module only reads. Dates are ISO days, date_to
+Writing entries stays with rig.store.users.audit(); this module only reads (named audit_search so that
+it does not shadow that function as rig.store.audit). Dates are ISO days, date_to
 inclusive; ``action`` matches a whole action or a family of them ("certificate" finds certificate.revoke).
 """
 
