@@ -331,11 +331,17 @@ def _readings(cert: dict, lang: _Language) -> list:
     unit = (cert.get("units") or {}).get("acceleration", "g")
     readings = cert.get("readings") or []
     story = []
-    for phase, title in (("calibration", "Calibration readings (mean of n samples at each pose)"),
-                         ("verification", "Verification readings (mean of n samples at each pose the fit did not use)")):
-        chosen = [r for r in readings if (r.get("phase") or "calibration") == phase]
+    verification_sequence = (cert.get("verification") or {}).get("sequence")
+    for calibration, title in ((True, "Calibration readings (mean of n samples at each pose)"),
+                               (False, "Verification readings (mean of n samples at each pose the fit did not use)")):
+        # a reading's phase is "calibration" or the name of the verification sequence it belongs to
+        chosen = [r for r in readings if ((r.get("phase") or "calibration") == "calibration") == calibration]
         if not chosen:
             continue
+        if not calibration and verification_sequence:
+            title_text = f"{_text(t(title))} ({_text(verification_sequence)})"
+        else:
+            title_text = _text(t(title))
         rows = [[t("pos"), t("incl. (deg)"), t("toolface (deg)"), f"ax ({unit})", f"ay ({unit})", f"az ({unit})",
                  "std x", "std y", "std z", t("n"), t("rej"), "T (degC)"]]
         for r in chosen:
@@ -345,7 +351,7 @@ def _readings(cert: dict, lang: _Language) -> list:
                          _fmt(r.get("count")), _fmt(r.get("rejected_count")), _fmt(r.get("temperature_c"), 1)])
         widths = [9 * mm, 15 * mm, 17 * mm, 18 * mm, 18 * mm, 18 * mm, 13 * mm, 13 * mm, 13 * mm, 9 * mm, 8 * mm,
                   13 * mm]
-        story += [Paragraph(_text(t(title)), lang.heading), _table(rows, widths, lang, font_size=6.5)]
+        story += [Paragraph(title_text, lang.heading), _table(rows, widths, lang, font_size=6.5)]
     return story
 
 
