@@ -7,6 +7,13 @@ import { t, setLang, applyStatic, onLangChange } from "./i18n.js";
 import { operatorView } from "./operator.js";
 import { runView } from "./run.js";
 import { qaView, certificateView } from "./qa.js";
+import { runsView } from "./runs.js";
+import { standView } from "./stand.js";
+import { auditView } from "./audit.js";
+import { adminView } from "./admin.js";
+
+// The QA workspace's views (runs.js, stand.js, audit.js, admin.js): hash view -> [render, header tab].
+const QA_ROUTES = { runs: [runsView, "runs"], stand: [standView, "runs"], audit: [auditView, "audit"], admin: [adminView, "admin"] };
 
 const state = { me: null, cleanup: null };
 const main = () => document.getElementById("main");
@@ -78,8 +85,12 @@ function renderHeader() {
   const who = document.getElementById("who");
   who.hidden = !signedIn;
   who.textContent = signedIn ? `${state.me.name} · ${state.me.role}` : "";
-  const view = location.hash.startsWith("#/qa") || location.hash.startsWith("#/certificate") ? "qa" : "operator";
-  for (const tab of document.querySelectorAll("#tabs a")) tab.classList.toggle("active", tab.dataset.view === view);
+  const qaRoute = QA_ROUTES[location.hash.split("/")[1]];
+  const view = qaRoute ? qaRoute[1] : location.hash.startsWith("#/qa") || location.hash.startsWith("#/certificate") ? "qa" : "operator";
+  for (const tab of document.querySelectorAll("#tabs a")) {
+    tab.classList.toggle("active", tab.dataset.view === view);
+    tab.hidden = Boolean(tab.dataset.permission) && !(state.me && state.me.permissions.includes(tab.dataset.permission));
+  }
 }
 
 async function route() {
@@ -101,6 +112,7 @@ async function route() {
   else if (view === "run" && id) state.cleanup = runView(root, id);
   else if (view === "qa") state.cleanup = qaView(root);
   else if (view === "certificate" && id) state.cleanup = certificateView(root, id);
+  else if (QA_ROUTES[view]) state.cleanup = QA_ROUTES[view][0](root, id && decodeURIComponent(id));
   else state.cleanup = operatorView(root);
 }
 

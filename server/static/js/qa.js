@@ -3,11 +3,11 @@
 
 import { api, query } from "./api.js";
 import { h, fmt, fmtTime } from "./dom.js";
-import { t } from "./i18n.js";
+import { t, lang } from "./i18n.js";
 import { toast, navigate, session, askReason } from "./app.js";
 import { errorPlots } from "./plots.js";
 
-const lastSearch = { serial: "", date_from: "", date_to: "", stand_id: "", result: "", status: "" };
+const lastSearch = { q: "", date_from: "", date_to: "", stand: "", result: "", status: "" };
 
 function resultBadge(result) {
   return h("span", { class: `badge result-${result}` }, t(`result.${result}`));
@@ -19,13 +19,13 @@ function statusBadge(status) {
 
 function certificateTable(rows) {
   if (!rows.length) return h("p", { class: "muted" }, t("qa.none"));
-  return h("table", { class: "table", id: "certificate-table" },
+  return h("div", { class: "table-wrap" }, h("table", { class: "table", id: "certificate-table" },
     h("thead", {}, h("tr", {}, ...["qa.number", "qa.serial", "qa.stand", "qa.issued", "qa.result", "qa.status"]
       .map((key) => h("th", {}, t(key))))),
     h("tbody", {}, ...rows.map((row) => h("tr", { class: "clickable", onclick: () => navigate(`#/certificate/${row.id}`) },
       h("td", {}, h("a", { href: `#/certificate/${row.id}`, class: "mono" }, row.number)),
       h("td", { class: "mono" }, row.probe_serial), h("td", {}, row.stand_id || "–"),
-      h("td", {}, fmtTime(row.issued_at)), h("td", {}, resultBadge(row.result)), h("td", {}, statusBadge(row.status))))));
+      h("td", {}, fmtTime(row.issued_at)), h("td", {}, resultBadge(row.result)), h("td", {}, statusBadge(row.status)))))));
 }
 
 export function qaView(main) {
@@ -38,10 +38,15 @@ export function qaView(main) {
     return h("label", {}, h("span", {}, t(label)), select);
   };
   const results = h("div", { id: "results" });
+  const standSelect = h("select", { name: "stand", id: "search-stand" }, h("option", { value: "" }, t("qa.anyStand")));
+  api("/stands").then((stands) => {
+    standSelect.append(...stands.map((s) => h("option", { value: s.name }, s.name)));
+    standSelect.value = lastSearch.stand;
+  }).catch(() => {});
   const form = h("form", { class: "card search", id: "search-form" },
-    field("serial", "qa.serial", { id: "search-serial", autocomplete: "off", class: "mono" }),
+    field("q", "qa.q", { id: "search-serial", autocomplete: "off", class: "mono" }),
     field("date_from", "qa.from", { type: "date" }), field("date_to", "qa.to", { type: "date" }),
-    field("stand_id", "qa.stand"),
+    h("label", {}, h("span", {}, t("qa.stand")), standSelect),
     choice("result", "qa.result", ["pass", "fail"], "result"),
     choice("status", "qa.status", ["valid", "superseded", "revoked"], "status"),
     h("button", { type: "submit", class: "primary big", id: "search" }, t("qa.search")));
@@ -94,13 +99,14 @@ export function certificateView(main, id) {
       [t("qa.signature"), h("span", { class: check.trusted_key ? "good" : "bad", id: "signature-check" },
         check.trusted_key ? `✓ ${t("qa.verified")}` : `✗ ${t("qa.notVerified")}: ${check.reason}`)],
     ];
-    if (row.supersedes) facts.push([t("qa.supersedes"), h("a", { href: `#/certificate/${row.supersedes}` }, `#${row.supersedes} — ${row.supersede_reason}`)]);
-    if (row.superseded_by) facts.push([t("qa.supersededBy"), h("a", { href: `#/certificate/${row.superseded_by}` }, `#${row.superseded_by}`)]);
+    if (row.run_id) facts.unshift([t("qa.run"), h("a", { href: `#/run/${row.run_id}`, id: "run-link" }, `${t("runs.run")} ${row.run_id}`)]);
+    if (row.supersedes) facts.push([t("qa.supersedes"), h("a", { href: `#/certificate/${row.supersedes}`, class: "mono" }, `${row.supersedes_number || row.supersedes} — ${row.supersede_reason}`)]);
+    if (row.superseded_by) facts.push([t("qa.supersededBy"), h("a", { href: `#/certificate/${row.superseded_by}`, class: "mono" }, row.superseded_by_number || row.superseded_by)]);
     if (row.revoked_at) facts.push([t("qa.revokedBecause"), `${fmtTime(row.revoked_at)} · ${row.revoked_by}: ${row.revoke_reason}`]);
 
     const actions = h("div", { class: "row wrap actions" },
-      h("a", { class: "button", href: `/api/certificates/${row.id}/pdf`, target: "_blank", id: "pdf-link" }, t("qa.pdf")),
-      h("a", { class: "button", href: `/api/certificates/${row.id}/pdf?download=true`, download: `${row.number}.pdf`, id: "pdf-download" }, `${t("qa.pdf")} ⤓`),
+      h("a", { class: "button", href: `/api/certificates/${row.id}/pdf?lang=${lang()}`, target: "_blank", id: "pdf-link" }, t("qa.pdf")),
+      h("a", { class: "button", href: `/api/certificates/${row.id}/pdf?download=true&lang=${lang()}`, download: `${row.number}.pdf`, id: "pdf-download" }, `${t("qa.pdf")} ⤓`),
       can("export") ? h("a", { class: "button", href: `/api/certificates/${row.id}/coefficients`, download: "", id: "coefficients-download" }, `${t("qa.coefficients")} ⤓`) : null,
       can("export") ? h("a", { class: "button", href: `/api/certificates/${row.id}/export`, download: `${row.number}.json` }, `${t("qa.json")} ⤓`) : null,
       can("certify") && row.status === "valid" ? h("button", { type: "button", id: "reissue", onclick: reissue }, t("qa.reissue")) : null,
