@@ -5,6 +5,7 @@ control; QA acknowledges it (audited) and stand_blocked() clears. Plus the chart
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import httpx
 import pytest
@@ -120,6 +121,9 @@ def test_worn_stand_is_out_of_control_only_on_the_last_point(line):
     finally:
         db.close()
 
+    if Path("/usr/bin/chromium").exists():
+        seen_in_browser(line, worn["id"])
+
     # only QA (or admin) acknowledges, with a reason, and it is audited
     assert operator.post(f"/api/stands/{STAND}/trend/acknowledge", json={"reason": "seen"}).status_code == 403
     assert qa.post(f"/api/stands/{STAND}/trend/acknowledge", json={}).status_code == 422
@@ -137,3 +141,29 @@ def test_worn_stand_is_out_of_control_only_on_the_last_point(line):
         db.close()
     operator.close()
     qa.close()
+
+
+def seen_in_browser(line, run_id: int) -> None:
+    """The run page and the operator's stand card say "Out of control"; the stand page draws the red point."""
+    from playwright.sync_api import sync_playwright
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=flags)
+        try:
+            page = browser.new_context(locale="en-US", viewport={"width": 1024, "height": 768}).new_page()
+            page.set_default_timeout(15000)
+            page.goto(line.url + "/")
+            page.fill("#signin-name", "load-operator")
+            page.fill("#signin-password", "operator-password-1")
+            page.click("#signin-submit")
+            page.wait_for_selector("#sign-out:not([hidden])")
+            page.locator(f'[data-stand="{STAND}"] .stand-health a.bad').wait_for()
+            page.goto(f"{line.url}/#/run/{run_id}")
+            page.wait_for_selector("#run-health:not([hidden])")
+            assert "pose_error_deg:3sigma" in page.locator("#run-health").inner_text()
+            page.goto(f"{line.url}/#/stand/{STAND}")
+            page.wait_for_selector('#trend-charts svg[data-metric="pose_error_deg"] circle.ooc')
+            assert page.locator("#ooc-warning").is_visible()
+        finally:
+            browser.close()

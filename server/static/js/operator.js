@@ -5,6 +5,7 @@ import { api } from "./api.js";
 import { h, fmt } from "./dom.js";
 import { t } from "./i18n.js";
 import { toast, navigate, session } from "./app.js";
+import { standCardHealth } from "./stand.js";
 
 const POLL_MS = 2000;
 const SCAN_MAX_GAP_MS = 40;  // keystrokes closer than this come from a scanner, not a hand
@@ -33,6 +34,7 @@ function standCard(status, onSelect) {
       h("div", { class: "bar", style: `width:${progress}%` })) : null,
     run ? h("p", { class: "muted" }, `${t("run.probe")} ${run.probe_serial} · ${run.operator} · ${run.poses_done}/${run.poses_total ?? "?"}`) : null,
     status.overdue ? h("p", { class: "bad" }, t("stand.overdue")) : null,
+    standCardHealth(status),  // last result, when, and out of control (stand.js)
     status.reachable === false ? h("p", { class: "bad" }, `${t("stand.unreachable")}: ${status.error || ""}`) : null,
     h("div", { class: "row end" },
       status.active_run_id

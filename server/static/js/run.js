@@ -7,6 +7,7 @@ import { h, fmt, fmtDuration } from "./dom.js";
 import { t } from "./i18n.js";
 import { toast, navigate, session } from "./app.js";
 import { errorPlots } from "./plots.js";
+import { runHealthNote } from "./stand.js";
 
 const TERMINAL = ["completed", "failed", "aborted"];
 
@@ -172,6 +173,7 @@ export function runView(main, runId) {
   api(`/runs/${runId}`).then((data) => {
     run = data;
     facts.textContent = `${run.stand_id} · ${t("run.probe")} ${run.probe_serial} · ${run.sequence_name} · ${t("run.operator")} ${run.operator}`;
+    facts.after(runHealthNote(run.stand_id, run.id));  // the QA workspace's health flag (stand.js)
     renderPlan(run.plan);
     setState(run.state, run.reason);
     follow();

@@ -42,7 +42,7 @@ const METRICS = [
 export function trendChart(points, limits, key, title, digits) {
   const W = 560, H = 220, M = { left: 64, right: 16, top: 28, bottom: 34 };
   const values = points.map((p) => p[key]).filter((v) => v !== null && v !== undefined);
-  const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, class: "chart", role: "img", "aria-label": title, dataset: { metric: key } });
+  const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, class: "chart", role: "img", "aria-label": title, "data-metric": key });
   root.append(svg("text", { x: M.left, y: 16, class: "title" }, title));
   if (!values.length) {
     root.append(svg("text", { x: M.left, y: H / 2 }, t("health.noPoints")));
@@ -149,4 +149,28 @@ export function standView(main, id) {
   }
   load();
   return () => {};
+}
+
+/** A note for the run page: empty, or "out of control" with the broken rules when this run's point on the
+ *  stand's health chart breaks a rule (filled in when the trend arrives). */
+export function runHealthNote(standId, runId) {
+  const note = h("div", { class: "run-health", id: "run-health", hidden: true });
+  api(`/stands/${encodeURIComponent(standId)}/trend`).then((trend) => {
+    const point = trend.points.find((p) => p.run_id === Number(runId));
+    if (!point || !point.out_of_control) return;
+    note.className = "warn-box run-health";
+    note.replaceChildren(h("strong", {}, `${t("health.ooc")}: `), point.rules.join(", "), " · ",
+      h("a", { href: `#/stand/${standId}` }, t("health.title")));
+    note.hidden = false;
+  }).catch(() => {});
+  return note;
+}
+
+/** Lines for an operator's stand card (a GET /api/stands/status item): the last result and when, and a link
+ *  to the stand's health page when its chart is out of control. */
+export function standCardHealth(status) {
+  return h("div", { class: "stand-health" },
+    h("p", { class: "muted last-run" }, `${t("stand.lastRun")}: `, lastRunText(status.last_run)),
+    status.out_of_control ? h("p", { class: "bad" }, h("a", { href: `#/stand/${status.stand_id}`, class: "bad" },
+      `${t("health.ooc")} · ${t("health.title")}`)) : null);
 }
