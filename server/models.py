@@ -267,7 +267,9 @@ class CertificateSummary(BaseModel):
     status: Literal["valid", "superseded", "revoked"]
     supersedes: int | None = None
     supersede_reason: str | None = None
+    supersedes_number: str | None = Field(default=None, description="number of the certificate this one supersedes")
     superseded_by: int | None = None
+    superseded_by_number: str | None = Field(default=None, description="number of the certificate superseding it")
     revoked_at: str | None = None
     revoked_by: str | None = None
     revoke_reason: str | None = None

@@ -13,7 +13,6 @@ import re
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import JSONResponse, PlainTextResponse, Response
-from pydantic import Field
 
 from rig.certificates import signing
 from rig.certificates.firmware import certificate_coefficient_file
@@ -31,12 +30,6 @@ from server.permissions import CERTIFY, EXPORT, READ
 router = APIRouter(tags=["certificates"])
 
 CERTIFICATE_ID = "a certificate's id, or its number (RIG-2026-000001)"
-
-
-class CertificateRow(CertificateSummary):
-    """A certificate's status with its chain named by number (people read numbers, not row ids)."""
-    supersedes_number: str | None = Field(default=None, description="number of the certificate this one supersedes")
-    superseded_by_number: str | None = Field(default=None, description="number of the certificate superseding it")
 
 
 def _checked_id(certificate_id: str) -> str:
@@ -89,7 +82,7 @@ def stand_ids_named(db, names: list[str] | None) -> list[str] | None:
     return ids
 
 
-@router.get("/certificates", response_model=list[CertificateRow], responses=declared(401, 403, 422),
+@router.get("/certificates", response_model=list[CertificateSummary], responses=declared(401, 403, 422),
             summary="Search certificates by number or serial, issue date, stands, result and status (newest first)")
 def search(request: Request,
            q: str | None = Query(None, max_length=64, description="part of the certificate number or probe serial, "
@@ -129,7 +122,7 @@ def _detail_json(status: dict, body: str, signature: dict) -> str:
     was most of this request's time under load. The body is the canonical JSON of an object (never empty:
     a certificate has its fields), so the signature goes in before its closing brace.
     """
-    summary = CertificateRow.model_validate(status).model_dump_json()
+    summary = CertificateSummary.model_validate(status).model_dump_json()
     document = body[:-1] + ',"signature":' + json.dumps(signature, ensure_ascii=False) + "}"
     return summary[:-1] + ',"certificate":' + document + "}"
 

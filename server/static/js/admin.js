@@ -182,7 +182,7 @@ function standsPanel() {
 function proceduresPanel(me) {
   const panel = h("div", { class: "card", id: "admin-procedures" }, h("h3", {}, t("admin.procedures")));
   const list = h("div", {});
-  const toml = h("textarea", { class: "toml", id: "procedure-toml", spellcheck: "false", placeholder: 'name = "yan2017-production"\nversion = 2\n…' });
+  const toml = h("textarea", { class: "toml", id: "procedure-toml", spellcheck: "false" });
   const form = h("form", { id: "new-procedure" }, h("label", {}, h("span", {}, t("admin.newVersion")), toml),
     h("div", { class: "row end" }, h("button", { type: "submit", class: "primary" }, t("admin.addVersion"))));
   const mayAdd = me.permissions.includes("certify") || me.permissions.includes("admin");

@@ -40,7 +40,7 @@ const METRICS = [
 
 /** One individuals chart in SVG: the metric run by run, its centre line and 3σ limit, out-of-control points red. */
 export function trendChart(points, limits, key, title, digits) {
-  const W = 560, H = 220, M = { left: 64, right: 16, top: 28, bottom: 34 };
+  const W = 560, H = 230, M = { left: 72, right: 16, top: 30, bottom: 36 };
   const values = points.map((p) => p[key]).filter((v) => v !== null && v !== undefined);
   const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, class: "chart", role: "img", "aria-label": title, "data-metric": key });
   root.append(svg("text", { x: M.left, y: 16, class: "title" }, title));
