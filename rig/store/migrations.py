@@ -58,6 +58,10 @@ CREATE TABLE stand_trend_acknowledgements (
 );
 CREATE INDEX stand_trend_acknowledgements_stand ON stand_trend_acknowledgements(stand_id, id);
 {_append_only("stand_trend_acknowledgements")}
+
+-- a run's certificates and a stand's (the runs view, the health chart and its cache key) without a table scan
+CREATE INDEX certificates_run ON certificates(run_id, id);
+CREATE INDEX certificates_stand ON certificates(stand_id, id);
 """
 
 MIGRATIONS: list[Migration] = [

@@ -91,16 +91,23 @@ def last_runs(db: sqlite_utils.Database) -> dict[str, dict]:
     """Each stand's last finished run (aborted, failed or completed): its state, when, and its first certificate.
 
     Why the first certificate: it is the one the run issued (a reissue names it as its predecessor); the run's
-    result is its result.
+    result is its result. One indexed look-up per stand, newest run first (the stand cards ask every few s).
     """
-    rows = db.query(
-        "SELECT rs.stand_id, rs.run_id, rs.state, rs.reason, rs.state_at AS at, rs.probe_serial, "
-        "c.id AS certificate_id, c.number, c.result FROM run_status rs "
-        "LEFT JOIN certificates c ON c.id = (SELECT MIN(x.id) FROM certificates x WHERE x.run_id = rs.run_id) "
-        "WHERE rs.run_id IN (SELECT MAX(r.id) FROM runs r JOIN run_events e ON e.id = ("
-        "  SELECT MAX(y.id) FROM run_events y WHERE y.run_id = r.id AND y.kind = 'state') "
-        "  WHERE e.state IN ('aborted', 'failed', 'completed') GROUP BY r.stand_id)")
-    return {row.pop("stand_id"): row for row in rows}
+    last = {}
+    for (stand_id,) in db.execute("SELECT id FROM stands ORDER BY id").fetchall():
+        rows = list(db.query(
+            "SELECT r.id AS run_id, e.state, e.reason, e.at, r.probe_serial FROM runs r JOIN run_events e ON e.id = ("
+            "  SELECT MAX(y.id) FROM run_events y WHERE y.run_id = r.id AND y.kind = 'state') "
+            "WHERE r.stand_id = ? AND e.state IN ('aborted', 'failed', 'completed') "
+            "ORDER BY r.created_at DESC, r.id DESC LIMIT 1", [stand_id]))
+        if not rows:
+            continue
+        row = rows[0]
+        certificate = db.execute("SELECT id, number, result FROM certificates WHERE run_id = ? ORDER BY id LIMIT 1",
+                                 [row["run_id"]]).fetchone()
+        row.update(zip(("certificate_id", "number", "result"), certificate or (None, None, None)))
+        last[stand_id] = row
+    return last
 
 
 def list_stands(db: sqlite_utils.Database) -> list[dict]:

@@ -19,28 +19,50 @@ from rig.store.errors import NotFound
 from rig.store.stands import get_stand
 
 _POINTS_SQL = """
-SELECT rs.run_id, c.id AS certificate_id, c.number, rs.state_at AS at, rs.probe_serial,
-       json_extract(c.body, '$.residuals.spread.pose_error_deg') AS pose_error_deg,
-       json_extract(c.body, '$.residuals.spread.probe_noise') AS probe_noise,
-       json_extract(c.body, '$.verification.inclination_error_deg.rms') AS verification_rms_inclination_deg,
-       json_extract(c.body, '$.verification.toolface_error_deg.rms') AS verification_rms_toolface_deg,
-       c.result
+SELECT rs.run_id, c.id AS certificate_id, c.number, rs.state_at AS at, rs.probe_serial, c.result
 FROM run_status rs
 JOIN certificates c ON c.id = (SELECT MIN(x.id) FROM certificates x WHERE x.run_id = rs.run_id)
 WHERE rs.stand_id = ? AND rs.state = 'completed'
 ORDER BY rs.state_at, rs.run_id
 """
 
+#: Where each charted number sits in a certificate body.
+_METRIC_PATHS = {
+    "pose_error_deg": "$.residuals.spread.pose_error_deg",
+    "probe_noise": "$.residuals.spread.probe_noise",
+    "verification_rms_inclination_deg": "$.verification.inclination_error_deg.rms",
+    "verification_rms_toolface_deg": "$.verification.toolface_error_deg.rms",
+}
 
 _cache_lock = threading.Lock()
 _points_cache: dict[tuple, list[dict]] = {}
+_metrics_cache: dict[tuple, dict] = {}  # (database, certificate id) -> its numbers: a certificate never changes
+
+
+def _metrics(db: sqlite_utils.Database, path: str, certificate_ids: list[int]) -> dict[int, dict]:
+    """The charted numbers of these certificates, each read out of its body once per process."""
+    with _cache_lock:
+        known = {i: _metrics_cache[(path, i)] for i in certificate_ids if (path, i) in _metrics_cache}
+    missing = [i for i in certificate_ids if i not in known]
+    columns = ", ".join(f"json_extract(body, '{json_path}')" for json_path in _METRIC_PATHS.values())
+    for start in range(0, len(missing), 500):
+        chunk = missing[start:start + 500]
+        rows = db.execute(f"SELECT id, {columns} FROM certificates WHERE id IN ({', '.join('?' for _ in chunk)})",
+                          chunk).fetchall()
+        for row_id, *values in rows:
+            known[row_id] = dict(zip(_METRIC_PATHS, values))
+    with _cache_lock:
+        if len(_metrics_cache) > 200_000:
+            _metrics_cache.clear()
+        _metrics_cache.update({(path, i): known[i] for i in missing if i in known})
+    return known
 
 
 def _points(db: sqlite_utils.Database, stand_id: str) -> list[dict]:
     """The stand's points (before judging), cached until the stand gets another certificate.
 
-    Why cached: the stand cards ask for every stand's health every few seconds, and each point is read
-    out of a certificate body (~170 kB of JSON); a new point always comes with a new certificate.
+    Why cached: the stand cards ask for every stand's health every few seconds, and each point's numbers are
+    read out of a certificate body (~170 kB of JSON) — once per certificate, which never changes.
     """
     path = db.execute("PRAGMA database_list").fetchone()[2]
     newest = db.execute("SELECT MAX(id), COUNT(*) FROM certificates WHERE stand_id = ?", [stand_id]).fetchone()
@@ -49,6 +71,9 @@ def _points(db: sqlite_utils.Database, stand_id: str) -> list[dict]:
         if key in _points_cache:
             return [dict(point) for point in _points_cache[key]]
     points = list(db.query(_POINTS_SQL, [stand_id]))
+    metrics = _metrics(db, path, [p["certificate_id"] for p in points])
+    for point in points:
+        point.update(metrics.get(point["certificate_id"], dict.fromkeys(_METRIC_PATHS)))
     with _cache_lock:
         for old in [k for k in _points_cache if k[:2] == key[:2]]:
             del _points_cache[old]

@@ -192,6 +192,8 @@ def trend(stand_id: str, request: Request, principal: Principal = Depends(requir
              summary="QA acknowledges the stand's out-of-control points (qa, admin); runs may start again")
 def acknowledge(stand_id: str, body: Acknowledge, request: Request,
                 principal: Principal = Depends(require(CERTIFY))) -> dict:
+    if not body.reason.strip():
+        raise HTTPException(422, "reason is empty: say what was checked or done about the stand")
     with request_db(request) as db:
         get_stand(db, stand_id)
         try:
