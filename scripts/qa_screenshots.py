@@ -61,7 +61,8 @@ def shoot(server, ids: dict, out: Path) -> list[Path]:
     views = [("runs", "#/runs", "#runs-table"), ("stand", "#/stand/sim-1", "#trend-charts svg circle"),
              ("audit", "#/audit", "#audit-table"), ("admin", "#/admin", "#users-table"),
              ("certificate", f"#/certificate/{ids['certificate']}", "#run-link"),
-             ("run-out-of-control", f"#/run/{ids['worn_run']}", "#run-health:not([hidden])")]
+             ("run-out-of-control", f"#/run/{ids['worn_run']}", "#run-health:not([hidden])"),
+             ("fleet", "#/fleet", '#fleet svg[data-coefficient="b1"]')]
     written = []
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=FLAGS)

@@ -149,3 +149,16 @@ def test_pdf_stamps_every_page_while_the_signed_json_never_changes(server, finis
     pages_zh, _ = pdf_text(server.get(f"/api/certificates/{new['id']}/pdf?lang=zh", "qa").content, tmp_path, "rzh")
     assert all("已撤销" in page for page in pages_zh)
     assert server.get(f"/api/certificates/{cert['id']}/export", "qa").content == signed
+
+
+def test_fleet_of_a_probe_model_marks_outliers(server, finished_run):
+    fleet = server.get("/api/fleet", "operator").json()
+    assert fleet["models"] and fleet["model"] == fleet["models"][0]["model"]
+    valid = [c for c in server.get("/api/certificates", "qa", params={"status": "valid", "limit": 1000}).json()]
+    assert sum(m["certificates"] for m in fleet["models"]) == len(valid)
+    assert set(fleet["groups"]) == {"bias", "scale", "misalignment"}
+    b1 = fleet["coefficients"]["b1"]
+    assert b1["count"] == len(fleet["certificates"]) and b1["min"] <= b1["median"] <= b1["max"]
+    assert {v["certificate_id"] for v in b1["values"]} <= {c["id"] for c in fleet["certificates"]}
+    missing = server.get("/api/fleet", "operator", params={"model": "NO-SUCH-MODEL"})
+    assert missing.status_code == 404 and "models:" in missing.json()["detail"]

@@ -45,6 +45,15 @@ def test_judge_keeps_baseline_unjudged_and_restarts_it():
     assert limits["status"] == "baseline" and not any(p["out_of_control"] for p in marked)
 
 
+def test_fleet_distribution_flags_the_odd_probe_by_median_and_mad():
+    from rig.calibration.fleet import distribution
+    stats = distribution([1.00, 1.01, 0.99, 1.02, 0.98, 1.00, 1.50])
+    assert stats["median"] == 1.00 and stats["mad"] == pytest.approx(0.01)
+    assert stats["outliers"] == [6]
+    assert distribution([2.0, 2.0, 2.0])["outliers"] == []  # MAD 0: nothing judged
+    assert distribution([])["count"] == 0
+
+
 def test_pose_error_fault_is_a_float_with_a_range():
     faults = Faults()
     faults.set("pose_error_deg", "0.15")

@@ -54,7 +54,7 @@ def test_every_qa_view_fits_without_sideways_scroll(server, finished_run, browse
     cert_id = finished_run["certificates"][0]["id"]
     for hash_, ready in (("#/runs", "#runs-table"), ("#/stand/sim-1", "#trend-charts svg"),
                          ("#/audit", "#audit-table"), ("#/admin", "#users-table"),
-                         (f"#/certificate/{cert_id}", "#run-link")):
+                         (f"#/certificate/{cert_id}", "#run-link"), ("#/fleet", '#fleet svg[data-coefficient="b1"]')):
         page.goto(f"{server.url}/{hash_}")
         page.wait_for_selector(ready)
         assert fits(page), (hash_, size)

@@ -11,9 +11,11 @@ import { runsView } from "./runs.js";
 import { standView } from "./stand.js";
 import { auditView } from "./audit.js";
 import { adminView } from "./admin.js";
+import { fleetView } from "./fleet.js";
 
 // The QA workspace's views (runs.js, stand.js, audit.js, admin.js): hash view -> [render, header tab].
-const QA_ROUTES = { runs: [runsView, "runs"], stand: [standView, "runs"], audit: [auditView, "audit"], admin: [adminView, "admin"] };
+const QA_ROUTES = { runs: [runsView, "runs"], stand: [standView, "runs"], audit: [auditView, "audit"], admin: [adminView, "admin"],
+  fleet: [fleetView, "qa"] };
 
 const state = { me: null, cleanup: null };
 const main = () => document.getElementById("main");

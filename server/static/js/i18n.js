@@ -123,6 +123,12 @@ const QA_STRINGS = {
     "admin.versionAdded": "Procedure version added", "admin.noProcedures": "No procedures are available on this server.",
     "role.operator": "Operator", "role.qa": "QA", "role.admin": "Admin",
     "qa.q": "Number or serial", "qa.stands": "Stands", "qa.run": "Run", "qa.anyStand": "All stands",
+    "fleet.title": "Fleet by probe model", "fleet.model": "Probe model", "fleet.unknown": "model not stated",
+    "fleet.certificates": "valid certificates", "fleet.bias": "Bias b (g)", "fleet.scale": "Scale k_ii",
+    "fleet.misalignment": "Misalignment k_ij", "fleet.outliers": "Outliers", "fleet.coefficient": "Coefficient",
+    "fleet.value": "Value", "fleet.z": "Modified z", "fleet.noOutliers": "No outliers.",
+    "fleet.none": "No valid certificates yet.", "fleet.link": "Fleet by probe model",
+    "fleet.rule": "centre: median; an outlier's modified z-score 0.6745·(x − median)/MAD is beyond ±3.5",
   },
   zh: {
     "nav.runs": "运行记录", "nav.audit": "审计", "nav.admin": "管理",
@@ -160,6 +166,12 @@ const QA_STRINGS = {
     "admin.versionAdded": "规程版本已添加", "admin.noProcedures": "此服务器上没有可用的规程。",
     "role.operator": "操作员", "role.qa": "质量", "role.admin": "管理员",
     "qa.q": "编号或序列号", "qa.stands": "标定台", "qa.run": "运行", "qa.anyStand": "全部标定台",
+    "fleet.title": "按探管型号统计", "fleet.model": "探管型号", "fleet.unknown": "未注明型号",
+    "fleet.certificates": "份有效证书", "fleet.bias": "零偏 b (g)", "fleet.scale": "标度因数 k_ii",
+    "fleet.misalignment": "安装误差 k_ij", "fleet.outliers": "离群值", "fleet.coefficient": "系数",
+    "fleet.value": "值", "fleet.z": "修正 z 值", "fleet.noOutliers": "没有离群值。",
+    "fleet.none": "尚无有效证书。", "fleet.link": "按探管型号统计",
+    "fleet.rule": "中心：中位数；修正 z 值 0.6745·(x − 中位数)/MAD 超出 ±3.5 即为离群",
   },
 };
 for (const code of Object.keys(QA_STRINGS)) Object.assign(STRINGS[code], QA_STRINGS[code]);

@@ -50,7 +50,8 @@ export function qaView(main) {
     choice("result", "qa.result", ["pass", "fail"], "result"),
     choice("status", "qa.status", ["valid", "superseded", "revoked"], "status"),
     h("button", { type: "submit", class: "primary big", id: "search" }, t("qa.search")));
-  main.replaceChildren(h("section", {}, h("h2", {}, t("qa.title")), form, results));
+  main.replaceChildren(h("section", {}, h("div", { class: "row between wrap" }, h("h2", {}, t("qa.title")),
+    h("a", { href: "#/fleet" }, `${t("fleet.link")} →`)), form, results));
 
   async function search(event) {
     event?.preventDefault();

@@ -51,7 +51,8 @@ export function runsView(main) {
     input("operator", "run.operator", { autocomplete: "off" }),
     input("date_from", "runs.from", { type: "date" }), input("date_to", "qa.to", { type: "date" }),
     h("button", { type: "submit", class: "primary", id: "runs-search" }, t("qa.search")));
-  main.replaceChildren(h("section", {}, h("h2", {}, t("runs.title")), cards, form, results));
+  main.replaceChildren(h("section", {}, h("div", { class: "row between wrap" }, h("h2", {}, t("runs.title")),
+    h("a", { href: "#/fleet", id: "fleet-link" }, `${t("fleet.link")} →`)), cards, form, results));
 
   async function loadStands() {
     const stands = await api("/stands");
