@@ -32,6 +32,8 @@ FAULTS = {
     "vibration_g": "float: the stand vibrates: a 7 Hz swing of this amplitude on every probe axis (never settles)",
     "alarm_code": "int: latch alarm code N (the alarm the map's [alarm_codes] lists for it, else 'code N'); "
                   "the axes halt; cleared by reset",
+    "pose_error_deg": "float: a worn stand: the standard deviation, degrees, of its per-move pose error on each "
+                      "axis (0: the stand's own, STAND_POSE_SIGMA_DEG = 0.025)",
 }
 
 #: How far a slipped probe sits off its pose, degrees of toolface (a fit flags it as an outlier).
@@ -56,6 +58,7 @@ class Faults:
     slip: int = 0
     vibration_g: float = 0.0
     alarm_code: int = 0
+    pose_error_deg: float = 0.0
 
     def __post_init__(self):
         self._rng = random.Random(0xFA17)
@@ -72,6 +75,8 @@ class Faults:
             value = int(value)
         elif kind is float:
             value = float(value)
+            if name == "pose_error_deg" and not 0.0 <= value <= 5.0:
+                raise ValueError(f"fault pose_error_deg takes a standard deviation from 0 to 5 degrees, not {value}")
         else:
             value = "" if value in (None, False, "", "none", "off") else str(value)
             if value and value not in AXES:

@@ -24,7 +24,7 @@ import sqlite_utils
 from rig.store.backup import backup_before_upgrade
 from rig.store.connection import db_path_of, utc_now
 from rig.store.errors import SchemaTooNew, StoreError
-from rig.store.schema import SCHEMA_V1, SCHEMA_V2_KEYS_AND_LABORATORY, SCHEMA_V3_USERS_TOKENS, SCHEMA_V4
+from rig.store.schema import SCHEMA_V1, SCHEMA_V2_KEYS_AND_LABORATORY, SCHEMA_V3_USERS_TOKENS, SCHEMA_V4, _append_only
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,46 @@ class Migration:
     description: str
     sql: str
 
+
+#: Migration 5 (qa): a stand's reference calibration as history, and QA's acknowledgements of its control
+#: chart. The `stands` row keeps the reference in force (what runs check); each change also adds a
+#: `stand_references` row, the old ones stay, and a certificate names the row it used (its stand block's
+#: reference_id). The first row of each existing stand is the reference it has now.
+SCHEMA_V5_STAND_HISTORY = f"""
+CREATE TABLE stand_references (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    stand_id TEXT NOT NULL REFERENCES stands(id),
+    reference_certificate TEXT,
+    reference_due_date TEXT,
+    reference_uncertainty_deg REAL NOT NULL,
+    traceability TEXT,
+    recorded_at TEXT NOT NULL,
+    recorded_by TEXT
+);
+CREATE INDEX stand_references_stand ON stand_references(stand_id, id);
+{_append_only("stand_references")}
+
+INSERT INTO stand_references (stand_id, reference_certificate, reference_due_date, reference_uncertainty_deg,
+                              traceability, recorded_at, recorded_by)
+SELECT id, reference_certificate, reference_due_date, reference_uncertainty_deg, traceability, updated_at, NULL
+FROM stands ORDER BY id;
+
+CREATE TABLE stand_trend_acknowledgements (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    stand_id TEXT NOT NULL REFERENCES stands(id),
+    run_id INTEGER REFERENCES runs(id),
+    at TEXT NOT NULL,
+    by TEXT NOT NULL,
+    reason TEXT NOT NULL CHECK (length(trim(reason)) > 0),
+    rebaseline INTEGER NOT NULL DEFAULT 0 CHECK (rebaseline IN (0, 1))
+);
+CREATE INDEX stand_trend_acknowledgements_stand ON stand_trend_acknowledgements(stand_id, id);
+{_append_only("stand_trend_acknowledgements")}
+
+-- a run's certificates and a stand's (the runs view, the health chart and its cache key) without a table scan
+CREATE INDEX certificates_run ON certificates(run_id, id);
+CREATE INDEX certificates_stand ON certificates(stand_id, id);
+"""
 
 MIGRATIONS: list[Migration] = [
     Migration(1, "initial schema: stands, probes, runs, journal, readings, solutions, certificates, users, audit",
@@ -43,6 +83,8 @@ MIGRATIONS: list[Migration] = [
                  "(session or bearer) and an expiry", SCHEMA_V3_USERS_TOKENS),
     Migration(4, "procedures (versioned), each run's procedure and signed-in operator, release states "
                  "awaiting_release and rejected", SCHEMA_V4),
+    Migration(5, "stand reference history (stand_references) and control-chart acknowledgements",
+              SCHEMA_V5_STAND_HISTORY),
 ]
 LATEST_VERSION = MIGRATIONS[-1].version
 

@@ -9,6 +9,7 @@ import { api } from "./api.js";
 import { h, fmt, fmtDate } from "./dom.js";
 import { t } from "./i18n.js";
 import { toast, navigate, session } from "./app.js";
+import { standCardHealth } from "./stand.js";
 
 const POLL_MS = 2000;
 const SCAN_MAX_GAP_MS = 40;  // keystrokes closer than this come from a scanner, not a hand
@@ -62,6 +63,7 @@ function standCard(status, chosen, canRun, onSelect) {
   run ? h("p", { class: "muted" }, t("stand.runLine", { probe: run.probe_serial, operator: run.operator,
     done: run.poses_done, total: run.poses_total ?? "?" })) : null,
   status.overdue ? h("p", { class: "bad" }, t("stand.overdue")) : null,
+  standCardHealth(status),  // last result, when, and out of control (stand.js)
   status.reachable === false ? h("p", { class: "bad" }, t("stand.unreachableHint", { stand: status.name })) : null,
   h("div", { class: "row end" },
     status.active_run_id

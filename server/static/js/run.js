@@ -8,6 +8,7 @@ import { h, fmt, fmtDuration, fmtTime } from "./dom.js";
 import { t } from "./i18n.js";
 import { toast, navigate, session, askReason } from "./app.js";
 import { errorPlots } from "./plots.js";
+import { runHealthNote } from "./stand.js";
 
 const TERMINAL = ["completed", "failed", "aborted"];
 const QUANTITIES = ["inclination", "toolface", "azimuth"];
@@ -392,6 +393,7 @@ export function runView(main, runId) {
     setRemaining(data);
     facts.textContent = t("run.facts", { stand: run.stand_id, probe: run.probe_serial, sequence: run.sequence_name,
       operator: run.operator, started: fmtTime(run.created_at) });
+    facts.after(runHealthNote(run.stand_id, run.id));  // the QA workspace's health flag (stand.js)
     renderPlan(run.plan);
     setState(run.state);
     follow();
