@@ -83,6 +83,10 @@ MESSAGES: dict[str, dict[str, str]] = {
         "en": "Stand {stand} has no reference calibration on record, and procedure {procedure} needs one: an "
               "administrator records the stand's reference certificate.",
         "zh": "标定台 {stand} 没有登记的参考校准证书，而规程 {procedure} 要求有：请管理员登记该标定台的参考证书。"},
+    "stand_out_of_control": {
+        "en": "Stand {stand} is out of control on its health chart and procedure {procedure} refuses new runs until "
+              "QA has reviewed it: call QA. ({reason})",
+        "zh": "标定台 {stand} 的状态控制图失控，规程 {procedure} 在质量人员复核前拒绝新的运行：请联系质量部门。（{reason}）"},
     "release_own_run": {"en": "You started this run: another QA user releases or rejects it.",
                         "zh": "此标定由您发起：须由另一位质量人员放行或驳回。"},
 

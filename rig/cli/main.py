@@ -35,7 +35,7 @@ def expected_errors() -> tuple[type[BaseException], ...]:
     from rig.store.errors import StoreError
     from rig.transport.errors import DeviceError
 
-    return (CommandError, ValueError, OSError, StoreError, DeviceError, RunLocked)
+    return (CommandError, ValueError, OSError, StoreError, DeviceError, RunLocked, ProcedureError)
 
 
 def build_parser() -> argparse.ArgumentParser:

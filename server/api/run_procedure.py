@@ -13,6 +13,7 @@ from rig.procedures import DEFAULT_PROCEDURE, Procedure
 from rig.stations import has_reference_record
 from rig.store import NotFound, get_stand, get_user
 from rig.store.procedures import get_procedure, list_procedures
+from rig.store.trend import stand_blocked
 
 
 def choose_procedure(db, procedure: str | None, sequence: str | None) -> Procedure:
@@ -55,9 +56,14 @@ def _shown(text: str) -> str:
 
 
 def check_stand_for(db, stand_id: str, procedure: Procedure) -> None:
-    """Refuse a stand the procedure may not use: no reference calibration on record (unless allowed)."""
+    """Refuse a stand the procedure may not use: no reference calibration on record (unless allowed), or a
+    stand whose control chart is out of control and not yet acknowledged by QA (when the procedure says so)."""
     if not procedure.allow_unreferenced_stand and not has_reference_record(get_stand(db, stand_id)):
         raise ApiError(409, "stand_unreferenced", stand=stand_id, procedure=procedure.name)
+    if procedure.block_on_out_of_control:
+        blocked = stand_blocked(db, stand_id)
+        if blocked:
+            raise ApiError(409, "stand_out_of_control", stand=stand_id, procedure=procedure.name, reason=blocked)
 
 
 def printed_name(db, user: str) -> str:

@@ -5,15 +5,15 @@ Passwords and tokens are returned once, when made; the store keeps only their ha
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, HTTPException, Request
 
-from rig.store import (StoreError, add_user, audit_entries, create_token, get_user, list_tokens, list_users,
+from rig.store import (StoreError, add_user, create_token, get_user, list_tokens, list_users,
                        revoke_token, set_disabled, set_full_name, write_transaction)
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import declared
-from server.models import AuditEntry, NewToken, NewUser, TokenCreated, TokenInfo, User, UserCreated, UserUpdate
-from server.permissions import ADMIN, AUDIT
+from server.models import NewToken, NewUser, TokenCreated, TokenInfo, User, UserCreated, UserUpdate
+from server.permissions import ADMIN
 
 router = APIRouter(tags=["users"])
 
@@ -91,11 +91,3 @@ def revoke(token_id: int, request: Request, principal: Principal = Depends(requi
         if not revoke_token(db, token_id=token_id):
             raise HTTPException(404, f"no live token {token_id}; GET /api/users/NAME/tokens lists them")
         record(db, principal, "token.revoke", token_id)
-
-
-@router.get("/audit", response_model=list[AuditEntry], responses=declared(401, 403, 422),
-            summary="The audit log, newest first (qa, admin)")
-def audit_log(request: Request, user: str | None = None, action: str | None = None, target: str | None = None,
-              limit: int = Query(100, ge=1, le=1000), principal: Principal = Depends(require(AUDIT))) -> list[dict]:
-    with request_db(request) as db:
-        return audit_entries(db, user=user, action=action, target=target, limit=limit)
