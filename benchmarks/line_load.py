@@ -200,6 +200,14 @@ def make_tokens(server: Server) -> dict[str, str]:
     return tokens
 
 
+def add_procedure(server: Server, qa_token: str, toml: str) -> None:
+    """Record a procedure over the API as QA (201), or accept that this server has it already (409)."""
+    answer = httpx.post(f"{server.url}/api/procedures", json={"toml": toml}, timeout=20,
+                        headers={"Authorization": f"Bearer {qa_token}"})
+    if answer.status_code not in (201, 409):
+        raise RuntimeError(f"adding a procedure: {answer.status_code} {answer.text}")
+
+
 # ----- measuring the server process ---------------------------------------------------------------------
 def process_stats(pid: int) -> dict | None:
     """CPU seconds (utime + stime), RSS and its high-water mark (MiB), threads and open fds of one process."""
@@ -440,9 +448,9 @@ def run_scenario(stands: int, time_scale: float = DEFAULT_TIME_SCALE, rate: floa
             started = time.monotonic()
             run_ids = []
             for stand_id, serial in sorted(hints.items(), key=lambda kv: int(kv[0].split("-")[1])):
-                body = {"stand_id": stand_id, "probe_serial": serial, "sequence": sequence, "operator": "load"}
+                body = {"stand_id": stand_id, "probe_serial": serial, "sequence": sequence}
                 if options:
-                    body["options"] = options
+                    body["options"] = options  # only the operator's own (probe_model): a procedure sets the rest
                 response = client.post("/api/runs", json=body)
                 if response.status_code != 201:
                     raise RuntimeError(f"start on {stand_id}: {response.status_code} {response.text}")

@@ -31,7 +31,21 @@ import line_load  # noqa: E402
 from soak import run_cli  # noqa: E402
 
 SEQUENCE = "yan2017-sphere-12"
-OPTIONS = {"verification": "verify-smoke", "samples_per_pose": 8}
+SAMPLES_PER_POSE = 8
+#: A short procedure QA records for the soak: 12 calibration poses, the 9 of verify-fast, 8 samples a pose.
+PROCEDURE = "soak-short"
+PROCEDURE_TOML = f"""
+name = "{PROCEDURE}"
+version = 1
+description = "soak benchmark: a short calibration"
+calibration = "{SEQUENCE}"
+verification = ["verify-fast"]
+samples_per_pose = {SAMPLES_PER_POSE}
+
+[decision]
+max_inclination_error_deg = 0.2
+max_toolface_error_deg = 0.2
+"""
 DOC = Path(__file__).resolve().parents[1] / "docs" / "benchmarks-soak-server.md"
 ENDED = ("completed", "failed", "aborted")
 PROCESSES = ("api", "engine")
@@ -84,6 +98,7 @@ def soak(runs: int = 200, stands: int = 4, time_scale: float = 200.0, timeout_s:
             health = client.get("/api/health").json()
             pids = {"api": server.process.pid, "engine": health["engine_pid"]}
             serials = {s["stand_id"]: s["probe_serial_hint"] for s in client.get("/api/stands/status").json()}
+            line_load.add_procedure(server, tokens["qa"], PROCEDURE_TOML)
             baseline = settled_sample(pids)
             samples, states = [], {}
             started = time.monotonic()
@@ -92,7 +107,7 @@ def soak(runs: int = 200, stands: int = 4, time_scale: float = 200.0, timeout_s:
                 ids = []
                 for stand_id, serial in sorted(serials.items()):
                     response = client.post("/api/runs", json={"stand_id": stand_id, "probe_serial": serial,
-                                                              "sequence": SEQUENCE, "options": OPTIONS})
+                                                              "procedure": PROCEDURE})
                     if response.status_code != 201:
                         raise RuntimeError(f"start on {stand_id}: {response.status_code} {response.text}")
                     ids.append(response.json()["id"])
@@ -142,8 +157,8 @@ def markdown(result: dict) -> str:
     return f"""# Soak through `rig serve`: {result['runs']} consecutive runs on {result['stands']} stands
 
 `benchmarks/soak_server.py`: `rig serve --simulate {result['stands']} --time-scale {result['time_scale']:g}` (stands
-Modbus TCP, Modbus RTU, ASCII, TCP), each stand running `{SEQUENCE}` + `verify-smoke` (17 poses,
-{OPTIONS['samples_per_pose']} samples a pose) started with POST /api/runs, all stands at once, in rounds waited for
+Modbus TCP, Modbus RTU, ASCII, TCP), each stand running procedure `{PROCEDURE}` (`{SEQUENCE}` + `verify-fast`, 21 poses,
+{SAMPLES_PER_POSE} samples a pose) started with POST /api/runs, all stands at once, in rounds waited for
 over the API. After each round: RSS, open file descriptors and threads of the API process and of its engine
 process, from /proc. (benchmarks/soak.py soaks the engine alone: docs/benchmarks-soak.md.)
 

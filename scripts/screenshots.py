@@ -72,7 +72,7 @@ def shoot(browser, server, size, lang, name, role, hash_) -> Path:
         page.goto(server.url + "/" + hash_)
         page.wait_for_selector("main > *")
         if name == "run-progress":
-            page.wait_for_function("document.querySelectorAll('.tile.done').length >= 14", timeout=30000)
+            page.wait_for_function("() => document.querySelectorAll('.tile.done').length >= 14", timeout=30000)
             page.wait_for_selector("#current-pose:not([hidden])")
         elif name.startswith("run-"):
             page.wait_for_selector("#verdict")

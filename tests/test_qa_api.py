@@ -114,7 +114,9 @@ def test_pdf_in_english_has_labelled_verification_readings_and_a_model_line(serv
     text = "\n".join(pages)
     assert "Calibration readings" in text and "Verification readings" in text
     assert "model -:" not in text and re.search(r"model: \S", text)
-    assert "REVOKED" not in text and "SUPERSEDED" not in text
+    # the shared run's certificate may have been reissued by another test: the stamp follows its status now
+    status = server.get(f"/api/certificates/{cert['id']}", "operator").json()["status"]
+    assert ("REVOKED" in text) == (status == "revoked") and ("SUPERSEDED" in text) == (status == "superseded")
     assert server.get(f"/api/certificates/{cert['id']}/pdf", "operator", params={"lang": "fr"}).status_code == 422
 
 

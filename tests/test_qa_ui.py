@@ -84,7 +84,7 @@ def test_runs_link_to_certificates_and_back(server, finished_run, browser):
     page.goto(f"{server.url}/#/audit")
     page.select_option("#audit-action", "run.start")
     page.click("#audit-search")
-    page.wait_for_function("[...document.querySelectorAll('#audit-table tbody tr')].length > 0 && "
+    page.wait_for_function("() => [...document.querySelectorAll('#audit-table tbody tr')].length > 0 && "
                            "[...document.querySelectorAll('#audit-table tbody td.mono')].every((td, i) => "
                            "i % 2 === 1 || td.textContent === 'run.start')")
     assert page.errors == []

@@ -57,7 +57,7 @@ def sign_in(page, server, role: str) -> None:
 
 def set_language(page, code: str) -> None:
     page.click(f'[data-lang="{code}"]')
-    page.wait_for_function(f"document.documentElement.lang === '{'zh-CN' if code == 'zh' else 'en'}'")
+    page.wait_for_function(f"() => document.documentElement.lang === '{'zh-CN' if code == 'zh' else 'en'}'")
 
 
 def wait_idle(server, stand: str, timeout_s: float = 30.0) -> None:
