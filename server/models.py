@@ -150,6 +150,8 @@ class StandStatus(BaseModel):
 
 
 class StandUpdate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     name: str | None = Field(default=None, min_length=1, max_length=200)
     model: str | None = Field(default=None, max_length=200)
     reference_certificate: str | None = Field(default=None, max_length=200)
@@ -272,6 +274,8 @@ class RunStarted(BaseModel):
 
 
 class AbortRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     reason: str | None = Field(default=None, max_length=1000,
                                description="why the run is aborted: goes into the run's journal and the audit")
 
@@ -372,6 +376,8 @@ class CertificateDetail(CertificateSummary):
 
 
 class Reason(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     reason: str = Field(min_length=3, max_length=1000, description="why: goes into the record")
 
 
