@@ -70,6 +70,8 @@ class Station:
     record: dict = field(default_factory=dict)  # columns of the stands table
     options: dict = field(default_factory=dict)  # driver options (map, unit, commands, timeout...)
     motion: dict = field(default_factory=dict)  # the axes' speeds and accelerations, if not the TX-3S defaults
+    #: The procedures an operator may run on this stand (names); empty: any procedure QA has recorded.
+    procedures: tuple[str, ...] = ()
 
     def motion_profile(self) -> MotionProfile:
         return profile_from_config(self.motion, f"stand {self.id}: motion")
@@ -118,7 +120,7 @@ def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]
             raise StationsError(f"{path}: stand {stand_id} is a bare URL (the old devices-file format); {CONVERT_HINT}")
         if not isinstance(entry, dict) or not entry.get("url") or (need_probe and not entry.get("probe")):
             raise StationsError(f"{path}: stand {stand_id} needs both 'url' (the stand) and 'probe' (its probe's line)")
-        allowed = ("url", "probe", "probe_format", "motion", *RECORD_KEYS, *DRIVER_OPTIONS)
+        allowed = ("url", "probe", "probe_format", "motion", "procedures", *RECORD_KEYS, *DRIVER_OPTIONS)
         for key in entry:
             if key not in allowed:
                 raise StationsError(f"{path}: [stands.{stand_id}]: unknown key {key!r}; the keys are "
@@ -148,8 +150,12 @@ def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]
         probe = entry.get("probe", "")
         if "probe_format" in entry:
             probe = probe_url_with_format(path, stand_id, probe, entry["probe_format"])
+        procedures = entry.get("procedures", [])
+        if not isinstance(procedures, list) or not all(isinstance(name, str) and name for name in procedures):
+            raise StationsError(f"{path}: stand {stand_id}: procedures must be a list of procedure names, "
+                                f"not {procedures!r:.60}")
         station = Station(stand_id, _url_from_folder(entry["url"], folder), probe, record, options,
-                          entry.get("motion") or {})
+                          entry.get("motion") or {}, tuple(procedures))
         try:
             station.motion_profile()
         except ValueError as error:

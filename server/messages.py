@@ -87,6 +87,9 @@ MESSAGES: dict[str, dict[str, str]] = {
         "en": "Stand {stand} is out of control on its health chart and procedure {procedure} refuses new runs until "
               "QA has reviewed it: call QA. ({reason})",
         "zh": "标定台 {stand} 的状态控制图失控，规程 {procedure} 在质量人员复核前拒绝新的运行：请联系质量部门。（{reason}）"},
+    "procedure_not_allowed_on_stand": {
+        "en": "Procedure {procedure} is not run on stand {stand}; this stand runs {procedures}.",
+        "zh": "标定台 {stand} 不执行规程 {procedure}；此标定台执行：{procedures}。"},
     "release_own_run": {"en": "You started this run: another QA user releases or rejects it.",
                         "zh": "此标定由您发起：须由另一位质量人员放行或驳回。"},
 

@@ -146,6 +146,8 @@ class StandStatus(BaseModel):
     moving: bool | None = None
     alarms: list[str] = []
     reachable: bool | None = Field(default=None, description="None: not polled (a run owns the stand)")
+    procedures: list[str] = Field(default_factory=list, description="the procedures an operator may run on this "
+                                                                    "stand (its stations entry); empty: any")
     error: str | None = None
 
 

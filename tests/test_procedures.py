@@ -298,3 +298,74 @@ def test_cli_overrides_make_an_engineering_run(tmp_path):
     assert body["engineering_run"]["note"] == "engineering run: procedure overridden"
     assert body["engineering_run"]["overrides"] == {"verification": "verify-smoke", "samples_per_pose": 16,
                                                      "sequence": "yan2017-sphere-12"}
+
+
+# ----- a designed procedure, stands that run only some procedures, and the operator's form ---------------------
+def test_the_fast_procedure_runs_through_the_api(own_server):
+    server = own_server
+    listed = {p["name"]: p for p in server.get("/api/procedures", "operator").json()}
+    assert listed["yan2017-fast"]["run_options"]["adaptive_sampling"] is True
+    response = start(server, stand="sim-2", procedure="yan2017-fast")
+    assert response.status_code == 201, response.text
+    run = server.wait_for_run(response.json()["id"], timeout_s=90)
+    assert run["state"] == "completed" and run["procedure"]["name"] == "yan2017-fast"
+    assert run["sequence_name"] == "yan2017-fast" and run["options"]["adaptive_sampling"] is True
+    certificate = server.get(f"/api/certificates/{run['certificates'][0]['id']}", "qa").json()["certificate"]
+    assert certificate["procedure"]["name"] == "yan2017-fast" and certificate["engineering_run"] is None
+    assert certificate["verification"]["sequence"] == "verify-fast"
+
+
+def test_a_stations_entry_names_the_procedures_its_stand_runs(tmp_path):
+    from rig.stations import StationsError, load_stations
+    from server.api.run_procedure import check_stand_for
+    from server.errors import ApiError
+
+    stations = tmp_path / "stations.toml"
+    stations.write_text('[stands.line-1]\nurl = "modbus-tcp://127.0.0.1:1502"\nprobe = "socket://127.0.0.1:1503"\n'
+                        'reference_certificate = "NIM-1"\nprocedures = ["yan2017-fast"]\n')
+    (station,) = load_stations(stations)
+    assert station.procedures == ("yan2017-fast",)
+    production = procedures.parse((procedures.search_path()[0] / "yan2017-production.toml").read_bytes())
+    db_path = tmp_path / "rig.db"
+    from rig.store import open_db, upsert_stand
+    db = open_db(db_path)
+    upsert_stand(db, "line-1", name="line 1", reference_certificate="NIM-1")
+    with pytest.raises(ApiError) as refused:
+        check_stand_for(db, "line-1", production, station.procedures)
+    assert refused.value.status_code == 409 and refused.value.code == "procedure_not_allowed_on_stand"
+    check_stand_for(db, "line-1", production, ())  # no list: any procedure
+    db.close()
+    stations.write_text(stations.read_text().replace('procedures = ["yan2017-fast"]', 'procedures = "yan2017-fast"'))
+    with pytest.raises(StationsError, match="list of procedure names"):
+        load_stations(stations)
+
+
+def test_the_operator_picks_a_procedure_and_the_form_names_the_signed_in_user(own_server):
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    from tests.ui_fixtures import chromium_available, launch, sign_in, wait_idle
+
+    if not chromium_available():
+        pytest.skip("no Chromium")
+    server = own_server
+    server.rig("users", "set", "operator", "--full-name", "Olga Petrova")
+    wait_idle(server, "sim-1")
+    with playwright_api.sync_playwright() as p:
+        browser = launch(p)
+        try:
+            page = browser.new_page(viewport={"width": 1024, "height": 768})
+            sign_in(page, server, "operator")
+            page.goto(f"{server.url}/#/operator/sim-1")
+            page.wait_for_selector("#procedure option[value='yan2017-fast']", state="attached")
+            assert page.locator("input#operator").count() == 0  # not typed: it is whoever is signed in
+            assert page.locator("#operator").inner_text() == "Olga Petrova"
+            assert page.locator("#procedure").input_value() == "yan2017-production"
+            page.select_option("#procedure", "yan2017-fast")
+            page.fill("#serial", server.probe_serials["sim-1"])
+            page.click("#start")
+            page.wait_for_url("**/#/run/*")
+            run_id = int(page.url.rsplit("/", 1)[-1])
+        finally:
+            browser.close()
+    run = server.wait_for_run(run_id, timeout_s=90)
+    assert run["procedure"]["name"] == "yan2017-fast" and run["operator"] == "Olga Petrova"
+    assert run["operator_user"] == "operator"

@@ -55,9 +55,13 @@ def _shown(text: str) -> str:
     return repr(cleaned)
 
 
-def check_stand_for(db, stand_id: str, procedure: Procedure) -> None:
+def check_stand_for(db, stand_id: str, procedure: Procedure, allowed: tuple[str, ...] = ()) -> None:
     """Refuse a stand the procedure may not use: no reference calibration on record (unless allowed), or a
-    stand whose control chart is out of control and not yet acknowledged by QA (when the procedure says so)."""
+    stand whose control chart is out of control and not yet acknowledged by QA (when the procedure says so), or
+    a procedure the stand's stations entry does not list (``allowed``; empty: any)."""
+    if allowed and procedure.name not in allowed:
+        raise ApiError(409, "procedure_not_allowed_on_stand", stand=stand_id, procedure=procedure.name,
+                       procedures=list(allowed))
     if not procedure.allow_unreferenced_stand and not has_reference_record(get_stand(db, stand_id)):
         raise ApiError(409, "stand_unreferenced", stand=stand_id, procedure=procedure.name)
     if procedure.block_on_out_of_control:

@@ -59,7 +59,7 @@ def start(body: RunStart, request: Request, principal: Principal = Depends(requi
         raise ApiError(403, "operator_not_signed_in_user", user=principal.name)
     with request_db(request) as db:
         procedure = choose_procedure(db, body.procedure, body.sequence)
-        check_stand_for(db, body.stand_id, procedure)
+        check_stand_for(db, body.stand_id, procedure, runtime.stations[body.stand_id].procedures)
         operator = printed_name(db, principal.name)
     check_probe_on_stand(runtime, body.stand_id, body.probe_serial)  # the right probe, before any record exists
     options = {**runtime.run_defaults(), **procedure.options(), **requested}

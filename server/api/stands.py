@@ -105,7 +105,8 @@ def stand_status(db, runtime, row: dict) -> dict:
     run_id = row.get("active_run_id")
     status = {"stand_id": stand_id, "name": row["name"], "active_run_id": run_id, "state": "idle", "run": None,
               "probe_serial_hint": runtime.probe_hints.get(stand_id), "overdue": bool(row.get("overdue")),
-              "reference_due_date": row.get("reference_due_date"), "last_pose": None}
+              "reference_due_date": row.get("reference_due_date"), "last_pose": None,
+              "procedures": list(runtime.stations[stand_id].procedures) if stand_id in runtime.stations else []}
     last = runtime.monitor.last_pose(stand_id) if runtime.monitor else None
     if run_id is not None:
         run = run_state(db, run_id)

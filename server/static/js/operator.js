@@ -14,6 +14,7 @@ import { standCardHealth } from "./stand.js";
 const POLL_MS = 2000;
 const SCAN_MAX_GAP_MS = 40;  // keystrokes closer than this come from a scanner, not a hand
 const SERIAL_MAX_LENGTH = 64;
+const DEFAULT_PROCEDURE = "yan2017-production";
 const STAND_KEY = "rig.stand";  // this terminal's stand, remembered across visits
 const CONTROL_CHARACTERS = /[\u0000-\u001f\u007f-\u009f]/;
 
@@ -105,8 +106,13 @@ export function operatorView(main, standFromRoute = null) {
   const serialError = h("p", { class: "bad note", id: "serial-error", role: "alert", hidden: true });
   const scannedBadge = h("span", { class: "badge scanned", hidden: true }, t("start.scanned"));
   const hint = h("div", { class: "hint-row" });
-  const sequenceSelect = h("select", { id: "sequence", name: "sequence" });
-  const operator = h("input", { id: "operator", name: "operator", value: me.name, maxlength: "100" });
+  // The procedure (QA's: what is measured, how it is judged) from those the chosen stand runs; the operator is
+  // whoever is signed in, as the certificate will name them: shown, not typed.
+  const procedureSelect = h("select", { id: "procedure", name: "procedure" });
+  const procedureNote = h("small", { class: "muted", id: "procedure-note" });
+  const operator = h("output", { id: "operator", class: "operator-name" }, me.full_name || me.name);
+  let procedures = [];
+  let procedureIds = null;
   const startError = h("p", { class: "bad note", id: "start-error", role: "alert", hidden: true });
   const submit = h("button", { type: "submit", class: "primary big", id: "start" }, t("start.submit"));
 
@@ -118,8 +124,8 @@ export function operatorView(main, standFromRoute = null) {
       h("small", { class: "muted", id: "serial-help" }, t("start.serialHint"))),
     serialError,
     hint,
-    h("label", {}, h("span", {}, t("start.sequence")), sequenceSelect),
-    h("label", {}, h("span", {}, t("start.operator")), operator),
+    h("label", {}, h("span", {}, t("start.procedure")), procedureSelect, procedureNote),
+    h("div", { class: "field" }, h("span", {}, t("start.operator")), operator),
     startError,
     submit)
     : h("div", { class: "card start-form", id: "start-form-readonly" },
@@ -156,6 +162,25 @@ export function operatorView(main, standFromRoute = null) {
     if (standSelect.value !== (known ? chosen : "")) standSelect.value = known ? chosen : "";
   }
 
+  /** The procedures the chosen stand runs (its stations entry's list; all of them when it has none). */
+  function renderProcedures() {
+    const status = chosenStatus();
+    const allowed = status && status.procedures && status.procedures.length ? status.procedures : null;
+    const offered = procedures.filter((p) => !p.problem && (!allowed || allowed.includes(p.name)));
+    const ids = offered.map((p) => `${p.name}@${p.version}`).join("\n");
+    if (ids !== procedureIds) {
+      procedureIds = ids;
+      const previous = procedureSelect.value;
+      procedureSelect.replaceChildren(...offered.map((p) => h("option", { value: p.name },
+        t("start.procedureOption", { name: p.name, version: p.version }))));
+      const keep = offered.find((p) => p.name === previous) || offered.find((p) => p.name === DEFAULT_PROCEDURE)
+        || offered[0];
+      if (keep) procedureSelect.value = keep.name;
+    }
+    const current = offered.find((p) => p.name === procedureSelect.value);
+    procedureNote.textContent = current ? current.description || "" : t("start.noProcedure");
+  }
+
   function renderHint() {
     const status = chosenStatus();
     hint.replaceChildren();
@@ -175,13 +200,15 @@ export function operatorView(main, standFromRoute = null) {
     const blocked = standProblem(chosenStatus());
     standNote.hidden = !blocked;
     standNote.textContent = blocked || "";
-    submit.disabled = starting || !chosenStatus() || Boolean(blocked) || Boolean(problem) || !serial.value.trim();
+    submit.disabled = starting || !chosenStatus() || Boolean(blocked) || Boolean(problem) || !serial.value.trim()
+      || !procedureSelect.value;
     return !submit.disabled;
   }
 
   function render() {
     if (canRun) {
       renderOptions();
+      renderProcedures();
       renderHint();
       validate();
     }
@@ -209,7 +236,7 @@ export function operatorView(main, standFromRoute = null) {
     try {
       const run = await api("/runs", { method: "POST", body: {
         stand_id: chosen, probe_serial: serial.value.trim(),
-        sequence: sequenceSelect.value || "yan2017-36", operator: operator.value.trim() || null } });
+        procedure: procedureSelect.value } });
       toast(t("msg.runStarted", { id: run.id }));
       navigate(`#/run/${run.id}`);
     } catch (error) {
@@ -253,11 +280,8 @@ export function operatorView(main, standFromRoute = null) {
   document.addEventListener("keydown", redirectKeys, true);
 
   if (canRun) {
-    api("/sequences?purpose=calibration").then((found) => {
-      sequenceSelect.replaceChildren(...found.map((s) => h("option", { value: s.name },
-        t("start.sequenceOption", { name: s.name, poses: s.poses }))));
-      if (found.some((s) => s.name === "yan2017-36")) sequenceSelect.value = "yan2017-36";
-    }).catch(() => {});
+    api("/procedures").then((found) => { procedures = found; render(); }).catch(() => {});
+    procedureSelect.addEventListener("change", () => { renderProcedures(); validate(); });
     render();
     serial.focus();
   }
