@@ -16,7 +16,7 @@ import pytest
 
 from rig import procedures
 from rig.procedures import ProcedureError
-from tests.api_fixtures import server, start_server  # noqa: F401
+from tests.api_fixtures import finished_run, server, start_server  # noqa: F401
 from tests.runner_fixtures import calibrate_args, rig, sim_process
 
 REPO = Path(__file__).resolve().parents[1]
@@ -369,3 +369,13 @@ def test_the_operator_picks_a_procedure_and_the_form_names_the_signed_in_user(ow
     run = server.wait_for_run(run_id, timeout_s=90)
     assert run["procedure"]["name"] == "yan2017-fast" and run["operator"] == "Olga Petrova"
     assert run["operator_user"] == "operator"
+
+
+def test_runs_are_found_by_any_part_of_the_serial_or_the_operator_in_any_case(server, finished_run):
+    serial = finished_run["probe_serial"]
+    for query in (serial.lower(), serial[:4].lower(), serial[2:].upper()):
+        found = server.get("/api/runs", "qa", params={"probe_serial": query}).json()
+        assert finished_run["id"] in [run["id"] for run in found], query
+    assert server.get("/api/runs", "qa", params={"probe_serial": "no-such-probe"}).json() == []
+    by_operator = server.get("/api/runs", "qa", params={"operator": "OPERA"}).json()
+    assert finished_run["id"] in [run["id"] for run in by_operator]

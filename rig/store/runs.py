@@ -292,12 +292,21 @@ def list_runs(db: sqlite_utils.Database, *, stand_id: str | None = None, probe_s
               state: str | list[str] | None = None, operator: str | None = None,
               date_from: str | None = None, date_to: str | None = None,
               limit: int | None = None, offset: int = 0) -> list[dict]:
-    """Runs from view run_status, newest first, filtered. Dates are ISO (date_to inclusive)."""
+    """Runs from view run_status, newest first, filtered. Dates are ISO (date_to inclusive).
+
+    probe_serial and operator match any part of the serial / of the operator's printed or user name, in any
+    case (QA searches with what the label or the person said: "sim0" finds SIM00001); stand_id is exact.
+    """
     clauses, params = [], []
-    for column, value in (("stand_id", stand_id), ("probe_serial", probe_serial), ("operator", operator)):
-        if value is not None:
-            clauses.append(f"{column} = ?")
-            params.append(value)
+    if stand_id is not None:
+        clauses.append("stand_id = ?")
+        params.append(stand_id)
+    if probe_serial is not None:
+        clauses.append("instr(lower(probe_serial), lower(?)) > 0")
+        params.append(probe_serial)
+    if operator is not None:
+        clauses.append("(instr(lower(operator), lower(?)) > 0 OR instr(lower(coalesce(operator_user, '')), lower(?)) > 0)")
+        params += [operator, operator]
     if state is not None:
         states = [state] if isinstance(state, str) else list(state)
         clauses.append(f"state IN ({', '.join('?' for _ in states)})")
