@@ -98,7 +98,8 @@ def write_page(views: list[tuple[str, str]]) -> None:
     lines = ["# The browser UI", "",
              "Every view in both languages at the two sizes a line uses: 1024×768 (the line terminal, touch) and",
              "1440×900. Made by `scripts/screenshots.py` (it starts its own simulated line); do not edit by hand.",
-             "What the views do, and the rules they follow, is in docs/api.md (\"The browser UI\").", ""]
+             "What the views do, and the rules they follow, is in docs/api.md (\"The browser UI\"). The QA",
+             "workspace's views (runs, stand health, audit, admin, fleet) in detail: docs/ui-qa.md", "",]
     for name, caption in views:
         lines += [f"## {caption}", ""]
         for size in SIZES:
@@ -123,7 +124,8 @@ def main() -> int:
         views = [(name, role, caption, hashes[name]) for name, role, caption in FIXED]
         OUT.mkdir(parents=True, exist_ok=True)
         for old in OUT.glob("*.png"):
-            old.unlink()
+            if not old.name.startswith("qa-"):  # the QA workspace's pictures are scripts/qa_screenshots.py's
+                old.unlink()
         with sync_playwright() as p:
             browser = launch(p)
             try:

@@ -35,6 +35,7 @@ max_toolface_error_deg = 0.002
 
 [instructions]
 fail = "Remount the probe and run it again. If it fails a second time, set it aside and call QA."
+fail_zh = "重新安装探管并再次运行。如第二次仍不合格，请将其放在一边并联系质量部门。"
 """
 
 
@@ -87,8 +88,9 @@ def fail_run(server, stand: str = "sim-1") -> dict:
 
 
 def header_views(page) -> list[str]:
-    """The hash of every view in the header's tabs (of the signed-in role)."""
-    return page.eval_on_selector_all("#tabs a[href^='#/']", "links => links.map(a => a.getAttribute('href'))")
+    """The hash of every view in the header's tabs that the signed-in role sees."""
+    return page.eval_on_selector_all("#tabs a[href^='#/']",
+                                     "links => links.filter(a => !a.hidden).map(a => a.getAttribute('href'))")
 
 
 def page_overflow(page) -> dict:

@@ -5,7 +5,7 @@
 
 import { api } from "./api.js";
 import { h, fmt, fmtDuration, fmtTime } from "./dom.js";
-import { t } from "./i18n.js";
+import { lang, t } from "./i18n.js";
 import { toast, navigate, session, askReason } from "./app.js";
 import { errorPlots } from "./plots.js";
 import { runHealthNote } from "./stand.js";
@@ -282,8 +282,11 @@ export function runView(main, runId) {
   }
 
   function nextSteps(passed) {
-    const instructions = run?.procedure?.instructions || run?.instructions || run?.options?.instructions || null;
-    if (state === "completed" && instructions && instructions[passed ? "pass" : "fail"]) return instructions[passed ? "pass" : "fail"];
+    // the procedure's own text (QA's), in the chosen language where the procedure gives one (pass_zh, fail_zh)
+    const instructions = run?.instructions || null;
+    const kind = passed ? "pass" : "fail";
+    const text = instructions && (instructions[`${kind}_${lang()}`] || instructions[kind]);
+    if (state === "completed" && text) return text;
     if (state === "completed") return passed ? t("verdict.nextPass") : t("verdict.nextFail");
     return state === "aborted" ? t("verdict.nextAborted") : t("verdict.nextFailed");
   }
