@@ -319,7 +319,7 @@ def main(argv=None) -> int:
              "40 °/s²; toolface 30 °/s, 60 °/s², on cables), dwell 0.2 s, the probe at 100 Hz; measured: `rig calibrate` "
              f"on `rig sim` at time scale {MEASURED_TIME_SCALE:g} over Modbus TCP, creation to completion. Accuracy: "
              f"{args.probes} simulated probes the designs never saw, each calibrated {DRAWS} times (its own draw of "
-             "pose errors and noise each time; means over all of them), readings in m/s² (g0 {G0_MS2}), an unmodelled "
+             f"pose errors and noise each time; means over all of them), readings in m/s² (g0 {G0_MS2}), an unmodelled "
              f"cross-axis term up to {CROSS_AXIS_MAX_G * 1e3:g} mg, stand pose error σ {STAND_SIGMA_DEG}°.", "",
              "| calibration + verification | poses | readings a pose | motion s | dwell s | settle s | sampling s | "
              "model total s (real speed) | × default | measured s at ×10 (×10) | × default | Fig. 4a max incl. err ° "
