@@ -26,10 +26,6 @@ REPO = Path(__file__).resolve().parents[1]
 DEPLOY = REPO / "deploy"
 UNITS = ("rig.service", "rig-backup.service", "rig-backup.timer")
 INSTALLED_RIG = "/opt/rig/venv/bin/rig"
-#: rig serve options the signin work adds (docs/deploy.md uses them). Until it is merged (no
-#: --forwarded-allow-ips) the test of rig.service's command is an expected failure; after, a strict test.
-PENDING_SERVE_OPTIONS = {"--forwarded-allow-ips", "--secure-cookies"}
-
 
 def unit_value(unit: str, key: str) -> str:
     values = re.findall(rf"^{key}=(.*)$", (DEPLOY / unit).read_text(), flags=re.MULTILINE)
@@ -70,9 +66,6 @@ def test_the_units_run_real_rig_commands_where_the_data_is():
     assert serve[:3] == ["serve", "--host", "127.0.0.1"], serve
     parsed, extra = parser.parse_known_args(serve)
     assert parsed.stations == "/etc/rig/stations.toml" and parsed.db is None  # the data: the working directory
-    unknown = {arg for arg in extra if arg.startswith("-")}
-    if "--forwarded-allow-ips" in unknown and unknown <= PENDING_SERVE_OPTIONS:  # before the signin work is in
-        pytest.xfail(f"rig serve does not have {', '.join(sorted(unknown))} yet (the signin work adds them)")
     assert not extra, f"rig.service runs `rig {' '.join(serve)}`, which rig does not accept: {extra}"
 
 
