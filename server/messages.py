@@ -187,6 +187,8 @@ WORDS: dict[str, dict[str, str]] = {
     "state.aborted": {"en": "aborted", "zh": "已中止"},
     "state.failed": {"en": "failed", "zh": "失败"},
     "state.completed": {"en": "completed", "zh": "已完成"},
+    "state.awaiting_release": {"en": "awaiting QA's release", "zh": "待质量放行"},
+    "state.rejected": {"en": "rejected by QA", "zh": "已被质量驳回"},
     "role.operator": {"en": "operator", "zh": "操作员"},
     "role.qa": {"en": "qa", "zh": "质检"},
     "role.admin": {"en": "admin", "zh": "管理员"},

@@ -379,3 +379,29 @@ def test_runs_are_found_by_any_part_of_the_serial_or_the_operator_in_any_case(se
     assert server.get("/api/runs", "qa", params={"probe_serial": "no-such-probe"}).json() == []
     by_operator = server.get("/api/runs", "qa", params={"operator": "OPERA"}).json()
     assert finished_run["id"] in [run["id"] for run in by_operator]
+
+
+def test_the_run_page_says_a_run_waits_for_qa(own_server):
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    from tests.ui_fixtures import chromium_available, launch, sign_in, wait_idle
+
+    if not chromium_available():
+        pytest.skip("no Chromium")
+    server = own_server
+    server.post("/api/procedures", "qa", json={"toml": QUICK_QA})  # 201, or 409 when an earlier test added it
+    wait_idle(server, "sim-1")
+    response = start(server, stand="sim-1", procedure="quick-qa-release")
+    assert response.status_code == 201, response.text
+    run_id = response.json()["id"]
+    assert wait_state(server, run_id, ("awaiting_release", "failed"))["state"] == "awaiting_release"
+    with playwright_api.sync_playwright() as p:
+        browser = launch(p)
+        try:
+            page = browser.new_page(viewport={"width": 1024, "height": 768})
+            sign_in(page, server, "operator")
+            page.goto(f"{server.url}/#/run/{run_id}")
+            page.wait_for_selector("#verdict")
+            assert page.locator(".verdict-word").inner_text() == "Awaiting QA release"
+            assert "QA reviews the result" in page.locator("#next-steps").inner_text()
+        finally:
+            browser.close()

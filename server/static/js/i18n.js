@@ -17,6 +17,7 @@ const STRINGS = {
     "start.scanned": "Scanned", "start.useHint": "Use",
     "state.queued": "Queued", "state.running": "Running", "state.paused": "Paused", "state.suspended": "Suspended",
     "state.aborted": "Aborted", "state.failed": "Failed", "state.completed": "Completed", "state.idle": "Idle",
+    "state.awaiting_release": "Awaiting QA release", "state.rejected": "Rejected by QA",
     "run.title": "Run", "run.poses": "Poses", "run.eta": "Time left", "run.pause": "Pause", "run.resume": "Resume",
     "run.abort": "Abort", "run.abortConfirm": "Abort this run? The stand stops and the run cannot be continued.",
     "run.back": "All stands", "run.current": "Current pose", "run.stage.moving": "Moving",
@@ -60,6 +61,7 @@ const STRINGS = {
     "start.scanned": "已扫描", "start.useHint": "使用",
     "state.queued": "排队中", "state.running": "运行中", "state.paused": "已暂停", "state.suspended": "已挂起",
     "state.aborted": "已中止", "state.failed": "失败", "state.completed": "已完成", "state.idle": "空闲",
+    "state.awaiting_release": "待质量放行", "state.rejected": "已被质量驳回",
     "run.title": "运行", "run.poses": "位置", "run.eta": "剩余时间", "run.pause": "暂停", "run.resume": "继续",
     "run.abort": "中止", "run.abortConfirm": "中止此次运行？标定台将停止，运行无法继续。",
     "run.back": "全部标定台", "run.current": "当前位置", "run.stage.moving": "转动中",
@@ -136,6 +138,8 @@ const STATION = {
     "verdict.nextFail": "Remount the probe and run it again. If it fails a second time, set it aside and call QA.",
     "verdict.nextFailed": "Fix what the reason above says, then start the probe again.",
     "verdict.nextAborted": "Remount the probe if needed and start it again when ready.",
+    "verdict.nextAwaitingRelease": "The probe is measured; QA reviews the result and releases its certificate. Take the probe off the stand and keep it with its run number.",
+    "verdict.nextRejected": "QA rejected this run (the reason is above). Set the probe aside and ask QA what to do.",
   },
   zh: {
     "nav.language": "语言",
@@ -182,6 +186,8 @@ const STATION = {
     "verdict.nextFail": "重新安装探管并再次运行。如第二次仍不合格，请将其放在一边并联系质检。",
     "verdict.nextFailed": "按上面的原因排除问题，然后重新开始该探管。",
     "verdict.nextAborted": "如有需要请重新安装探管，准备好后重新开始。",
+    "verdict.nextAwaitingRelease": "探管已测量完毕；由质量部门复核结果并放行证书。请将探管从标定台取下，并与其运行编号放在一起。",
+    "verdict.nextRejected": "质量部门驳回了此次运行（原因见上）。请将探管放在一边并询问质量部门如何处理。",
   },
 };
 for (const code of Object.keys(STATION)) Object.assign(STRINGS[code], STATION[code]);

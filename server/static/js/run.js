@@ -288,6 +288,8 @@ export function runView(main, runId) {
     const text = instructions && (instructions[`${kind}_${lang()}`] || instructions[kind]);
     if (state === "completed" && text) return text;
     if (state === "completed") return passed ? t("verdict.nextPass") : t("verdict.nextFail");
+    if (state === "awaiting_release") return t("verdict.nextAwaitingRelease");
+    if (state === "rejected") return t("verdict.nextRejected");
     return state === "aborted" ? t("verdict.nextAborted") : t("verdict.nextFailed");
   }
 
