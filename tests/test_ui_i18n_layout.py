@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from tests.api_fixtures import server  # noqa: F401
-from tests.ui_fixtures import (LANGUAGES, SIZES, chromium_available, completed_run, fail_run, header_views, launch,
+from tests.ui_fixtures import (browser,  # noqa: F401
+                               LANGUAGES, SIZES, chromium_available, completed_run, fail_run, header_views,
                                page_overflow, sign_in, small_targets, wait_idle)
 
 STATIC = Path(__file__).resolve().parents[1] / "server" / "static"
@@ -83,16 +84,6 @@ def used_keys() -> tuple[set[str], set[str]]:
 
 playwright_api = pytest.importorskip("playwright.sync_api")
 needs_browser = pytest.mark.skipif(not chromium_available(), reason="needs Debian's chromium (scripts/setup installs it)")
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        chromium = launch(p)
-        try:
-            yield chromium
-        finally:
-            chromium.close()
 
 
 @needs_browser

@@ -12,20 +12,10 @@ import time
 import pytest
 
 from tests.api_fixtures import server  # noqa: F401
-from tests.ui_fixtures import chromium_available, fail_run, launch, set_language, sign_in, wait_idle
+from tests.ui_fixtures import browser, chromium_available, fail_run, set_language, sign_in, wait_idle  # noqa: F401
 
 playwright_api = pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not chromium_available(), reason="needs Debian's chromium (scripts/setup installs it)")
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        chromium = launch(p)
-        try:
-            yield chromium
-        finally:
-            chromium.close()
 
 
 @pytest.fixture

@@ -11,6 +11,8 @@ import re
 import time
 from pathlib import Path
 
+import pytest
+
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -37,6 +39,18 @@ max_toolface_error_deg = 0.002
 fail = "Remount the probe and run it again. If it fails a second time, set it aside and call QA."
 fail_zh = "重新安装探管并再次运行。如第二次仍不合格，请将其放在一边并联系质量部门。"
 """
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless Chromium for a test module (Debian's, started with the flags this machine needs)."""
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    with playwright_api.sync_playwright() as p:
+        chromium = launch(p)
+        try:
+            yield chromium
+        finally:
+            chromium.close()
 
 
 def launch(playwright):
