@@ -27,6 +27,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from rig.store import BEARER, SESSION, audit, user_for_token
 from server.db import cached_db
+from server.errors import ApiError
 from server.permissions import permissions_of
 
 SESSION_COOKIE = "rig_session"
@@ -83,8 +84,6 @@ def current_principal(request: Request,
     with cached_db(runtime.db_path) as db:
         principal = _principal_for(db, token, via, runtime.settings.session_max_age_s)
     if principal is None:
-        from server.errors import ApiError  # server.errors imports this module's neighbours; keep it lazy
-
         raise ApiError(401, "token_invalid" if via == "token" else "session_ended",
                        headers={"WWW-Authenticate": "Bearer"})
     return principal

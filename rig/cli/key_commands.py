@@ -16,6 +16,7 @@ from rig import store
 from rig.certificates import keyring, signing
 from rig.certificates import laboratory as lab
 from rig.cli.audit import audit_cli, cli_actor
+from rig.cli.options import db_parent
 from rig.cli.errors import CommandError
 from rig.cli.printing import escape, json_text
 from rig.store import keys as key_table
@@ -23,10 +24,7 @@ from rig.store.laboratory import set_laboratory
 
 
 def _db_parent() -> argparse.ArgumentParser:
-    parent = argparse.ArgumentParser(add_help=False)
-    parent.add_argument("--db", default=None, help="database file (default: $RIG_DB, else calibrations.db at the "
-                                                   "repo root); the key folder is $RIG_KEY_DIR, else .rig/ beside it")
-    return parent
+    return db_parent("; the key folder is $RIG_KEY_DIR, else .rig/ beside it")
 
 
 def register(subparsers) -> None:

@@ -13,13 +13,14 @@ from pathlib import Path
 from rig import store
 from rig.cli.audit import audit_cli, cli_actor
 from rig.cli.errors import CommandError
+from rig.cli.options import db_parent
 from rig.cli.printing import escape
 from rig.store.procedures import (add_procedure_version, get_procedure, list_procedures, procedure_versions,
                                   sync_shipped)
 
 
 def register(subparsers) -> None:
-    db = argparse_db()
+    db = db_parent()
     procedures = subparsers.add_parser("procedures", help="the calibration procedures: list, show, add a version")
     actions = procedures.add_subparsers(dest="procedures_command", metavar="ACTION")
     procedures.set_defaults(handler=run_list, json=False)
@@ -35,13 +36,6 @@ def register(subparsers) -> None:
     add.add_argument("file")
     add.set_defaults(handler=run_add)
 
-
-def argparse_db():
-    import argparse
-
-    parent = argparse.ArgumentParser(add_help=False)
-    parent.add_argument("--db", default=None, help="database file (default: $RIG_DB, else calibrations.db)")
-    return parent
 
 
 def _open(args):

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from rig import readings_csv, store
 from rig.cli.main import CommandError
+from rig.cli.options import db_parent
 from rig.cli.printing import escape, json_text
 from rig.runner import RunEngine, RunOptions
 from rig.procedures import DEFAULT_PROCEDURE, overrides
@@ -35,9 +36,7 @@ EXIT_PASS, EXIT_ERROR, EXIT_RESULT_FAIL, EXIT_AWAITING_RELEASE = 0, 1, 3, 4
 
 
 def _db_parent() -> argparse.ArgumentParser:
-    parent = argparse.ArgumentParser(add_help=False)
-    parent.add_argument("--db", default=None, help="database file (default: $RIG_DB, else calibrations.db at the repo root)")
-    return parent
+    return db_parent()
 
 
 def register(subparsers) -> None:

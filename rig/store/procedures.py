@@ -46,7 +46,12 @@ def _insert(db, procedure: Procedure, *, source: str, created_by: str) -> None:
 
 
 def get_procedure(db: sqlite_utils.Database, name: str, version: int | None = None) -> Procedure:
-    """A procedure's latest version (or the given one), parsed from the text on record."""
+    """A procedure's latest version (or the given one), parsed from the text on record.
+
+    Only the latest version, the one a new run follows, is checked against its shipped file (refused when
+    the file was changed in place); a given version is its recorded text, whatever the files say now, and
+    reading it costs no file I/O (GET /api/runs/{id} asks for the run's version on every request).
+    """
     if not procedure_files.is_name(name):
         raise NotFound(f"unknown procedure {str(name)[:100]!r}")
     if version is None:
@@ -57,7 +62,7 @@ def get_procedure(db: sqlite_utils.Database, name: str, version: int | None = No
                          [name, int(version)]).fetchone()
     if row is None:
         raise NotFound(f"unknown procedure {name!r}" + (f" version {version}" if version is not None else ""))
-    conflict = _changed_in_place(db, name)
+    conflict = _changed_in_place(db, name) if version is None else None
     if conflict:
         raise ProcedureError(conflict)
     return procedure_files.parse(row[0], f"procedure {name}")
