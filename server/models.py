@@ -303,6 +303,8 @@ class Run(BaseModel):
     poses_done: int
     poses_total: int | None = None
     holds_stand: bool
+    reason_message: str | None = Field(default=None, description="the reason said for people, in the caller's "
+                                                                  "language (no device URLs or program names)")
 
 
 class PlannedPoseOut(BaseModel):
@@ -350,8 +352,6 @@ class CertificateSummary(BaseModel):
 
 
 class RunDetail(Run):
-    reason_message: str | None = Field(default=None, description="the reason said for an operator, in the caller's "
-                                                                  "language (Accept-Language): what to check")
     options: dict[str, Any]
     procedure: ProcedureRef | None = Field(default=None, description="the procedure the run follows (None: an "
                                                                      "engineering run of the runner alone)")

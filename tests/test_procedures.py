@@ -405,3 +405,15 @@ def test_the_run_page_says_a_run_waits_for_qa(own_server):
             assert "QA reviews the result" in page.locator("#next-steps").inner_text()
         finally:
             browser.close()
+
+
+def test_the_runs_list_says_each_reason_in_the_callers_language(server):
+    from tests.ui_fixtures import wait_idle
+
+    wait_idle(server, "sim-2")
+    run_id = start(server, stand="sim-2").json()["id"]
+    server.post(f"/api/runs/{run_id}/abort", "operator", json={"reason": "probe slipped"})
+    server.wait_for_run(run_id)
+    rows = {row["id"]: row for row in server.get("/api/runs", "qa", headers={"Accept-Language": "zh-CN"}).json()}
+    said = rows[run_id]["reason_message"]
+    assert said and "probe slipped" in said and "aborted by" not in said and any("\u4e00" <= ch <= "\u9fff" for ch in said)

@@ -92,8 +92,9 @@ def runs(request: Request, stand_id: str | None = Query(None, max_length=100),
         raise HTTPException(422, f"state {', '.join(unknown)} is not one of {', '.join(RUN_STATES)}")
     date_from, date_to = date_range(date_from, date_to)  # 422 for a reversed range
     with request_db(request) as db:
-        return list_runs(db, stand_id=stand_id, probe_serial=probe_serial, state=state or None, operator=operator,
+        rows = list_runs(db, stand_id=stand_id, probe_serial=probe_serial, state=state or None, operator=operator,
                          date_from=date_from, date_to=date_to, limit=limit, offset=offset)
+    return [{**row, "reason_message": reason_message(request, row)} for row in rows]
 
 
 def _plan(run: dict) -> list[dict]:

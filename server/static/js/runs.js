@@ -27,7 +27,8 @@ function runsTable(runs, certificates) {
         h("td", {}, h("a", { href: `#/run/${run.id}`, class: "mono run-link" }, `#${run.id}`)),
         h("td", {}, h("a", { href: `#/stand/${run.stand_id}` }, run.stand_id)),
         h("td", { class: "mono" }, run.probe_serial), h("td", {}, run.operator),
-        h("td", { title: run.reason || "" }, stateBadge(run.state), run.reason && run.state !== "completed" ? h("div", { class: "muted small" }, run.reason) : null),
+        h("td", {}, stateBadge(run.state), run.reason_message && run.state !== "completed"
+          ? h("div", { class: "muted small" }, run.reason_message) : null),
         h("td", {}, fmtTime(run.created_at)),
         h("td", {}, ["aborted", "failed", "completed"].includes(run.state) ? fmtTime(run.state_at) : "–"),
         h("td", {}, `${run.poses_done}/${run.poses_total ?? "?"}`),
