@@ -90,7 +90,7 @@ class Server:
 def start_sim(stands: int, time_scale: float, protocols: str, seed: int, tmp: Path, nice: int = 0) -> tuple:
     """`rig sim` in a process of its own and a stations file for its stands: (process, endpoints, path).
     ``nice``: its scheduling priority (negative needs root): real stands have CPUs of their own."""
-    from rig.stations import simulated_stations
+    from rig.runner.stations import simulated_stations
 
     niced = ["nice", "-n", str(nice)] if nice else []
     process = subprocess.Popen([*niced, *RIG, "sim", "--stands", str(stands), "--modbus-port", "0", "--time-scale",

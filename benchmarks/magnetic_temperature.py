@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.magnetic import (
     DEFAULT_DIP_DEG,
     DEFAULT_FIELD_NT,

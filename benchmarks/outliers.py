@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.frames import field_vector, gravity_vector
 from rig.calibration.magnetic import DEFAULT_DIP_DEG, DEFAULT_FIELD_NT, fit_magnetometer_at_angles
 from rig.calibration.models import MAG12, YAN2017

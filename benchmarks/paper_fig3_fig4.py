@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks_index import rebuild
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.models import MODELS, YAN2017
 from rig.calibration.simprobe import SAMPLE_NOISE_G, STAND_POSE_SIGMA_DEG, SimulatedProbe, simulate_mean_readings
 from rig.calibration.solver import fit_at_angles

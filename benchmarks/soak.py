@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks_index, al
 from rig import store  # noqa: E402
 from rig.runner import RunEngine  # noqa: E402
 from rig.sim import SimulatedLine  # noqa: E402
-from rig.stations import bindings, register_stations, simulated_stations  # noqa: E402
+from rig.runner.stations import bindings, register_stations, simulated_stations  # noqa: E402
 from benchmarks_index import rebuild  # noqa: E402
 
 SEQUENCE = "yan2017-sphere-12"

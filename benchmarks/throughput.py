@@ -51,7 +51,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from benchmarks_index import rebuild  # noqa: E402
-from rig import sequences  # noqa: E402
+from rig.plans import sequences  # noqa: E402
 from rig.calibration.frames import gravity_vector  # noqa: E402
 from rig.calibration.models import YAN2017  # noqa: E402
 from rig.calibration.simprobe import SimulatedProbe, perturb_pose  # noqa: E402
@@ -61,7 +61,7 @@ from rig.certificates.content import expanded_uncertainty_deg  # noqa: E402
 from rig.runner.options import RunOptions  # noqa: E402
 from rig.runner.plan import RunPlan, expected_samples, pose_times  # noqa: E402
 from rig.runner.time_left import run_remaining_s  # noqa: E402
-from rig.sequence_design import design_sequence, order_sequence, pose_tuple  # noqa: E402
+from rig.plans.design import design_sequence, order_sequence, pose_tuple  # noqa: E402
 from rig.stand.motion import DEFAULT_PROFILE  # noqa: E402
 from rig.store import open_db, run_state  # noqa: E402
 

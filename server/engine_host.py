@@ -26,10 +26,10 @@ import threading
 import time
 from contextlib import closing
 
-from rig.gc_pauses import freeze_startup_objects
+from rig.runner.gc_pauses import freeze_startup_objects
 from rig.runner import RunEngine
 from rig.stand import open_stand
-from rig.stations import Station, bindings
+from rig.runner.stations import Station, bindings
 from server.engine_wire import decode, encode, error_payload
 
 log = logging.getLogger("rig.engine")

@@ -32,7 +32,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from rig.runner import EventBus, Subscription
-from rig.stations import Station
+from rig.runner.stations import Station
 from server.engine_wire import EngineUnavailable, decode, encode, error_from_payload
 
 log = logging.getLogger("rig.server")

@@ -19,10 +19,10 @@ from __future__ import annotations
 import json
 
 from rig.runner import InvalidTransition, RunLocked
-from rig.sequences import SequenceError
+from rig.plans.sequences import SequenceError
 from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy, StandCalibrationOverdue,
                        StoreError)
-from rig.store._json import plain
+from rig.json_values import plain
 
 
 class EngineError(RuntimeError):

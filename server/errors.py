@@ -6,7 +6,7 @@ en), from the one catalogue in server/messages.py. Why not the domain errors' ow
 written for the command line (they may name a `rig` command); the API speaks to operators.
 
 - New code raises `ApiError(status, "code", stand="sim-1", ...)` with a code from the catalogue.
-- Domain errors (rig.store, rig.runner, rig.sequences...) get their code and params here, by class.
+- Domain errors (rig.store, rig.runner, rig.plans.sequences...) get their code and params here, by class.
 - An HTTPException raised with a plain string still gets a code: a known message's own, else the
   generic code of its status; its English detail is the string as raised.
 """
@@ -25,9 +25,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rig.certificates.content import CertificateContentError
 from rig.certificates.firmware import FirmwareFileError
-from rig.procedures import ProcedureError
+from rig.plans.procedures import ProcedureError
 from rig.runner import InvalidTransition, RunLocked
-from rig.sequences import SequenceError
+from rig.plans.sequences import SequenceError
 from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy,
                        StandCalibrationOverdue)
 from rig.store.procedures import ProcedureVersionConflict

@@ -12,7 +12,7 @@ import logging
 from contextlib import closing
 from pathlib import Path
 
-from rig.stations import Station, load_stations, register_laboratory, register_stations, simulated_stations
+from rig.runner.stations import Station, load_stations, register_laboratory, register_stations, simulated_stations
 from rig.store import open_db, resolve_db_path
 from rig.store.procedures import sync_shipped
 from server.config import ServerSettings

@@ -83,10 +83,10 @@ def calibrating(endpoints: dict, db: Path, protocol: str = "modbus_tcp", k: int 
 
 def engine_on(line, db_path: Path, **station_options):
     """A RunEngine over the stands of an in-process SimulatedLine, their records kept in the database at
-    ``db_path``; ``station_options`` go to rig.stations.simulated_stations (protocols, probe_link)."""
+    ``db_path``; ``station_options`` go to rig.runner.stations.simulated_stations (protocols, probe_link)."""
     from rig import store
     from rig.runner import RunEngine
-    from rig.stations import bindings, register_stations, simulated_stations
+    from rig.runner.stations import bindings, register_stations, simulated_stations
 
     stations = simulated_stations(line.endpoints(), **station_options)
     with contextlib.closing(store.open_db(db_path)) as db:

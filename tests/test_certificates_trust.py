@@ -345,7 +345,7 @@ def test_the_placeholder_name_is_gone_and_a_code_is_derived(lab):
 
 
 def test_the_stations_file_laboratory_table_is_adopted(tmp_path):
-    from rig.stations import StationsError, load_laboratory, register_laboratory
+    from rig.runner.stations import StationsError, load_laboratory, register_laboratory
 
     stations = tmp_path / "stations.toml"
     stations.write_text('[laboratory]\nname = "Line lab"\naddress = "Hall 3"\ncode = "HL3"\n\n'

@@ -22,7 +22,7 @@ from rig.cli.db_commands import check_database
 from rig.cli.main import main
 from rig.runner import RunEngine
 from rig.sim import SimulatedLine
-from rig.stations import bindings, register_stations, simulated_stations
+from rig.runner.stations import bindings, register_stations, simulated_stations
 from tests.runner_fixtures import rig
 
 pytestmark = pytest.mark.timeout(180)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.frames import gravity_vector
 from rig.calibration.magnetic import ProbeCalibration, fit_magnetometer_at_angles
 from rig.calibration.models import YAN2017

@@ -123,7 +123,7 @@ def test_poses_out_of_order_are_refused(readings, tmp_path):
 
 def test_the_rms_threshold_counts_the_readings_own_spread():
     """A noisy probe's fit is explained by its own spread: the same residual passes with it, fails without."""
-    from rig.sequences import load
+    from rig.plans.sequences import load
 
     sequence = load("yan2017-36")
     inclination = np.array([p.inclination_deg for p in sequence.poses])

@@ -23,14 +23,16 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from rig import readings_csv, sequences, stations
+from rig.cli import readings_csv
+from rig.plans import sequences
+from rig.runner import stations
 from rig.probe import frames
-from rig.sequences import SequenceError
+from rig.plans.sequences import SequenceError
 from rig.sim import modbus_slave
 from rig.sim.stand import SimClock, SimulatedStand
 from rig.stand import commandset, registermap
 from rig.stand.registermap import RegisterMapError
-from rig.stations import StationsError
+from rig.runner.stations import StationsError
 
 pytestmark = pytest.mark.timeout(120)
 #: RIG_FUZZ_EXAMPLES=5000 for a long hunt; the suite's default keeps the file at a few seconds.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gc
 
-from rig.gc_pauses import freeze_startup_objects
+from rig.runner.gc_pauses import freeze_startup_objects
 
 
 def test_frozen_objects_are_not_walked_by_a_full_collection():

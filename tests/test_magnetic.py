@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.frames import (
     angle_difference_deg,
     azimuth_deg,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.frames import gravity_vector, inclination_deg, toolface_deg
 from rig.calibration.models import LINEAR6, LINEAR12, MODELS, YAN2017, CorrectionError, get_model
 from rig.calibration.simprobe import SimulatedProbe, random_truth, simulate_mean_readings

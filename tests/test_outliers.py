@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.frames import gravity_vector
 from rig.calibration.models import LINEAR6, YAN2017
 from rig.calibration.outliers import AxisResiduals, standardized_residuals

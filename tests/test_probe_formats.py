@@ -28,7 +28,7 @@ from rig.probe import frames
 from rig.probe.probe_format import FORMATS_DIR, crc16_modbus, xor8
 from rig.sim import SimulatedLine
 from rig.stand import open_stand
-from rig.stations import StationsError, load_stations
+from rig.runner.stations import StationsError, load_stations
 from tests.runner_fixtures import TIME_SCALE, rig, rig_command, sim_process
 
 pytestmark = pytest.mark.timeout(60)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from rig import procedures
-from rig.procedures import ProcedureError
+from rig.plans import procedures
+from rig.plans.procedures import ProcedureError
 from tests.api_fixtures import finished_run, server, start_server  # noqa: F401
 from tests.runner_fixtures import calibrate_args, rig, sim_process
 
@@ -316,7 +316,7 @@ def test_the_fast_procedure_runs_through_the_api(own_server):
 
 
 def test_a_stations_entry_names_the_procedures_its_stand_runs(tmp_path):
-    from rig.stations import StationsError, load_stations
+    from rig.runner.stations import StationsError, load_stations
     from server.api.run_procedure import check_stand_for
     from server.errors import ApiError
 

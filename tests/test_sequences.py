@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.models import YAN2017
 from rig.calibration.frames import gravity_vector
 from rig.calibration.solver import fit
-from rig.sequences import SequenceError, fibonacci_sphere_angles, parse
+from rig.plans.sequences import SequenceError, fibonacci_sphere_angles, parse
 
 
 def test_yan2017_36_is_table1_in_its_order():

@@ -21,7 +21,7 @@ from rig.sim.control import send
 from rig.stand import StandAlarm, open_stand
 from rig.stand.base import NoResetCommand, StandFault
 from rig.stand.registermap import MAPS_DIR, load_register_map
-from rig.stations import Station, bindings, register_stations
+from rig.runner.stations import Station, bindings, register_stations
 from tests.runner_fixtures import wait_for
 
 pytestmark = pytest.mark.timeout(120)

@@ -11,7 +11,7 @@ import pytest
 from rig import store
 from rig.runner import RunEngine
 from rig.sim import SimulatedLine
-from rig.stations import Station, bindings, has_reference_record, register_stations, simulated_stations
+from rig.runner.stations import Station, bindings, has_reference_record, register_stations, simulated_stations
 
 pytestmark = pytest.mark.timeout(120)
 OPTIONS = {"time_scale": 50.0, "verification": "verify-smoke", "samples_per_pose": 16}

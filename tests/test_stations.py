@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from rig.stations import StationsError, load_stations, simulated_stations
+from rig.runner.stations import StationsError, load_stations, simulated_stations
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "stations.md"
 
@@ -102,7 +102,7 @@ def test_unknown_keys_and_bad_driver_options_are_refused(tmp_path, text, message
 
 
 def test_has_reference_record():
-    from rig.stations import has_reference_record
+    from rig.runner.stations import has_reference_record
 
     assert has_reference_record({"reference_certificate": "NIM-2026-0042", "reference_uncertainty_deg": 0.05})
     assert not has_reference_record({"id": "modbus-tcp://h:1", "reference_uncertainty_deg": 0.05})

@@ -294,7 +294,7 @@ def test_json_columns_are_plain_and_refuse_non_finite_numbers_anywhere():
 
     import numpy as np
 
-    from rig.store._json import dumps, plain
+    from rig.json_values import dumps, plain
 
     assert plain({"a": (1, 2.5), "b": np.array([[1.0, 2.0]]), "c": np.float64(3.0), "d": [True, None, "x"]}) == \
         {"a": [1, 2.5], "b": [[1.0, 2.0]], "c": 3.0, "d": [True, None, "x"]}

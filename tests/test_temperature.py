@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.frames import field_vector, gravity_vector, inclination_deg
 from rig.calibration.magnetic import fit_magnetometer_at_angles
 from rig.calibration.models import YAN2017

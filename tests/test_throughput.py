@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rig import sequences, store
+from rig import store
+from rig.plans import sequences
 from rig.calibration.design import DesignError, d_optimal, rank_check
 from rig.calibration.models import YAN2017
 from rig.runner.options import RunOptions

@@ -14,7 +14,7 @@ import math
 from datetime import datetime, timezone
 
 from rig import __version__
-from rig.store._json import plain
+from rig.json_values import plain
 
 CERTIFICATE_FORMAT = "rig-certificate"
 #: 2: the signature covers its own block (signed_at, key_id...) too, and numbers are CODE-YYYY-NNNNNN.
@@ -173,7 +173,7 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
     authoriser = {"name": authorised_by} if isinstance(authorised_by, str) else dict(authorised_by)
     authoriser.setdefault("at", issued_at)
     stand_accuracy = stand.get("reference_uncertainty_deg") or DEFAULT_STAND_ACCURACY_DEG
-    unreferenced = not str(stand.get("reference_certificate") or "").strip()  # rig.stations.has_reference_record
+    unreferenced = not str(stand.get("reference_certificate") or "").strip()  # rig.runner.stations.has_reference_record
     accuracy_source = (f"assumed: the stand has no reference record (no reference certificate), so its stand "
                        f"record's accuracy is used (default ±{DEFAULT_STAND_ACCURACY_DEG:g}°, a TX-3S-class stand), "
                        "not a calibrated value") if unreferenced else "the stand's reference record"

@@ -15,7 +15,7 @@ from rig.calibration.models import YAN2017
 from rig.calibration.simprobe import SimulatedProbe, simulate_mean_readings
 from rig.calibration.solver import fit_at_angles
 from rig.calibration.verification import verify as verify_solution
-from rig.sequences import load as load_sequence
+from rig.plans.sequences import load as load_sequence
 
 STAND = {"id": "SIM-1", "name": "Simulated TX-3S", "model": "TX-3S (simulated)",
          "reference_certificate": "HT-2026-0042", "reference_uncertainty_deg": 0.05,

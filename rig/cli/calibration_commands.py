@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import readings_csv, sequences
+from rig.cli import readings_csv
+from rig.plans import sequences
 from rig.calibration.frames import azimuth_deg, dip_deg, inclination_deg, toolface_deg, total_field, total_gravity
 from rig.calibration.magnetic import (
     DEFAULT_DIP_DEG,

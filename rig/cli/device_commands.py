@@ -93,7 +93,7 @@ def load_devices_config(path: str | None) -> dict | None:
     """The names a stations file gives (its stands, and each stand's probe under the stand's name)."""
     if not path:
         return None
-    from rig.stations import StationsError, devices_config, load_stations
+    from rig.runner.stations import StationsError, devices_config, load_stations
 
     try:
         return devices_config(load_stations(path, need_probe=False))
@@ -251,7 +251,7 @@ def run_probe_drivers(args) -> int:
 
 
 def run_sim(args) -> int:
-    from rig.gc_pauses import freeze_startup_objects
+    from rig.runner.gc_pauses import freeze_startup_objects
     from rig.sim import SimulatedLine, parse_fault_option
 
     faults = [parse_fault_option(text) for text in args.fault]

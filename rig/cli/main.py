@@ -30,7 +30,7 @@ __all__ = ["CommandError", "main", "build_parser"]
 
 def expected_errors() -> tuple[type[BaseException], ...]:
     """Errors that are the user's to fix: printed as one line, never as a traceback."""
-    from rig.procedures import ProcedureError
+    from rig.plans.procedures import ProcedureError
     from rig.runner.lock import RunLocked
     from rig.store.errors import StoreError
     from rig.transport.errors import DeviceError

@@ -22,15 +22,16 @@ import threading
 from contextlib import closing
 from pathlib import Path
 
-from rig import readings_csv, store
+from rig import store
+from rig.cli import readings_csv
 from rig.cli.main import CommandError
 from rig.cli.options import db_parent
 from rig.cli.printing import escape, json_text
 from rig.runner import RunEngine, RunOptions
-from rig.procedures import DEFAULT_PROCEDURE, overrides
+from rig.plans.procedures import DEFAULT_PROCEDURE, overrides
 from rig.runner.events import Subscription
 from rig.store.procedures import get_procedure, sync_shipped
-from rig.stations import Station, bindings, load_stations, register_laboratory, register_stations
+from rig.runner.stations import Station, bindings, load_stations, register_laboratory, register_stations
 
 EXIT_PASS, EXIT_ERROR, EXIT_RESULT_FAIL, EXIT_AWAITING_RELEASE = 0, 1, 3, 4
 

@@ -1,4 +1,4 @@
-"""`rig sequences design|order|time`: pose sets for one's own stand (rig.sequence_design, rig.runner.plan).
+"""`rig sequences design|order|time`: pose sets for one's own stand (rig.plans.design, rig.runner.plan).
 
     rig sequences design --model yan2017 --poses N [--seed S] [--inclination-range A B] -o FILE.toml
     rig sequences order NAME|FILE [--after NAME|FILE] [--stations FILE --stand ID] -o FILE.toml
@@ -13,11 +13,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from rig import sequences
+from rig.plans import sequences
 from rig.cli.errors import CommandError
 from rig.runner.options import RunOptions
 from rig.runner.plan import expected_samples, pose_times
-from rig.sequence_design import design_sequence, name_for, order_sequence, pose_tuple
+from rig.plans.design import design_sequence, name_for, order_sequence, pose_tuple
 from rig.stand.motion import DEFAULT_PROFILE, HOME_POSE, MotionProfile
 
 
@@ -45,7 +45,7 @@ def motion_profile(args) -> tuple[MotionProfile, str]:
         return DEFAULT_PROFILE, "TX-3S defaults"
     if not args.stations:
         raise CommandError(f"--stand {args.stand} needs --stations FILE (or $RIG_STATIONS) that describes it")
-    from rig.stations import load_stations  # the drivers are not needed to design or time a sequence
+    from rig.runner.stations import load_stations  # the drivers are not needed to design or time a sequence
 
     stations = {station.id: station for station in load_stations(args.stations)}
     if args.stand not in stations:

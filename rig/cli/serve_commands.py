@@ -125,7 +125,7 @@ def run_serve(args) -> int:
     from server.engine_process import EngineStartError
     from server.runtime import Runtime
 
-    from rig.gc_pauses import freeze_startup_objects
+    from rig.runner.gc_pauses import freeze_startup_objects
 
     if args.simulate and args.stations:
         raise CommandError("give either --simulate N or --stations FILE, not both")

@@ -13,11 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.simprobe import SAMPLE_NOISE_G
 from rig.probe.serial_probe import NOMINAL_RATE_HZ
 from rig.runner.options import RunOptions
-from rig.sequences import Pose, Sequence, SequenceError
+from rig.plans.sequences import Pose, Sequence, SequenceError
 from rig.stand.motion import DEFAULT_PROFILE, HOME_POSE, MotionProfile
 
 

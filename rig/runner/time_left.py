@@ -12,7 +12,7 @@ from datetime import datetime, timezone
 
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan, remaining_s
-from rig.sequences import SequenceError
+from rig.plans.sequences import SequenceError
 from rig.stand.motion import DEFAULT_PROFILE, MotionProfile
 from rig.store import next_pose_index
 

@@ -11,7 +11,7 @@ from datetime import date, timedelta
 
 import sqlite_utils
 
-from rig.store import _json
+from rig import json_values
 
 
 def find_audit(db: sqlite_utils.Database, *, user: str | None = None, action: str | None = None,
@@ -36,7 +36,7 @@ def find_audit(db: sqlite_utils.Database, *, user: str | None = None, action: st
     sql = "SELECT * FROM audit_log" + (" WHERE " + " AND ".join(clauses) if clauses else "")
     rows = list(db.query(sql + " ORDER BY id DESC LIMIT ? OFFSET ?", params + [int(limit), int(offset)]))
     for row in rows:
-        row["detail"] = _json.loads(row["detail"], {})
+        row["detail"] = json_values.loads(row["detail"], {})
     return rows
 
 

@@ -16,7 +16,7 @@ from datetime import date, timedelta
 
 import sqlite_utils
 
-from rig.store import _json
+from rig import json_values
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import CertificateConflict, NotFound
 
@@ -31,7 +31,7 @@ def store_solution(db: sqlite_utils.Database, run_id, solution: dict) -> int:
     with write_transaction(db):
         return db.execute(
             "INSERT INTO solutions (run_id, model, coefficients, created_at) VALUES (?, ?, ?, ?)",
-            [int(run_id), solution.get("model"), _json.dumps(solution), utc_now()],
+            [int(run_id), solution.get("model"), json_values.dumps(solution), utc_now()],
         ).lastrowid
 
 

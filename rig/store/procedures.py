@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import sqlite_utils
 
-from rig import procedures as procedure_files
-from rig.procedures import Procedure, ProcedureError
+from rig.plans import procedures as procedure_files
+from rig.plans.procedures import Procedure, ProcedureError
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import NotFound
 

@@ -17,7 +17,7 @@ from datetime import date
 import sqlite_utils
 
 from rig import __version__
-from rig.store import _json
+from rig import json_values
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import (DuplicateReading, NotFound, RunFinished, StandBusy,
                               StandCalibrationOverdue)
@@ -73,9 +73,9 @@ def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequ
             "poses_total, software_version, created_at, options, procedure_name, procedure_version, "
             "procedure_sha256, procedure_overrides, operator_user) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             [stand_id, str(probe_serial).strip(), sequence_name, sequence_sha256, model, operator,
-             poses_total, __version__, now, _json.dumps(options or {}),
+             poses_total, __version__, now, json_values.dumps(options or {}),
              (procedure or {}).get("name"), (procedure or {}).get("version"), (procedure or {}).get("sha256"),
-             None if procedure is None else _json.dumps(procedure.get("overrides") or {}), operator_user],
+             None if procedure is None else json_values.dumps(procedure.get("overrides") or {}), operator_user],
         )
         run_id = cursor.lastrowid
         try:
@@ -91,7 +91,7 @@ def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequ
 def _insert_event(db, run_id: int, kind: str, state, reason, pose_index, detail) -> int:
     cursor = db.execute(
         "INSERT INTO run_events (run_id, at, kind, state, reason, pose_index, detail) VALUES (?, ?, ?, ?, ?, ?, ?)",
-        [run_id, utc_now(), kind, state, reason, pose_index, _json.dumps(detail or {})],
+        [run_id, utc_now(), kind, state, reason, pose_index, json_values.dumps(detail or {})],
     )
     return cursor.lastrowid
 
@@ -136,11 +136,11 @@ def run_state(db: sqlite_utils.Database, run_id) -> dict:
     if not rows:
         raise NotFound(f"no run {run_id}; `rig runs list` shows the runs")
     row = rows[0]
-    row["options"] = _json.loads(row["options"], {})
+    row["options"] = json_values.loads(row["options"], {})
     overrides = row.pop("procedure_overrides")
     row["procedure"] = None if row["procedure_name"] is None else {
         "name": row["procedure_name"], "version": row["procedure_version"], "sha256": row["procedure_sha256"],
-        "overrides": _json.loads(overrides, {})}
+        "overrides": json_values.loads(overrides, {})}
     row["holds_stand"] = bool(row["holds_stand"])
     row["id"] = row["run_id"]
     return row
@@ -158,7 +158,7 @@ def run_events(db: sqlite_utils.Database, run_id, after_id: int = 0, kind: str |
         params.append(kind)
     rows = list(db.query(sql + " ORDER BY id", params))
     for row in rows:
-        row["detail"] = _json.loads(row["detail"], {})
+        row["detail"] = json_values.loads(row["detail"], {})
     return rows
 
 
@@ -174,8 +174,8 @@ def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: 
     if missing:
         raise ValueError(f"the reading of pose {pose_index} lacks {', '.join(missing)}")
     row = {key: reading[key] for key in READING_COLUMNS if key in reading}
-    row["raw_samples"] = _json.dumps(row["raw_samples"]) if row.get("raw_samples") is not None else None
-    row["extra"] = _json.dumps({k: v for k, v in reading.items() if k not in READING_COLUMNS})
+    row["raw_samples"] = json_values.dumps(row["raw_samples"]) if row.get("raw_samples") is not None else None
+    row["extra"] = json_values.dumps({k: v for k, v in reading.items() if k not in READING_COLUMNS})
     row.setdefault("at", utc_now())
     row["rejected_count"] = int(row.get("rejected_count") or 0)
     row.update(run_id=run_id, pose_index=int(pose_index), attempt=int(attempt))
@@ -210,8 +210,8 @@ def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: 
 
 
 def _decode_reading(row: dict) -> dict:
-    row["raw_samples"] = _json.loads(row.get("raw_samples"))
-    row["extra"] = _json.loads(row.get("extra"), {})
+    row["raw_samples"] = json_values.loads(row.get("raw_samples"))
+    row["extra"] = json_values.loads(row.get("extra"), {})
     return row
 
 

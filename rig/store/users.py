@@ -20,7 +20,7 @@ from datetime import datetime, timedelta, timezone
 
 import sqlite_utils
 
-from rig.store import _json
+from rig import json_values
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import NotFound, StoreError
 from rig.store.schema import ROLES
@@ -266,7 +266,7 @@ def audit(db: sqlite_utils.Database, user: str | None, action: str, target: str 
     with write_transaction(db):
         return db.execute("INSERT INTO audit_log (at, user, action, target, detail) VALUES (?, ?, ?, ?, ?)",
                           [utc_now(), user, action, None if target is None else str(target),
-                           _json.dumps(detail or {})]).lastrowid
+                           json_values.dumps(detail or {})]).lastrowid
 
 
 def audit_entries(db: sqlite_utils.Database, *, user: str | None = None, action: str | None = None,
@@ -279,5 +279,5 @@ def audit_entries(db: sqlite_utils.Database, *, user: str | None = None, action:
     sql = "SELECT * FROM audit_log" + (" WHERE " + " AND ".join(clauses) if clauses else "")
     rows = list(db.query(sql + " ORDER BY id DESC LIMIT ?", params + [int(limit)]))
     for row in rows:
-        row["detail"] = _json.loads(row["detail"], {})
+        row["detail"] = json_values.loads(row["detail"], {})
     return rows

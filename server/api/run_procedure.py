@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from server.errors import ApiError
 
-from rig import procedures as procedure_files
-from rig.procedures import DEFAULT_PROCEDURE, Procedure
-from rig.stations import has_reference_record
+from rig.plans import procedures as procedure_files
+from rig.plans.procedures import DEFAULT_PROCEDURE, Procedure
+from rig.runner.stations import has_reference_record
 from rig.store import NotFound, get_stand, get_user
 from rig.store.procedures import get_procedure, list_procedures
 from rig.store.trend import stand_blocked

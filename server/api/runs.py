@@ -13,11 +13,11 @@ from anyio import to_thread
 from fastapi import APIRouter, Depends, Header, HTTPException, Path, Query, Request
 from fastapi.sse import EventSourceResponse
 
-from rig.procedures import DECISION_OPTIONS
+from rig.plans.procedures import DECISION_OPTIONS
 from rig.runner import RunOptions, RunPlan
 from rig.runner.finish import reject_run, release_run
 from rig.runner.time_left import run_remaining_s
-from rig.sequences import SequenceError
+from rig.plans.sequences import SequenceError
 from rig.stand.motion import DEFAULT_PROFILE
 from rig.store import (RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state,
                        superseded_values)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 
-from rig import sequences
+from rig.plans import sequences
 from server.auth import Principal, require
 from server.errors import declared
 from server.models import SequenceDetail, SequenceSummary

@@ -20,10 +20,10 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rig import sequences
+from rig.plans import sequences
 from rig.calibration.models import MODELS
 from rig.resources import data_dir
-from rig.sequences import SequenceError
+from rig.plans.sequences import SequenceError
 
 DEFAULT_PROCEDURE = "yan2017-production"
 RELEASES = ("automatic", "qa")

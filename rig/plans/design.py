@@ -18,7 +18,7 @@ import numpy as np
 
 from rig.calibration.design import d_optimal
 from rig.calibration.models import get_model
-from rig.sequences import Pose, Sequence, parse
+from rig.plans.sequences import Pose, Sequence, parse
 from rig.stand.motion import HOME_POSE, MotionProfile
 
 #: 2-opt passes over the path, at most (each pass is O(n²) move times, looked up).

@@ -107,7 +107,7 @@ def load_named(name: str) -> Sequence:
     Anything that is not a name on the search path is "unknown sequence", whether or not some file of
     that name exists, so no answer tells a caller about the server's files.
     """
-    from rig.procedures import is_name
+    from rig.plans.procedures import is_name
 
     path = available().get(name) if is_name(name) else None
     if path is None:
