@@ -23,12 +23,10 @@ from typing import AsyncIterator
 from anyio import to_thread
 from fastapi.sse import ServerSentEvent
 
+from rig.calibration.readings import STREAM_FIELDS, PoseReading
 from rig.store import STANDLESS_STATES, all_readings, open_db, run_events
 
 QUIET_POLL_S = 1.0
-#: Live pose stages shown as progress; a committed pose arrives from the journal as a "reading".
-READING_FIELDS = ("stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg", "ax_std", "ay_std", "az_std",
-                  "count", "temperature_c")
 
 
 class _Journal:
@@ -39,13 +37,13 @@ class _Journal:
         self.run_id = run_id
         self.last_id = after_id
         self.finished: dict | None = None
-        self._readings: dict[int, dict] = {}
+        self._readings: dict[int, PoseReading] = {}
 
     def read_new(self) -> list[ServerSentEvent]:
         with closing(open_db(self.db_path)) as db:
             rows = run_events(db, self.run_id, self.last_id)
             if any(row["kind"] == "pose" and row["detail"].get("reading_id") not in self._readings for row in rows):
-                self._readings = {reading["id"]: reading for reading in all_readings(db, self.run_id)}
+                self._readings = {row["id"]: PoseReading.from_row(row) for row in all_readings(db, self.run_id)}
         events = [self._event(row) for row in rows]
         if rows:
             self.last_id = rows[-1]["id"]
@@ -60,9 +58,9 @@ class _Journal:
                 self.finished = {"state": row["state"], "reason": row["reason"], **detail}
             return ServerSentEvent(event="state", id=str(row["id"]), data=data)
         if row["kind"] == "pose":
-            reading = self._readings.get(detail.get("reading_id"), {})
+            reading = self._readings.get(detail.get("reading_id"))
             data.update(pose_index=row["pose_index"], **detail,
-                        **{key: reading.get(key) for key in READING_FIELDS})
+                        **(reading.values(STREAM_FIELDS) if reading else dict.fromkeys(STREAM_FIELDS)))
             return ServerSentEvent(event="reading", id=str(row["id"]), data=data)
         data.update(kind=row["kind"], pose_index=row["pose_index"], reason=row["reason"], detail=detail)
         return ServerSentEvent(event="note", id=str(row["id"]), data=data)

@@ -14,6 +14,7 @@ import math
 from datetime import datetime, timezone
 
 from rig import __version__
+from rig.calibration.readings import VALUE_COLUMNS, PoseReading
 from rig.json_values import plain
 
 CERTIFICATE_FORMAT = "rig-certificate"
@@ -54,29 +55,29 @@ def expanded_uncertainty_deg(rms_error_deg: float | None, stand_accuracy_deg: fl
             "verification_rms_deg": rms_error_deg, "stand_standard_deg": stand_u}
 
 
-READING_KEYS = ("pose_index", "attempt", "position", "inclination_deg", "toolface_deg", "azimuth_deg",
-                "stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg", "ax", "ay", "az",
-                "ax_std", "ay_std", "az_std", "bx", "by", "bz", "count", "rejected_count", "temperature_c", "at")
+def _pose_reading(reading: PoseReading | dict) -> PoseReading:
+    return reading if isinstance(reading, PoseReading) else PoseReading.from_row(reading)
 
 
-def certificate_reading(row: dict, include_raw_samples: bool = True) -> dict:
-    """One pose reading as the certificate lists it (from a pose_readings row or any dict like it)."""
-    reading = {key: row.get(key) for key in READING_KEYS}
-    reading["phase"] = row.get("phase") or (row.get("extra") or {}).get("phase") or "calibration"
+def certificate_reading(row: PoseReading | dict, include_raw_samples: bool = True) -> dict:
+    """One pose reading as the certificate lists it (from a PoseReading, a pose_readings row or any dict like it):
+    its value columns, its phase, and its raw samples."""
+    reading = _pose_reading(row)
+    entry = {**reading.values(VALUE_COLUMNS), "phase": reading.phase_name}
     if include_raw_samples:
-        reading["raw_samples"] = row.get("raw_samples")
-    return reading
+        entry["raw_samples"] = reading.raw_samples
+    return entry
 
 
-def _measured_order(readings: list[dict]) -> list[list[int]]:
+def _measured_order(readings: list[PoseReading]) -> list[list[int]]:
     """[pose_index, attempt] of the readings in the order they were measured (by their time): a travel-ordered
     or designed sequence, and any pose measured again, are on the record as the stand did them."""
-    timed = sorted(readings, key=lambda r: (r.get("at") or "", r.get("pose_index") or 0, r.get("attempt") or 1))
-    return [[int(r.get("pose_index") or 0), int(r.get("attempt") or 1)] for r in timed]
+    timed = sorted(readings, key=lambda r: (r.at or "", r.pose_index or 0, r.attempt or 1))
+    return [[int(r.pose_index or 0), int(r.attempt or 1)] for r in timed]
 
 
-def _conditions(readings: list[dict], extra: dict | None) -> dict:
-    temperatures = [r["temperature_c"] for r in readings if r.get("temperature_c") is not None]
+def _conditions(readings: list[PoseReading], extra: dict | None) -> dict:
+    temperatures = [r.temperature_c for r in readings if r.temperature_c is not None]
     conditions = {
         "temperature_c": None if not temperatures else {
             "mean": sum(temperatures) / len(temperatures), "min": min(temperatures), "max": max(temperatures),
@@ -142,7 +143,7 @@ def _day(timestamp: str | None) -> str | None:
     return None if not timestamp else str(timestamp)[:10]
 
 
-def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list[dict],
+def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list[PoseReading | dict],
           verification: dict | None, authorised_by: str | dict, issued_at: str | None = None,
           probe_model: str | None = None, laboratory: dict | None = None, supersedes: dict | None = None,
           result: str | None = None, conditions: dict | None = None, include_raw_samples: bool = True,
@@ -160,6 +161,7 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
         raise CertificateContentError("solution must be Solution.to_dict() (format 'rig-coefficients')")
     if not readings:
         raise CertificateContentError("a certificate needs the run's readings; the run has none committed")
+    readings = [_pose_reading(r) for r in readings]
     if verification is not None:
         verified = verification.get("result")
         if result is not None and result != verified:
@@ -177,7 +179,7 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
     accuracy_source = (f"assumed: the stand has no reference record (no reference certificate), so its stand "
                        f"record's accuracy is used (default ±{DEFAULT_STAND_ACCURACY_DEG:g}°, a TX-3S-class stand), "
                        "not a calibrated value") if unreferenced else "the stand's reference record"
-    times = [r.get("at") for r in readings if r.get("at")]
+    times = [r.at for r in readings if r.at]
     decision_rule = (verification or {}).get("decision_rule") or {
         "text": "no verification poses were measured: the result is the runner's decision (see result_basis)"}
     body = {

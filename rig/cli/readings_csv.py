@@ -17,10 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-ACCEL_COLUMNS = ("ax", "ay", "az")
+from rig.calibration.readings import ACCELEROMETER, CSV_FIELDS
+
+ACCEL_COLUMNS = ACCELEROMETER
 ANGLE_COLUMNS = ("inclination_deg", "toolface_deg")
-#: Optional numeric columns: checked when present, carried through.
-OPTIONAL_NUMERIC = ("position", "azimuth_deg", "bx", "by", "bz", "temperature_c", "samples")
+#: Optional numeric columns: checked when present, carried through (a reading's fields, and `samples` its count).
+OPTIONAL_NUMERIC = (*(name for name in CSV_FIELDS if name not in (*ACCEL_COLUMNS, *ANGLE_COLUMNS)), "samples")
 
 
 class ReadingsError(ValueError):

@@ -23,6 +23,7 @@ from contextlib import closing
 from pathlib import Path
 
 from rig import store
+from rig.calibration.readings import CSV_FIELDS, PoseReading
 from rig.cli import readings_csv
 from rig.cli.main import CommandError
 from rig.cli.options import db_parent
@@ -358,8 +359,7 @@ def run_runs_show(args) -> int:
     return 0
 
 
-EXPORT_COLUMNS = ["run_id", "phase", "position", "inclination_deg", "toolface_deg", "azimuth_deg", "ax", "ay", "az",
-                  "bx", "by", "bz", "temperature_c", "samples"]
+EXPORT_COLUMNS = ["run_id", "phase", *CSV_FIELDS, "samples"]
 
 
 def run_runs_export(args) -> int:
@@ -368,12 +368,11 @@ def run_runs_export(args) -> int:
     with closing(store.open_db(args.db)) as db:
         for run_id in args.run_ids:
             store.run_state(db, run_id)  # NotFound names an unknown run
-            for reading in store.committed_readings(db, run_id):
-                phase = reading["extra"].get("phase", "calibration")
-                if args.phase not in ("all", phase):
+            for reading in map(PoseReading.from_row, store.committed_readings(db, run_id)):
+                if args.phase not in ("all", reading.phase_name):
                     continue
-                rows.append({"run_id": run_id, "phase": phase, "samples": reading["count"],
-                             **{name: reading.get(name) for name in EXPORT_COLUMNS[2:-1]}})
+                rows.append({"run_id": run_id, "phase": reading.phase_name, "samples": reading.count,
+                             **reading.values(CSV_FIELDS)})
     if not rows:
         raise CommandError(f"runs {', '.join(map(str, args.run_ids))} have no committed {args.phase} readings")
     columns = [c for c in EXPORT_COLUMNS if any(row.get(c) is not None for row in rows)]

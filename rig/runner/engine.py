@@ -29,6 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from rig.calibration.readings import (ACCELEROMETER, ACCELEROMETER_STD, CHANNELS, LIVE_FIELDS, PoseReading,
+                                      stand_readback)
 from rig.probe.base import ACCEL_CHANNELS, DRIFT_LIMIT_G, SPREAD_LIMIT_G, Probe, ProbeNotSettled, ProbeSample, summarise
 from rig.runner.events import EventBus, Subscription
 from rig.runner.finish import finish_run, fit_calibration, outliers
@@ -381,9 +383,8 @@ class _RunExecution:
         self._publish_pose(planned, "moving")
         self.stand.move_to(pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
         try:
-            with _publishing_readbacks(self.stand, lambda moving: self._publish_pose(planned, "moving", **{
-                    "stand_inclination_deg": moving.inclination_deg, "stand_toolface_deg": moving.toolface_deg,
-                    "stand_azimuth_deg": moving.azimuth_deg})):
+            with _publishing_readbacks(self.stand, lambda moving: self._publish_pose(planned, "moving", **stand_readback(
+                    moving.inclination_deg, moving.toolface_deg, moving.azimuth_deg))):
                 state = self.stand.wait_in_position(options.move_timeout_s, options.position_tolerance_deg,
                                                     options.scaled(options.dwell_s),
                                                     cancel=lambda: self.control.abort or self.control.shutdown)
@@ -391,8 +392,7 @@ class _RunExecution:
             self.control.raise_if_aborted()
             raise
         in_position = time.monotonic()
-        stand_angles = {"stand_inclination_deg": state.inclination_deg, "stand_toolface_deg": state.toolface_deg,
-                        "stand_azimuth_deg": state.azimuth_deg}
+        stand_angles = stand_readback(state.inclination_deg, state.toolface_deg, state.azimuth_deg)
         self._publish_pose(planned, "in_position", **stand_angles)
         sample = None
         for settle_attempt in range(1, options.settle_attempts + 1):
@@ -410,8 +410,8 @@ class _RunExecution:
                 f"{sample.drift_g * 1e6:.0f} µg; check that the probe is clamped and the stand is not vibrating",
             )
         sampled = time.monotonic()
-        reading = _reading(planned, attempt, sample, stand_angles, settle_attempt)
-        reading["timing_s"] = {"move_and_wait": in_position - started, "settle_and_sample": sampled - in_position}
+        reading = _reading(planned, attempt, sample, stand_angles, settle_attempt,
+                           {"move_and_wait": in_position - started, "settle_and_sample": sampled - in_position})
         record_reading(self.db, self.run_id, planned.index, attempt, reading)
         committed = time.monotonic()
         self.pose_seconds.append(committed - started)
@@ -420,8 +420,7 @@ class _RunExecution:
         self.engine.bus.publish({"type": "timing", "run_id": self.run_id, "pose_index": planned.index,
                                  "move_and_wait_s": in_position - started, "settle_and_sample_s": sampled - in_position,
                                  "commit_s": committed - sampled})
-        self._publish_pose(planned, "committed", attempt=attempt, **stand_angles,
-                           **{k: reading[k] for k in ("ax", "ay", "az", "ax_std", "ay_std", "az_std")})
+        self._publish_pose(planned, "committed", attempt=attempt, **reading.values(LIVE_FIELDS))
 
     def _sample(self) -> ProbeSample:
         """One sample of a pose: samples_per_pose readings, or with adaptive sampling until the standard error
@@ -643,29 +642,19 @@ def _merged(first: ProbeSample, more: ProbeSample, probe: Probe) -> ProbeSample:
                      getattr(probe, "drift_limit_g", DRIFT_LIMIT_G))
 
 
-def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, settle_attempts: int) -> dict:
+def _reading(planned: PlannedPose, attempt: int, sample: ProbeSample, stand_angles: dict, settle_attempts: int,
+             timing_s: dict) -> PoseReading:
+    """The pose's reading: the means of the channels the probe has, the accelerometer's spreads."""
     channels = sample.channels
-    reading = {
-        "position": planned.pose.position,
-        "inclination_deg": planned.pose.inclination_deg,
-        "toolface_deg": planned.pose.toolface_deg,
-        "azimuth_deg": planned.pose.azimuth_deg,
-        **stand_angles,
-        "ax": channels["ax"].mean, "ay": channels["ay"].mean, "az": channels["az"].mean,
-        "ax_std": channels["ax"].std, "ay_std": channels["ay"].std, "az_std": channels["az"].std,
-        "count": channels["ax"].count,
-        "rejected_count": sum(sample.rejected.values()),
-        "raw_samples": sample.raw,
-        "phase": planned.phase,
-        "rejected": dict(sample.rejected),
-        "settle_attempts": settle_attempts,
-        "spread_g": sample.spread_g,
-        "drift_g": sample.drift_g,
-    }
-    for name in ("bx", "by", "bz", "temperature_c"):
-        if name in channels:
-            reading[name] = channels[name].mean
-    return reading
+    pose = planned.pose
+    return PoseReading(
+        pose_index=planned.index, attempt=attempt, position=pose.position, inclination_deg=pose.inclination_deg,
+        toolface_deg=pose.toolface_deg, azimuth_deg=pose.azimuth_deg, **stand_angles,
+        **{name: channels[name].mean for name in CHANNELS if name in channels},
+        **{std: channels[name].std for name, std in zip(ACCELEROMETER, ACCELEROMETER_STD)},
+        count=channels[ACCELEROMETER[0]].count, rejected_count=sum(sample.rejected.values()), raw_samples=sample.raw,
+        phase=planned.phase, extra={"rejected": dict(sample.rejected), "settle_attempts": settle_attempts,
+                                    "spread_g": sample.spread_g, "drift_g": sample.drift_g, "timing_s": timing_s})
 
 
 def _reason(error: BaseException) -> str:

@@ -10,12 +10,9 @@ too, from the same poses, and verifies azimuth (eq. 4) and the survey quality ch
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-import numpy as np
-
 from rig.calibration.magnetic import ProbeCalibration, SurveyDecisionRule, fit_magnetometer_at_angles, verify_survey
 from rig.calibration.models import get_model
+from rig.calibration.readings import PoseReadings
 from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG, CalibrationError, fit_at_angles
 from rig.calibration.verification import DecisionRule, verify
 from rig.certificates.issue import commit_certificate, prepare_certificate
@@ -25,49 +22,19 @@ from rig.runner.transitions import InvalidTransition
 from rig.store import append_event, committed_values, get_stand, run_state, store_solution, write_transaction
 
 
-@dataclass
-class _Readings:
-    """Committed readings of some poses, as the arrays the math wants."""
-
-    rows: list[dict]
-
-    @property
-    def positions(self) -> list[int]:
-        return [row["position"] for row in self.rows]
-
-    def column(self, name: str) -> np.ndarray:
-        return np.array([row[name] if row[name] is not None else 0.0 for row in self.rows], dtype=float)
-
-    def vectors(self, names: tuple[str, str, str]) -> np.ndarray:
-        missing = [name for name in names if any(row.get(name) is None for row in self.rows)]
-        if missing:
-            raise CalibrationError(f"the probe gave no {', '.join(missing)} readings; the magnetometer cannot be "
-                                   "calibrated (start the run without field_nT and dip_deg)")
-        return np.array([[row[name] for name in names] for row in self.rows], dtype=float)
-
-    def standard_errors(self, names: tuple[str, str, str]) -> np.ndarray | None:
-        """Each mean reading's standard error (spread / sqrt(samples)), or None where a pose lacks its spread."""
-        stds = [row.get(f"{name}_std") for row in self.rows for name in names]
-        counts = [row.get("count") for row in self.rows]
-        if any(v is None for v in stds) or any(not c for c in counts):
-            return None
-        spread = np.array(stds, dtype=float).reshape(len(self.rows), len(names))
-        return spread / np.sqrt(np.array(counts, dtype=float))[:, None]
-
-
 def _stand_accuracy_deg(db, run_id: int) -> float:
     """The stand's attitude accuracy from its record, for the fit's plausibility check (the TX-3S ±0.05° without one)."""
     accuracy = get_stand(db, run_state(db, run_id)["stand_id"]).get("reference_uncertainty_deg")
     return float(accuracy) if accuracy else DEFAULT_STAND_ACCURACY_DEG
 
 
-def _readings_of(db, run_id: int, indices: list[int]) -> _Readings:
+def _readings_of(db, run_id: int, indices: list[int]) -> PoseReadings:
     wanted = set(indices)
     rows = [row for row in committed_values(db, run_id) if row["pose_index"] in wanted]
     missing = wanted - {row["pose_index"] for row in rows}
     if missing:
         raise RuntimeError(f"run {run_id} lacks readings of poses {sorted(missing)}; resume it to measure them")
-    return _Readings(sorted(rows, key=lambda row: row["pose_index"]))
+    return PoseReadings.from_rows(sorted(rows, key=lambda row: row["pose_index"]))
 
 
 def fit_calibration(db, run_id: int, plan: RunPlan, options: RunOptions) -> ProbeCalibration:
@@ -95,7 +62,7 @@ def outliers(calibration: ProbeCalibration) -> list[dict]:
     return [o for part in parts if part is not None for o in part.diagnostics["outliers"]]
 
 
-def _verify_one(calibration: ProbeCalibration, name: str, readings: _Readings, options: RunOptions) -> dict:
+def _verify_one(calibration: ProbeCalibration, name: str, readings: PoseReadings, options: RunOptions) -> dict:
     inclination, toolface = readings.column("inclination_deg"), readings.column("toolface_deg")
     gravity = readings.vectors(("ax", "ay", "az"))
     if calibration.magnetometer is None:

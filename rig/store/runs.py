@@ -18,20 +18,12 @@ import sqlite_utils
 
 from rig import __version__
 from rig import json_values
+from rig.calibration.readings import JOURNAL_FIELDS, JSON_COLUMNS, PoseReading
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import (DuplicateReading, NotFound, RunFinished, StandBusy,
                               StandCalibrationOverdue)
 from rig.store.schema import ACTIVE_STATES, RUN_STATES, TERMINAL_STATES
 from rig.store.stands import ensure_probe, get_stand
-
-#: Columns of pose_readings that a reading dict may set; other keys go into its `extra` JSON.
-READING_COLUMNS = (
-    "position", "inclination_deg", "toolface_deg", "azimuth_deg",
-    "stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg",
-    "ax", "ay", "az", "ax_std", "ay_std", "az_std", "bx", "by", "bz",
-    "count", "rejected_count", "raw_samples", "temperature_c", "at",
-)
-REQUIRED_READING_KEYS = ("inclination_deg", "toolface_deg", "ax", "ay", "az")
 
 
 def _run_id(run_id) -> int:
@@ -162,29 +154,22 @@ def run_events(db: sqlite_utils.Database, run_id, after_id: int = 0, kind: str |
     return rows
 
 
-def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: int, reading: dict) -> int:
+def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: int,
+                   reading: PoseReading | dict) -> int:
     """Commit one pose's reading and its 'pose' journal event in one transaction; returns the reading id.
 
-    ``reading`` needs inclination_deg, toolface_deg, ax, ay, az; see READING_COLUMNS for the rest
-    (other keys are kept in the row's `extra` JSON). Raises DuplicateReading if (run, pose, attempt)
-    is already committed and RunFinished for a finished run.
+    ``reading``: a PoseReading, or a dict of its fields (PoseReading.from_row: keys that are no field are
+    kept in the row's `extra` JSON); pose_index and attempt are these arguments'. Raises DuplicateReading if
+    (run, pose, attempt) is already committed and RunFinished for a finished run.
     """
     run_id = _run_id(run_id)
-    missing = [key for key in REQUIRED_READING_KEYS if reading.get(key) is None]
-    if missing:
-        raise ValueError(f"the reading of pose {pose_index} lacks {', '.join(missing)}")
-    row = {key: reading[key] for key in READING_COLUMNS if key in reading}
-    row["raw_samples"] = json_values.dumps(row["raw_samples"]) if row.get("raw_samples") is not None else None
-    row["extra"] = json_values.dumps({k: v for k, v in reading.items() if k not in READING_COLUMNS})
-    row.setdefault("at", utc_now())
-    row["rejected_count"] = int(row.get("rejected_count") or 0)
-    row.update(run_id=run_id, pose_index=int(pose_index), attempt=int(attempt))
-    for key in ("position", "count"):
-        if row.get(key) is not None:
-            row[key] = int(row[key])
-    for key, value in list(row.items()):
-        if key not in ("raw_samples", "extra", "at") and hasattr(value, "item"):
-            row[key] = value.item()  # numpy scalars into Python numbers
+    if not isinstance(reading, PoseReading):
+        reading = PoseReading.from_row({**reading, "pose_index": pose_index})
+    row = {**reading.to_row(), "run_id": run_id, "pose_index": int(pose_index), "attempt": int(attempt)}
+    for name in JSON_COLUMNS:
+        row[name] = None if row[name] is None else json_values.dumps(row[name])
+    if row["at"] is None:
+        row["at"] = utc_now()
     columns = ", ".join(row)
     placeholders = ", ".join("?" for _ in row)
     with write_transaction(db):
@@ -202,9 +187,7 @@ def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: 
                 ) from None
             raise
         _insert_event(db, run_id, "pose", None, None, int(pose_index), {
-            "attempt": int(attempt), "reading_id": reading_id, "position": row.get("position"),
-            "inclination_deg": row["inclination_deg"], "toolface_deg": row["toolface_deg"],
-            "ax": row["ax"], "ay": row["ay"], "az": row["az"],
+            "attempt": int(attempt), "reading_id": reading_id, **{name: row[name] for name in JOURNAL_FIELDS},
         })
     return reading_id
 
@@ -220,10 +203,6 @@ def committed_readings(db: sqlite_utils.Database, run_id) -> list[dict]:
     rows = db.query("SELECT * FROM committed_pose_readings WHERE run_id = ? ORDER BY pose_index",
                     [_run_id(run_id)])
     return [_decode_reading(row) for row in rows]
-
-
-#: pose_readings' JSON columns; every other column is a plain number or name.
-JSON_COLUMNS = ("raw_samples", "extra")
 
 
 def _value_columns(db: sqlite_utils.Database) -> str:
