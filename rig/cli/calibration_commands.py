@@ -26,6 +26,7 @@ from rig.calibration.magnetic import (
     survey_quality,
 )
 from rig.calibration.models import DEFAULT_MAGNETIC_MODEL, DEFAULT_MODEL, MAGNETIC_MODELS, MODELS, get_model
+from rig.calibration.readings import ACCELEROMETER_STD, MAGNETOMETER
 from rig.calibration.simprobe import (
     FIELD_SAMPLE_NOISE_NT,
     SAMPLE_NOISE_G,
@@ -135,7 +136,7 @@ def _temperatures(text: str) -> list[float]:
     return values
 
 
-FIELD_COLUMNS = ("bx", "by", "bz")
+FIELD_COLUMNS = MAGNETOMETER
 
 
 def _has_field(table) -> bool:
@@ -199,7 +200,7 @@ def run_solve(args) -> int:
 def _reading_noise(table) -> np.ndarray | None:
     """The standard error of each mean reading, from columns ax_std, ay_std, az_std (the samples' spread) and
     samples or count (how many were averaged; without, the spread is taken as the mean's); None without them."""
-    names = ("ax_std", "ay_std", "az_std")
+    names = ACCELEROMETER_STD
     if not all(table.has(name) for name in names):
         return None
     try:
