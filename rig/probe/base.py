@@ -12,9 +12,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rig.calibration.readings import ACCELEROMETER
 from rig.transport.errors import DeviceError
 
-ACCEL_CHANNELS = ("ax", "ay", "az")
+#: The accelerometer's channel names, which are its reading's field names (rig.calibration.readings).
+ACCEL_CHANNELS = ACCELEROMETER
 #: Readings of a settled probe (SCA100T class, 300 µg noise) stay well within these.
 SPREAD_LIMIT_G = 0.002
 DRIFT_LIMIT_G = 0.0005

@@ -13,7 +13,7 @@ from __future__ import annotations
 from rig.calibration.magnetic import ProbeCalibration, SurveyDecisionRule, fit_magnetometer_at_angles, verify_survey
 from rig.calibration.models import get_model
 from rig.calibration.readings import PoseReadings
-from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG, CalibrationError, fit_at_angles
+from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG, fit_at_angles
 from rig.calibration.verification import DecisionRule, verify
 from rig.certificates.issue import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
