@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import random
 import sqlite3
-import statistics
 import time
 from contextlib import closing
 
@@ -184,7 +183,10 @@ def test_cli_actions_on_users_and_tokens_are_audited_as_the_os_user(server):
 
 
 def test_sign_in_takes_the_same_time_for_unknown_disabled_wrong_and_right(tmp_path):
-    """One scrypt on every path: interleaved sign-ins, medians within 20 % of each other.
+    """One scrypt on every path: interleaved sign-ins, the fastest of each path within 50 % of each other.
+
+    The fastest of 15 is what the path costs; a busy machine only adds to it (medians moved by 35 % under
+    load). A path without a scrypt would be 100 times faster, one with two of them twice as slow.
 
     In-process (TestClient), because 45 failed sign-ins from one address are far past the per-address
     limit of a real server; the limits are raised for this app only."""
@@ -218,9 +220,9 @@ def test_sign_in_takes_the_same_time_for_unknown_disabled_wrong_and_right(tmp_pa
                 response = client.post("/api/session", json={"name": name, "password": password})
                 times[path].append(time.perf_counter() - started)
                 assert response.status_code == expected[path], (path, response.text)
-    medians = {path: statistics.median(values) for path, values in times.items()}
-    fastest, slowest = min(medians.values()), max(medians.values())
-    assert slowest <= 1.2 * fastest, {path: f"{1000 * m:.1f} ms" for path, m in medians.items()}
+    cost_s = {path: min(values) for path, values in times.items()}
+    fastest, slowest = min(cost_s.values()), max(cost_s.values())
+    assert slowest <= 1.5 * fastest, {path: f"{1000 * s:.1f} ms" for path, s in cost_s.items()}
     assert fastest > 0.005  # a real scrypt ran on every path (16 MiB, about 50 ms), not none
 
 
