@@ -30,7 +30,7 @@ from rig.runner.gc_pauses import freeze_startup_objects
 from rig.runner import RunEngine
 from rig.stand import open_stand
 from rig.runner.stations import Station, bindings
-from server.engine_wire import decode, encode, error_payload
+from rig.runner.remote.wire import decode, encode, error_payload
 
 log = logging.getLogger("rig.engine")
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 from rig.runner import EventBus, Subscription
 from rig.runner.stations import Station
-from server.engine_wire import EngineUnavailable, decode, encode, error_from_payload
+from rig.runner.remote.wire import EngineUnavailable, decode, encode, error_from_payload
 
 log = logging.getLogger("rig.server")
 

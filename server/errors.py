@@ -31,7 +31,7 @@ from rig.plans.sequences import SequenceError
 from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy,
                        StandCalibrationOverdue)
 from rig.store.procedures import ProcedureVersionConflict
-from server.engine_wire import EngineUnavailable
+from rig.runner.remote.wire import EngineUnavailable
 from server.messages import CODE_OF_STATUS, DEFAULT_LANGUAGE, language, message
 
 log = logging.getLogger("rig.server")

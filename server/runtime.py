@@ -17,7 +17,7 @@ from rig.store import open_db, resolve_db_path
 from rig.store.procedures import sync_shipped
 from server.config import ServerSettings
 from server.engine_process import EngineProcess
-from server.engine_wire import EngineUnavailable
+from rig.runner.remote.wire import EngineUnavailable
 from server.stand_monitor import StandMonitor
 
 log = logging.getLogger("rig.server")

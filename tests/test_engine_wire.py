@@ -9,7 +9,7 @@ import pytest
 
 from rig.runner import InvalidTransition
 from rig.store import NotFound, StandBusy
-from server.engine_wire import EngineError, EngineUnavailable, decode, encode, error_from_payload, error_payload
+from rig.runner.remote.wire import EngineError, EngineUnavailable, decode, encode, error_from_payload, error_payload
 from server.errors import _STATUS_OF
 
 

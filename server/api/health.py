@@ -3,7 +3,7 @@
 from fastapi import APIRouter, Request
 
 from rig import __version__
-from server.engine_wire import EngineUnavailable
+from rig.runner.remote.wire import EngineUnavailable
 from server.models import Health
 
 router = APIRouter(tags=["health"])
