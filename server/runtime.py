@@ -16,7 +16,7 @@ from rig.runner.stations import Station, load_stations, register_laboratory, reg
 from rig.store import open_db, resolve_db_path
 from rig.store.procedures import sync_shipped
 from server.config import ServerSettings
-from server.engine_process import EngineProcess
+from rig.runner.remote.client import EngineProcess
 from rig.runner.remote.wire import EngineUnavailable
 from server.stand_monitor import StandMonitor
 

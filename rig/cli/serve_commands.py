@@ -122,7 +122,7 @@ def run_serve(args) -> int:
 
     from server.app import create_app
     from server.config import ServerSettings
-    from server.engine_process import EngineStartError
+    from rig.runner.remote.client import EngineStartError
     from server.runtime import Runtime
 
     from rig.runner.gc_pauses import freeze_startup_objects

@@ -228,7 +228,7 @@ class EngineProcess:
         mine, theirs = socket.socketpair()
         try:
             process = subprocess.Popen(
-                [sys.executable, "-m", "server.engine_host", "--fd", str(theirs.fileno()),
+                [sys.executable, "-m", "rig.runner.remote.host", "--fd", str(theirs.fileno()),
                  "--parent-pid", str(os.getpid())],
                 pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL)
         finally:
