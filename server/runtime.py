@@ -3,7 +3,8 @@
 Started before uvicorn and stopped after it. With `simulate=N` it starts a SimulatedLine in this
 process (the simulated devices, as a real line's stands would be, are not part of the runs' process)
 and registers its stands; otherwise it loads the integrator's stations file. The runs execute in a
-child process (server.engine_process) that resumes, at start, the runs a crash left unfinished.
+child process (rig.runner.remote) that resumes, at start, the runs a crash left unfinished; the API
+asks it through `engine`, a RunControl, as it would ask a RunEngine in this process.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ from rig.runner.stations import Station, load_stations, register_laboratory, reg
 from rig.store import open_db, resolve_db_path
 from rig.store.procedures import sync_shipped
 from server.config import ServerSettings
-from rig.runner.remote.client import EngineProcess
+from rig.runner.remote.client import RemoteEngine
 from rig.runner.remote.wire import EngineUnavailable
+from rig.runner.run_control import RunControl
 from server.stand_monitor import StandMonitor
 
 log = logging.getLogger("rig.server")
@@ -30,9 +32,15 @@ class Runtime:
         self.line = None
         self.stations: dict[str, Station] = {}
         self.probe_hints: dict[str, str] = {}
-        self.engine: EngineProcess | None = None
+        #: The engine process: its lifetime, pid and restarts (health); the API's requests go to `engine`.
+        self.remote: RemoteEngine | None = None
         self.monitor: StandMonitor | None = None
         self.resumed: list[int] = []
+
+    @property
+    def engine(self) -> RunControl | None:
+        """What the API asks to start, pause, resume and abort runs and to poll idle stands; None: not running."""
+        return self.remote
 
     @property
     def control_address(self) -> str | None:
@@ -53,14 +61,14 @@ class Runtime:
             register_stations(db, stations)
             if self.settings.stations_file:
                 register_laboratory(db, self.settings.stations_file)
-        engine = EngineProcess(self.db_path, stations, self.settings.resume_unfinished)
-        self.monitor = StandMonitor(engine).start()  # subscribed before the resumed runs send their first event
+        remote = RemoteEngine(self.db_path, stations, self.settings.resume_unfinished)
+        self.monitor = StandMonitor(remote).start()  # subscribed before the resumed runs send their first event
         try:
-            self.engine = engine.start()
+            self.remote = remote.start()
         except Exception:
             self.stop()
             raise
-        self.resumed = self.engine.resumed
+        self.resumed = self.remote.resumed
         if self.resumed:
             log.warning("resumed unfinished runs: %s", ", ".join(map(str, self.resumed)))
         return self
@@ -79,12 +87,12 @@ class Runtime:
 
     def stop(self) -> None:
         """Stop the monitor, the engine (runs stay unfinished, to resume) and the simulator; idempotent."""
-        monitor, engine, line = self.monitor, self.engine, self.line
+        monitor, remote, line = self.monitor, self.remote, self.line
         self.monitor = None
         if monitor is not None:
             monitor.stop()
-        if engine is not None:
-            engine.stop()
+        if remote is not None:
+            remote.stop()
         if line is not None:
             line.stop()
 

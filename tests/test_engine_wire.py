@@ -50,7 +50,7 @@ def test_a_line_that_is_not_an_object_is_refused():
 
 def test_an_engine_process_that_cannot_start_says_why(tmp_path):
     """A real child process whose database path is a folder: it reports the failure, and start() raises it."""
-    from rig.runner.remote.client import EngineProcess, EngineStartError
+    from rig.runner.remote.client import EngineStartError, RemoteEngine as EngineProcess
 
     engine = EngineProcess(tmp_path, stations=[])
     with pytest.raises(EngineStartError, match="the run engine process did not start: OperationalError"):

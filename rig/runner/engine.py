@@ -32,6 +32,7 @@ from typing import Callable
 from rig.probe.base import ACCEL_CHANNELS, DRIFT_LIMIT_G, SPREAD_LIMIT_G, Probe, ProbeNotSettled, ProbeSample, summarise
 from rig.runner.events import EventBus, Subscription
 from rig.runner.finish import finish_run, fit_calibration, outliers
+from rig.runner.idle_stands import IdleStandPoller
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan, adaptive_count, remaining_s
@@ -79,6 +80,8 @@ class StandBinding:
     open_stand: Callable[[], Stand]
     open_probe: Callable[[], Probe]
     motion: MotionProfile = DEFAULT_PROFILE  # the stand's axes, for the time-left estimate
+    #: A quick connection for the stand cards' poll of an idle stand; None: open_stand.
+    open_idle_stand: Callable[[], Stand] | None = None
 
 
 class _Control:
@@ -103,10 +106,13 @@ class _Control:
 
 
 class RunEngine:
+    """The runs' threads in this process: a RunControl (rig.runner.run_control)."""
+
     def __init__(self, db_path: str | Path | None, stands: dict[str, StandBinding], bus: EventBus | None = None):
         self.db_path = db_path
         self.stands = stands
         self.bus = bus or EventBus()
+        self._idle_stands = IdleStandPoller(stands)
         self._lock = threading.Lock()
         self._threads: dict[int, threading.Thread] = {}
         self._controls: dict[int, _Control] = {}
@@ -213,6 +219,12 @@ class RunEngine:
     def active_runs(self) -> list[int]:
         with self._lock:
             return [run_id for run_id, thread in self._threads.items() if thread.is_alive()]
+
+    def poll_idle_stand(self, stand_id: str) -> dict:
+        return self._idle_stands.poll(stand_id)
+
+    def identify_probe(self, stand_id: str) -> dict:
+        return self._idle_stands.identify_probe(stand_id)
 
     def shutdown(self, timeout_s: float = 10.0) -> None:
         """Stop the threads without ending their runs: they stay unfinished and resume on restart."""

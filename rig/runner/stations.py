@@ -33,6 +33,7 @@ from urllib.parse import parse_qsl, quote, urlencode
 
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
+from rig.runner.idle_stands import IDLE_POLL_TIMEOUT_S
 from rig.stand import open_stand
 from rig.stand.motion import MotionProfile, profile_from_config
 from rig.store import upsert_stand
@@ -86,8 +87,13 @@ class Station:
     def binding(self) -> StandBinding:
         config = {"stands": {self.id: {"url": self.stand_url, **self.options}}}
         probe_name = f"probe on {self.id} ({self.probe_url})"  # errors then say which device, on which stand
+        # A timeout or retry count given when opening a Modbus stand reconfigures the port's shared link for
+        # good: a fast poll with retries=0 left the next run on the stand without retries, so one dropped
+        # reply suspended it. Modbus stands are therefore polled with the line's own policy.
+        quick = {} if self.stand_url.startswith("modbus") else {"timeout_s": IDLE_POLL_TIMEOUT_S, "retries": 0}
         return StandBinding(self.id, lambda: open_stand(self.id, config),
-                            lambda: open_probe(self.probe_url, name=probe_name), self.motion_profile())
+                            lambda: open_probe(self.probe_url, name=probe_name), self.motion_profile(),
+                            open_idle_stand=lambda: open_stand(self.id, config, **quick))
 
 
 def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]:

@@ -13,11 +13,11 @@ router = APIRouter(tags=["health"])
 def health(request: Request) -> Health:
     """'degraded' while the run-engine process restarts (it ended; its runs resume when it is back)."""
     runtime = request.app.state.runtime
-    engine = runtime.engine
+    engine, remote = runtime.engine, runtime.remote
     try:
         active, status = (len(engine.active_runs()), "ok") if engine else (0, "degraded")
     except EngineUnavailable:
         active, status = 0, "degraded"
     return Health(status=status, version=__version__, stands=len(runtime.stations), simulated=runtime.simulated,
-                  active_runs=active, engine_pid=engine.pid if engine else None,
-                  engine_restarts=engine.restarts if engine else 0)
+                  active_runs=active, engine_pid=remote.pid if remote else None,
+                  engine_restarts=remote.restarts if remote else 0)

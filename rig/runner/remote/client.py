@@ -1,10 +1,10 @@
 """The API side of the run-engine process: starts it, asks it, relays its events, restarts it if it ends.
 
-`EngineProcess` offers the run engine's operator commands (start_run, pause, resume, abort,
-active_runs, subscribe) to the API as rig.runner.RunEngine does, but the runs execute in a child
-process (server.engine_host) with an interpreter lock of its own: the API's load no longer delays
-a pose. Live events arrive on the socket and are published on a local EventBus, so SSE streams and
-the stand monitor subscribe exactly as before.
+`RemoteEngine` is a RunControl (rig.runner.run_control) as rig.runner.RunEngine is, but the runs
+execute in a child process (rig.runner.remote.host) with an interpreter lock of its own: the API's
+load no longer delays a pose. Each request is its method's name and keyword arguments on the wire.
+Live events arrive on the socket and are published on a local EventBus, so SSE streams and the
+stand monitor subscribe exactly as they would to a RunEngine.
 
 If the engine process ends while the server runs (killed, crashed), pending requests fail with
 EngineUnavailable (503: try again), and a new one starts after a short backoff and resumes the runs
@@ -40,7 +40,7 @@ log = logging.getLogger("rig.server")
 START_TIMEOUT_S = 60.0
 REQUEST_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 20.0
-#: How long `stop` lets the engine end by itself (its shutdown waits up to ENGINE_SHUTDOWN_S, engine_host.py, for
+#: How long `stop` lets the engine end by itself (its shutdown waits up to ENGINE_SHUTDOWN_S, host.py, for
 #: its runs' threads) before it is killed: with the API's own shutdown, `rig serve` ends within 10 s of a SIGTERM.
 STOP_GRACE_S = 6.0
 #: No heartbeat answer within this many seconds: the engine hangs and is killed (env RIG_ENGINE_WATCHDOG_S).
@@ -61,7 +61,9 @@ class _Pending:
         self.message: dict | None = None
 
 
-class EngineProcess:
+class RemoteEngine:
+    """A RunControl whose runs execute in the engine process it starts, supervises and watches."""
+
     def __init__(self, db_path: Path, stations: list[Station], resume_unfinished: bool = True,
                  bus: EventBus | None = None, watchdog_s: float | None = None):
         self.db_path = db_path
@@ -84,7 +86,7 @@ class EngineProcess:
         self.watchdog_s = _watchdog_s() if watchdog_s is None else float(watchdog_s)
         self.watchdog_kills = 0
 
-    # ----- the RunEngine interface the API uses ------------------------------------------------------
+    # ----- RunControl: each request goes to the engine process's method of the same name ------------
     def start_run(self, stand_id: str, probe_serial: str, sequence: str = "yan2017-36", operator: str = "",
                   options: dict | None = None, procedure: dict | None = None,
                   operator_user: str | None = None) -> int:
@@ -113,7 +115,7 @@ class EngineProcess:
         return self.bus.subscribe(run_id)
 
     # ----- lifetime ----------------------------------------------------------------------------------
-    def start(self) -> "EngineProcess":
+    def start(self) -> "RemoteEngine":
         """Start the engine process and wait until it has resumed the unfinished runs."""
         self._supervisor = threading.Thread(target=self._supervise, name="engine-supervisor", daemon=True)
         self._supervisor.start()

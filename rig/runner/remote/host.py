@@ -1,9 +1,10 @@
 """The run-engine process of `rig serve`: the runs' threads, their devices and the idle-stand polls.
 
-Started by server.engine_process with one end of a socket pair as file descriptor --fd; it takes
-its configuration as the first message, answers the API's requests and forwards every live event
-(messages: server.engine_wire). It holds no state the database does not: killing it loses nothing,
-and the next one resumes the runs from their journals.
+Started by rig.runner.remote.client with one end of a socket pair as file descriptor --fd; it takes
+its configuration as the first message, answers the API's requests through a table of operations
+(the RunControl requests of its RunEngine, and the watchdog's ping) and forwards every live event
+(messages: rig.runner.remote.wire). It holds no state the database does not: killing it loses
+nothing, and the next one resumes the runs from their journals.
 
 It dies with the API process: the kernel kills it when its parent ends (PR_SET_PDEATHSIG), so a
 `kill -9` of `rig serve` stops the runs at once, as it did when they shared a process, and a
@@ -23,80 +24,23 @@ import signal
 import socket
 import sys
 import threading
-import time
 from contextlib import closing
+from typing import Callable
 
-from rig.runner.gc_pauses import freeze_startup_objects
 from rig.runner import RunEngine
-from rig.stand import open_stand
+from rig.runner.gc_pauses import freeze_startup_objects
+from rig.runner.run_control import REQUESTS
 from rig.runner.stations import Station, bindings
 from rig.runner.remote.wire import decode, encode, error_payload
 
 log = logging.getLogger("rig.engine")
 
-#: How long an idle stand's polled readback stays fresh, and how long a poll may take.
-IDLE_POLL_CACHE_S = 1.5
-IDLE_POLL_TIMEOUT_S = 0.5
 #: Requests handled at once; the API's own thread pool bounds how many arrive.
 REQUEST_WORKERS = 8
 #: How long a shutdown waits for the runs' threads: the API process kills an engine that takes much longer
-#: (server.engine_process.STOP_GRACE_S), so `rig serve` ends within 10 s of a SIGTERM.
+#: (rig.runner.remote.client.STOP_GRACE_S), so `rig serve` ends within 10 s of a SIGTERM.
 ENGINE_SHUTDOWN_S = 4.0
 PR_SET_PDEATHSIG = 1
-
-
-class IdleStandPoller:
-    """An idle stand's readback for the stand cards, asked on a short-lived connection and cached briefly.
-
-    Why here and not in the API process: a Modbus port has ONE link object per process
-    (rig.transport.modbus.modbus_link), and an RTU line is a serial port only one process may hold.
-    """
-
-    def __init__(self, stations: dict[str, Station]):
-        self.stations = stations
-        self._polls: dict[str, tuple[float, dict]] = {}
-        self._lock = threading.Lock()
-
-    def poll(self, stand_id: str) -> dict:
-        now = time.monotonic()
-        with self._lock:
-            cached = self._polls.get(stand_id)
-            if cached and now - cached[0] < IDLE_POLL_CACHE_S:
-                return cached[1]
-        station = self.stations[stand_id]
-        config = {"stands": {station.id: {"url": station.stand_url, **station.options}}}
-        # A timeout or retry count given when opening a Modbus stand reconfigures the port's shared link for
-        # good: a fast poll with retries=0 left the next run on the stand without retries, so one dropped
-        # reply suspended it. Modbus stands are therefore polled with the line's own policy.
-        fast = {} if station.stand_url.startswith("modbus") else {"timeout_s": IDLE_POLL_TIMEOUT_S, "retries": 0}
-        try:
-            stand = open_stand(station.id, config, **fast)
-            try:
-                state = stand.read_state()
-            finally:
-                stand.close()
-            result = {"reachable": True, "angles": {"inclination_deg": state.inclination_deg,
-                                                     "toolface_deg": state.toolface_deg,
-                                                     "azimuth_deg": state.azimuth_deg},
-                      "moving": state.moving, "alarms": list(state.alarms), "error": None}
-        except Exception as error:  # noqa: BLE001 - any failure to reach the stand is shown, not raised
-            result = {"reachable": False, "angles": None, "moving": None, "alarms": [], "error": str(error)}
-        with self._lock:
-            self._polls[stand_id] = (time.monotonic(), result)
-        return result
-
-    def identify_probe(self, stand_id: str) -> dict:
-        """The serial the probe on an idle stand reports, asked before a run is created for it (the API's
-        check-before-create): {"serial": ...} or {"serial": None, "error": why it did not answer}."""
-        station = self.stations[stand_id]
-        try:
-            probe = station.binding().open_probe()
-            try:
-                return {"serial": probe.identify().serial, "error": None}
-            finally:
-                probe.close()
-        except Exception as error:  # noqa: BLE001 - a probe that does not answer is reported, not raised
-            return {"serial": None, "error": str(error)}
 
 
 class EngineHost:
@@ -105,7 +49,8 @@ class EngineHost:
         self._send_lock = threading.Lock()
         self._stopping = threading.Event()
         self.engine: RunEngine | None = None
-        self.poller: IdleStandPoller | None = None
+        #: operation name -> handler called with the request's args as keywords (made by _start).
+        self.operations: dict[str, Callable] = {}
 
     def send(self, message: dict) -> None:
         self._send_bytes(encode(message))
@@ -154,8 +99,8 @@ class EngineHost:
 
     def _start(self, config: dict) -> None:
         stations = [Station(**station) for station in config["stations"]]
-        self.poller = IdleStandPoller({station.id: station for station in stations})
         self.engine = RunEngine(config["db_path"], bindings(stations))
+        self.operations = {**{op: getattr(self.engine, op) for op in REQUESTS}, "ping": self._ping}
         subscription = self.engine.subscribe(None)  # before any run starts, so no event falls outside it
         threading.Thread(target=self._forward_events, args=(subscription,), name="engine-events",
                          daemon=True).start()
@@ -189,26 +134,14 @@ class EngineHost:
             pass  # the API process is gone
 
     def _call(self, op: str, args: dict):
-        engine = self.engine
-        if op == "start_run":
-            return engine.start_run(args["stand_id"], args["probe_serial"], args["sequence"],
-                                    operator=args.get("operator", ""), options=args.get("options"),
-                                    procedure=args.get("procedure"), operator_user=args.get("operator_user"))
-        if op == "pause":
-            return engine.pause(int(args["run_id"]))
-        if op == "resume":
-            return engine.resume(int(args["run_id"]))
-        if op == "abort":
-            return engine.abort(int(args["run_id"]), by=args.get("by", ""))
-        if op == "active_runs":
-            return engine.active_runs()
-        if op == "ping":  # the API's watchdog: answered by a request thread, through the engine's lock
-            return {"pid": os.getpid(), "active_runs": len(engine.active_runs())}
-        if op == "poll_idle_stand":
-            return self.poller.poll(args["stand_id"])
-        if op == "identify_probe":
-            return self.poller.identify_probe(args["stand_id"])
-        raise ValueError(f"unknown engine request {op!r}")
+        handler = self.operations.get(op)
+        if handler is None:
+            raise ValueError(f"unknown engine request {op!r}")
+        return handler(**args)
+
+    def _ping(self) -> dict:
+        """The API's watchdog: answered by a request thread, through the engine's lock."""
+        return {"pid": os.getpid(), "active_runs": len(self.engine.active_runs())}
 
 
 def _die_with_parent(parent_pid: int) -> None:
