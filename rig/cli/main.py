@@ -19,7 +19,7 @@ COMMAND_MODULES = [
     "rig.cli.run_commands",
     "rig.cli.procedure_commands",
     "rig.cli.device_commands",
-    "rig.cli.serve_commands",
+    "server.serve_command",
     "rig.cli.user_commands",
     "rig.cli.db_commands",
     "rig.cli.key_commands",
