@@ -177,11 +177,3 @@ def modbus_link(endpoint: ModbusEndpoint, timeout_s: float | None = None, retrie
     if timeout_s is not None or retries is not None:
         link.configure(timeout_s, retries)
     return link
-
-
-def release_link(link: ModbusLink) -> None:
-    """Close a link and forget it (the next modbus_link for its port makes a fresh one)."""
-    with _links_lock:
-        if _links.get(link.endpoint) is link:
-            del _links[link.endpoint]
-    link.close()
