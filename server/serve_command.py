@@ -1,10 +1,11 @@
 """`rig serve`: the web service (REST API, live events, the browser UI) on uvicorn.
 
-Users and tokens are managed by rig.cli.user_commands. The options that matter behind a reverse
-proxy are --forwarded-allow-ips (whose X-Forwarded-For / X-Forwarded-Proto to believe; by default
-nobody's, so the audit log and the sign-in limit see the real peer) and --secure-cookies (the
-session cookie only over HTTPS); --request-timeout-s closes requests whose headers or body do not
-arrive in time (408). docs/security.md says why.
+Registered into `rig` through the entry point rig.commands:serve (pyproject.toml), so that rig/ does
+not import server/. Users and tokens are managed by rig.cli.user_commands and rig.cli.token_commands.
+The options that matter behind a reverse proxy are --forwarded-allow-ips (whose X-Forwarded-For /
+X-Forwarded-Proto to believe; by default nobody's, so the audit log and the sign-in limit see the
+real peer) and --secure-cookies (the session cookie only over HTTPS); --request-timeout-s closes
+requests whose headers or body do not arrive in time (408). docs/security.md says why.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 from rig.certificates.signing import default_key_dir
 from rig.cli.audit import audit_cli
 from rig.cli.db_commands import permission_warnings
-from rig.cli.main import CommandError
+from rig.cli.errors import CommandError
 from rig.store import add_user, count_users, open_db, write_transaction
 
 FIRST_ADMIN = "admin"

@@ -46,7 +46,7 @@ from rig.calibration.solver import (
 from rig.calibration.temperature import OUTSIDE_RANGE_POLICIES, REFERENCE_TEMPERATURE_C
 from rig.calibration.verification import verify
 from rig.cli import sequence_commands
-from rig.cli.main import CommandError
+from rig.cli.errors import CommandError
 
 
 def register(subparsers) -> None:

@@ -21,7 +21,7 @@ from contextlib import closing
 from pathlib import Path
 
 from rig.certificates.signing import default_key_dir
-from rig.cli.main import CommandError
+from rig.cli.errors import CommandError
 from rig.store import backup
 from rig.store.backup import KEYS_SUFFIX, copy_key_folder, dated_backup_name, prune_backups
 from rig.store.connection import BUSY_TIMEOUT_MS, file_permission_warnings, resolve_db_path

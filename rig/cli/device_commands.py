@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 
-from rig.cli.main import CommandError
+from rig.cli.errors import CommandError
 from rig.transport.errors import DeviceError
 
 

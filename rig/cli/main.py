@@ -2,28 +2,28 @@
 
 Every command exits non-zero with one clear message on bad input (no traceback): commands raise
 `CommandError`, or any of the domain errors of expected_errors(), and main() prints them.
+
+Commands of a higher floor register themselves through the entry-point group COMMAND_GROUP: `rig serve`
+is the server's (server/serve_command.py, named in pyproject.toml), so rig/ never imports server/, and an
+installed wheel finds it the same way (its metadata carries the entry point).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
 from rig import __version__
+from rig.cli import (calibration_commands, db_commands, device_commands, key_commands, procedure_commands,
+                     run_commands, token_commands, user_commands)
 from rig.cli.errors import CommandError
+from rig.transport.plugins import describe, installed
 
-#: The modules that add sub-commands, in the order `rig --help` lists them.
-COMMAND_MODULES = [
-    "rig.cli.calibration_commands",
-    "rig.cli.run_commands",
-    "rig.cli.procedure_commands",
-    "rig.cli.device_commands",
-    "server.serve_command",
-    "rig.cli.user_commands",
-    "rig.cli.db_commands",
-    "rig.cli.key_commands",
-]
+#: The modules that add sub-commands, in the order `rig --help` lists them (those of COMMAND_GROUP follow).
+COMMAND_MODULES = [calibration_commands, run_commands, procedure_commands, device_commands, user_commands,
+                   token_commands, db_commands, key_commands]
+#: Entry points NAME = "package.module:register": register(subparsers) adds the sub-command NAME.
+COMMAND_GROUP = "rig.commands"
 
 __all__ = ["CommandError", "main", "build_parser"]
 
@@ -42,8 +42,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rig", description="Calibration-stand automation for survey probes.")
     parser.add_argument("--version", action="version", version=f"rig {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module_name in COMMAND_MODULES:
-        importlib.import_module(module_name).register(subparsers)
+    for module in COMMAND_MODULES:
+        module.register(subparsers)
+    for name, entry in installed(COMMAND_GROUP).items():
+        if name in subparsers.choices:
+            continue  # a package cannot take over a built-in command
+        try:
+            register = entry.load()
+        except Exception as error:  # noqa: BLE001 - one broken package must not take every other command with it
+            print(f"rig: warning: the command {name!r} of {describe(entry)['package'] or entry.value} cannot be "
+                  f"loaded ({type(error).__name__}: {error}); reinstall that package", file=sys.stderr)
+            continue
+        register(subparsers)
     return parser
 
 

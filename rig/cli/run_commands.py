@@ -24,7 +24,7 @@ from pathlib import Path
 
 from rig import store
 from rig.cli import readings_csv
-from rig.cli.main import CommandError
+from rig.cli.errors import CommandError
 from rig.cli.options import db_parent
 from rig.cli.printing import escape, json_text
 from rig.runner import RunEngine, RunOptions

@@ -1,10 +1,8 @@
-"""`rig users add|list|disable|enable|passwd|set|delete` and `rig tokens create|list|revoke`.
+"""`rig users add|list|disable|enable|passwd|set|delete` (bearer tokens: rig.cli.token_commands).
 
-Secrets are printed once: `rig users add` without --password generates one, and `rig tokens create`
-prints the token as the last word of its output, so a script can take it with `| awk '{print $NF}'`.
-`rig users passwd NAME` asks for the new password twice (or takes --password, for scripts).
-Every change is written to the audit log as `cli:<os user>` (rig.cli.audit), as the API writes the
-signed-in user's name.
+A password is printed once: `rig users add` without --password generates one. `rig users passwd NAME`
+asks for the new password twice (or takes --password, for scripts). Every change is written to the
+audit log as `cli:<os user>` (rig.cli.audit), as the API writes the signed-in user's name.
 """
 
 from __future__ import annotations
@@ -14,12 +12,11 @@ import sys
 from contextlib import closing
 
 from rig.cli.audit import audit_cli
-from rig.cli.main import CommandError
-from rig.store import (DEFAULT_TOKEN_DAYS, MIN_PASSWORD_LENGTH, ROLES, NotFound, StoreError, add_user,
-                       check_password_rule, create_token, delete_user, get_user, list_tokens, list_users, open_db,
-                       revoke_token, set_disabled, set_full_name, set_password, utc_now, write_transaction)
+from rig.cli.errors import CommandError
+from rig.store import (MIN_PASSWORD_LENGTH, ROLES, NotFound, StoreError, add_user, check_password_rule, delete_user,
+                       get_user, list_users, open_db, set_disabled, set_full_name, set_password, write_transaction)
 
-_DB_HELP = "database file (default $RIG_DB, else calibrations.db)"
+DB_HELP = "database file (default $RIG_DB, else calibrations.db)"
 
 
 def register(subparsers) -> None:
@@ -52,31 +49,15 @@ def register(subparsers) -> None:
     delete.add_argument("name")
     delete.set_defaults(handler=run_users_delete)
     for sub in user_actions.choices.values():
-        sub.add_argument("--db", default=None, help=_DB_HELP)
-
-    tokens = subparsers.add_parser("tokens", help="manage bearer tokens for machines: create, list, revoke")
-    token_actions = tokens.add_subparsers(dest="action", metavar="ACTION", required=True)
-    create = token_actions.add_parser("create", help="make a token (printed once, as the last word)")
-    create.add_argument("--user", required=True)
-    create.add_argument("--label", default=None, help="what the token is for, e.g. 'MES line 2'")
-    create.add_argument("--expires-days", type=int, default=DEFAULT_TOKEN_DAYS, metavar="N",
-                        help=f"the token's lifetime in days (default {DEFAULT_TOKEN_DAYS})")
-    create.set_defaults(handler=run_tokens_create)
-    listing = token_actions.add_parser("list", help="list tokens and sessions (without their secrets)")
-    listing.add_argument("--user", default=None)
-    listing.set_defaults(handler=run_tokens_list)
-    revoke = token_actions.add_parser("revoke", help="revoke a token by its id")
-    revoke.add_argument("id", type=int)
-    revoke.set_defaults(handler=run_tokens_revoke)
-    for sub in token_actions.choices.values():
-        sub.add_argument("--db", default=None, help=_DB_HELP)
+        sub.add_argument("--db", default=None, help=DB_HELP)
 
 
-def _db(args):
+def args_db(args):
+    """The database of --db (default $RIG_DB, else calibrations.db), closed when the block ends."""
     return closing(open_db(getattr(args, "db", None)))
 
 
-def _shown(text) -> str:
+def printable_name(text) -> str:
     """A stored name as one printable line (a name with control characters cannot garble the terminal)."""
     text = "" if text is None else str(text)
     return text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
@@ -84,7 +65,7 @@ def _shown(text) -> str:
 
 # ----- users ---------------------------------------------------------------------------------------
 def run_users_add(args) -> int:
-    with _db(args) as db:
+    with args_db(args) as db:
         try:
             with write_transaction(db):
                 password = add_user(db, args.name, args.role, args.password, full_name=args.full_name)
@@ -93,26 +74,26 @@ def run_users_add(args) -> int:
                           password_generated=args.password is None)
         except StoreError as error:
             raise CommandError(str(error)) from None
-    printed = f" \"{_shown(user['full_name'])}\"" if user["full_name"] else ""
+    printed = f" \"{printable_name(user['full_name'])}\"" if user["full_name"] else ""
     if args.password is None:
-        print(f"user {_shown(user['name'])}{printed} ({args.role}) added; password (shown once): {password}")
+        print(f"user {printable_name(user['name'])}{printed} ({args.role}) added; password (shown once): {password}")
     else:
-        print(f"user {_shown(user['name'])}{printed} ({args.role}) added")
+        print(f"user {printable_name(user['name'])}{printed} ({args.role}) added")
     return 0
 
 
 def run_users_list(args) -> int:
-    with _db(args) as db:
+    with args_db(args) as db:
         for user in list_users(db):
             flag = "  (disabled)" if user["disabled"] else ""
-            full_name = f"  \"{_shown(user['full_name'])}\"" if user["full_name"] else ""
-            print(f"{_shown(user['name']):<20} {user['role']:<9} {user['created_at']}{flag}{full_name}")
+            full_name = f"  \"{printable_name(user['full_name'])}\"" if user["full_name"] else ""
+            print(f"{printable_name(user['name']):<20} {user['role']:<9} {user['created_at']}{flag}{full_name}")
     return 0
 
 
 def run_users_disable(args) -> int:
     disable = args.action == "disable"
-    with _db(args) as db:
+    with args_db(args) as db:
         try:
             with write_transaction(db):
                 ended = set_disabled(db, args.name, disable)
@@ -121,9 +102,9 @@ def run_users_disable(args) -> int:
         except NotFound as error:
             raise CommandError(str(error)) from None
     if disable:
-        print(f"user {_shown(args.name)} disabled; {ended} browser session(s) ended, tokens blocked")
+        print(f"user {printable_name(args.name)} disabled; {ended} browser session(s) ended, tokens blocked")
     else:
-        print(f"user {_shown(args.name)} enabled (sign in again; old sessions stay ended)")
+        print(f"user {printable_name(args.name)} enabled (sign in again; old sessions stay ended)")
     return 0
 
 
@@ -138,7 +119,7 @@ def _ask_password(name: str) -> str:
 
 
 def run_users_passwd(args) -> int:
-    with _db(args) as db:
+    with args_db(args) as db:
         try:
             get_user(db, args.name)
         except NotFound as error:
@@ -147,12 +128,12 @@ def run_users_passwd(args) -> int:
         with write_transaction(db):
             set_password(db, args.name, password)
             audit_cli(db, "user.password", args.name)
-    print(f"password of {_shown(args.name)} changed; their browser sessions ended")
+    print(f"password of {printable_name(args.name)} changed; their browser sessions ended")
     return 0
 
 
 def run_users_set(args) -> int:
-    with _db(args) as db:
+    with args_db(args) as db:
         try:
             with write_transaction(db):
                 set_full_name(db, args.name, args.full_name)
@@ -160,13 +141,13 @@ def run_users_set(args) -> int:
                 audit_cli(db, "user.full_name", args.name, full_name=full_name)
         except NotFound as error:
             raise CommandError(str(error)) from None
-    shown = f'"{_shown(full_name)}"' if full_name else "cleared"
-    print(f"user {_shown(args.name)}: full name {shown}")
+    shown = f'"{printable_name(full_name)}"' if full_name else "cleared"
+    print(f"user {printable_name(args.name)}: full name {shown}")
     return 0
 
 
 def run_users_delete(args) -> int:
-    with _db(args) as db:
+    with args_db(args) as db:
         try:
             with write_transaction(db):
                 user = get_user(db, args.name)
@@ -174,46 +155,6 @@ def run_users_delete(args) -> int:
                 audit_cli(db, "user.delete", args.name, user_id=user["id"], role=user["role"])
         except NotFound as error:
             raise CommandError(str(error)) from None
-    print(f"user {_shown(args.name)} deleted; their tokens and sessions no longer work, also for a new user "
+    print(f"user {printable_name(args.name)} deleted; their tokens and sessions no longer work, also for a new user "
           "of that name")
-    return 0
-
-
-# ----- tokens --------------------------------------------------------------------------------------
-def run_tokens_create(args) -> int:
-    if args.expires_days < 1:
-        raise CommandError("--expires-days must be 1 or more")
-    with _db(args) as db:
-        try:
-            with write_transaction(db):
-                token = create_token(db, args.user, args.label, expires_in_s=args.expires_days * 86400.0)
-                info = [t for t in list_tokens(db, args.user) if t["kind"] == "bearer"][-1]
-                audit_cli(db, "token.create", args.user, token_id=info["id"], label=args.label,
-                          expires_at=info["expires_at"])
-        except NotFound as error:
-            raise CommandError(str(error)) from None
-    print(f"token {info['id']} for {_shown(args.user)}, expires {info['expires_at'][:10]} "
-          f"(shown once; keep it secret): {token}")
-    return 0
-
-
-def run_tokens_list(args) -> int:
-    with _db(args) as db:
-        for token in list_tokens(db, args.user):
-            if token["revoked_at"]:
-                state = f"revoked {token['revoked_at']}"
-            else:
-                state = f"{'expired' if token['expires_at'] <= utc_now() else 'expires'} {token['expires_at']}"
-            print(f"{token['id']:>5}  {_shown(token['user']):<20} {token['kind']:<7} {token['created_at']}  "
-                  f"{state}  {_shown(token['label'] or '')}")
-    return 0
-
-
-def run_tokens_revoke(args) -> int:
-    with _db(args) as db:
-        with write_transaction(db):
-            if not revoke_token(db, token_id=args.id):
-                raise CommandError(f"no live token {args.id}; `rig tokens list` shows them")
-            audit_cli(db, "token.revoke", args.id)
-    print(f"token {args.id} revoked")
     return 0
