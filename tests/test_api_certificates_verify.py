@@ -13,8 +13,9 @@ from contextlib import closing
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig import store
-from rig.certificates import demo, render, signing
-from rig.certificates.issue import issue_certificate
+from rig.certificates import render, signing
+from tests import certificate_demo as demo
+from rig.runner.certify import issue_certificate
 from tests.api_fixtures import finished_run, server  # noqa: F401
 
 JSON = {"Content-Type": "application/json"}

@@ -14,8 +14,8 @@ from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig import store
 from rig.certificates import content, firmware, render, signing
-from rig.certificates.demo import record_simulated_run, simulated_facts
-from rig.certificates.issue import PENDING_NUMBER, issue_certificate, reissue_certificate, trusted_keys_for
+from tests.certificate_demo import record_simulated_run, simulated_facts
+from rig.runner.certify import PENDING_NUMBER, issue_certificate, reissue_certificate, trusted_keys_for
 
 
 @pytest.fixture

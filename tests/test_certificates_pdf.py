@@ -12,8 +12,8 @@ import pytest
 
 from rig import store
 from rig.certificates import pdf, signing
-from rig.certificates.demo import record_simulated_run
-from rig.certificates.issue import issue_certificate, trusted_keys_for
+from tests.certificate_demo import record_simulated_run
+from rig.runner.certify import issue_certificate, trusted_keys_for
 from rig.certificates.plots import error_plots_png
 
 

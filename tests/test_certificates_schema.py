@@ -11,7 +11,7 @@ import pytest
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig.certificates import content, signing
-from rig.certificates.demo import simulated_facts
+from tests.certificate_demo import simulated_facts
 
 SCHEMA = json.loads((Path(__file__).resolve().parents[1] / "docs" / "certificate.schema.json").read_text())
 TYPES = {"object": dict, "array": list, "string": str, "integer": int, "number": (int, float), "null": type(None),

@@ -18,8 +18,9 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig import store
-from rig.certificates import demo, render, signing
-from rig.certificates.issue import issue_certificate
+from rig.certificates import render, signing
+from tests import certificate_demo as demo
+from rig.runner.certify import issue_certificate
 from rig.cli.main import main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -228,7 +229,7 @@ def test_another_key_folder_never_signs_for_a_database_nor_is_trusted_by_it(caps
     with pytest.raises(store.StoreError, match="not this database's signing key"):
         issue(lab["db"], seed=8, serial="STRAY-2")
     with closing(store.open_db(lab["db"])) as db:
-        from rig.certificates import keyring
+        from rig.runner import keyring
         assert [key.key_id for key in keyring.trusted_keys(db)] == [lab["key_id"]]
     code, out, err = rig(capsys, "keys", "list", "--db", lab["db"])
     assert code == 0 and lab["key_id"] in out and "not this database's signing key" in err
@@ -302,7 +303,7 @@ def test_format_version_1_certificates_still_verify_when_nothing_unsigned_differ
 def test_a_stored_format_version_1_certificate_of_an_upgraded_database_verifies(tmp_path):
     """A database from before migration 2: its certificates were signed by the key folder's key, which the
     new table does not know yet. The stored body is checked as it is (signing.check_signed)."""
-    from rig.certificates.issue import trusted_keys_for
+    from rig.runner.certify import trusted_keys_for
 
     db_path = tmp_path / "old.db"
     key = signing.load_or_create_key(db_path=db_path)

@@ -70,8 +70,8 @@ def test_audit_search_by_family_and_dates(tmp_path):
 
 @pytest.mark.skipif(not shutil.which("pdftotext"), reason="needs poppler-utils")
 def test_render_in_both_languages_with_a_stamp(tmp_path, monkeypatch):
-    from rig.certificates.demo import record_simulated_run
-    from rig.certificates.issue import issue_certificate
+    from tests.certificate_demo import record_simulated_run
+    from rig.runner.certify import issue_certificate
     monkeypatch.delenv("RIG_KEY_DIR", raising=False)
     db = store.open_db(tmp_path / "rig.db")
     try:

@@ -22,8 +22,8 @@ import pytest
 
 from rig import store
 from rig.certificates import signing
-from rig.certificates.demo import record_simulated_run
-from rig.certificates.issue import issue_certificate
+from tests.certificate_demo import record_simulated_run
+from rig.runner.certify import issue_certificate
 from rig.cli.db_commands import check_database
 from rig.cli.main import main
 from rig.store import migrations

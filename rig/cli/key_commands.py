@@ -13,8 +13,9 @@ from contextlib import closing
 from pathlib import Path
 
 from rig import store
-from rig.certificates import keyring, signing
-from rig.certificates import laboratory as lab
+from rig.certificates import signing
+from rig.runner import keyring
+from rig.runner import laboratory as lab
 from rig.cli.audit import audit_cli, cli_actor
 from rig.cli.options import db_parent
 from rig.cli.errors import CommandError

@@ -443,7 +443,8 @@ def run_certificates_export(args) -> int:
 def run_certificates_verify(args) -> int:
     """VALID only for an intact certificate signed by a trusted key: the installation's own (current, or retired
     after what it signed), its trust store's, or --trust's. No installation and no --trust: nothing is trusted."""
-    from rig.certificates import keyring, signing
+    from rig.certificates import signing
+    from rig.runner import keyring
 
     trusted = []
     for path in args.trust:

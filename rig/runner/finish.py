@@ -18,7 +18,7 @@ from rig.calibration.magnetic import ProbeCalibration, SurveyDecisionRule, fit_m
 from rig.calibration.models import get_model
 from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG, CalibrationError, fit_at_angles
 from rig.calibration.verification import DecisionRule, verify
-from rig.certificates.issue import commit_certificate, prepare_certificate
+from rig.runner.certify import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
 from rig.runner.transitions import InvalidTransition

@@ -45,7 +45,7 @@ def latest_solution(db: sqlite_utils.Database, run_id) -> dict | None:
 def next_certificate_number(db: sqlite_utils.Database, year: int | None, prefix: str) -> str:
     """The next free number of the year for the laboratory code ``prefix``, e.g. STL-2026-000123.
 
-    The code is the laboratory's (rig.certificates.laboratory: set, or derived from the installation's
+    The code is the laboratory's (rig.runner.laboratory: set, or derived from the installation's
     first key id), so two installations do not count in the same series.
 
     Call it inside write_transaction(db) together with store_certificate, so that no other writer can

@@ -1,6 +1,6 @@
 """The signing_keys table: which Ed25519 keys this installation signs with, signed with, and trusts.
 
-Only public keys are here (the private key stays in the key folder, rig.certificates.keyring). Rows:
+Only public keys are here (the private key stays in the key folder, rig.runner.keyring). Rows:
 - own 'current': the one key that signs now (a partial UNIQUE index allows one);
 - own 'retired': a key that signed before `retired_at`, trusted for certificates signed before then;
 - foreign 'trusted': another laboratory's published key, trusted for what it signs;

@@ -2,7 +2,7 @@
 
 Set by `rig lab set` or taken from a stations file's [laboratory] table; every change is a new row
 (the table is append-only), so the history of the lab's identity is kept. The code starts every
-certificate number (CODE-YYYY-NNNNNN); rig.certificates.laboratory derives one when none is set.
+certificate number (CODE-YYYY-NNNNNN); rig.runner.laboratory derives one when none is set.
 """
 
 from __future__ import annotations

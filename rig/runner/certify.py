@@ -3,8 +3,8 @@
 The number is taken, the body built and signed, and the row inserted inside one write transaction,
 so two runs finishing at once cannot get the same number, and a certificate exists only if it was
 committed whole. The signing key lives in the key folder (signing.default_key_dir), never in the
-database; rig.certificates.keyring records it (and every retired key) in table signing_keys. The
-number is CODE-YYYY-NNNNNN with the laboratory's code (rig.certificates.laboratory), which the body's
+database; rig.runner.keyring records it (and every retired key) in table signing_keys. The
+number is CODE-YYYY-NNNNNN with the laboratory's code (rig.runner.laboratory), which the body's
 laboratory block carries too.
 """
 
@@ -16,8 +16,9 @@ from datetime import datetime, timezone
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig import store
-from rig.certificates import content, keyring, signing
-from rig.certificates import laboratory as lab
+from rig.certificates import content, signing
+from rig.runner import keyring
+from rig.runner import laboratory as lab
 from rig.store.connection import write_transaction
 
 

@@ -9,7 +9,7 @@ code stays the same when the key is rotated, because it comes from the first key
 
 from __future__ import annotations
 
-from rig.certificates import keyring
+from rig.runner import keyring
 from rig.store import keys as key_table
 from rig.store.laboratory import laboratory_row
 
