@@ -22,37 +22,32 @@ from pathlib import Path
 import numpy as np
 
 from rig.plans import sequences
-from rig.calibration.magnetic import (
-    DEFAULT_DIP_DEG,
-    DEFAULT_FIELD_NT,
-    ProbeCalibration,
-    fit_magnetometer_at_angles,
-    verify_survey,
+from rig.calibration.magnetic import DEFAULT_DIP_DEG, DEFAULT_FIELD_NT, ProbeCalibration
+from rig.calibration.procedure import (
+    CalibrationOptions,
+    Measurements,
+    fit_accelerometer,
+    fit_magnetometer,
+    verify_sweep,
 )
-from rig.calibration.models import YAN2017
 from rig.calibration.simprobe import SimulatedProbe, simulate_survey_readings
-from rig.calibration.solver import fit_at_angles
 from benchmarks_index import rebuild  # noqa: E402
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 CALIBRATION_TEMPERATURES_C = (-10.0, 25.0, 60.0, 85.0)
 VERIFY_TEMPERATURES_C = (-10.0, 0.0, 10.0, 25.0, 40.0, 55.0, 70.0, 85.0)
 FIELD_NT, DIP_DEG = DEFAULT_FIELD_NT, DEFAULT_DIP_DEG
+OPTIONS = CalibrationOptions(field_nT=FIELD_NT, dip_deg=DIP_DEG)  # yan2017 and mag12, the default outlier rule
 
 
 def calibrate(probe, rng, sequence, temperatures, degree):
     readings = [simulate_survey_readings(probe, sequence.inclinations_deg, sequence.toolfaces_deg,
                                          sequence.azimuths_deg, rng, field_nT=FIELD_NT, dip_deg=DIP_DEG,
                                          temperature_c=t) for t in temperatures]
-    pooled = {key: np.concatenate([r[key] for r in readings]) for key in readings[0]}
-    count = len(temperatures)
-    theta, phi, psi = (np.tile(a, count) for a in (sequence.inclinations_deg, sequence.toolfaces_deg,
-                                                   sequence.azimuths_deg))
-    temperature = dict(temperature_c=pooled["temperature_c"], temperature_degree=degree)
-    accel = fit_at_angles(YAN2017, theta, phi, pooled["accel"], **temperature)
-    mag = fit_magnetometer_at_angles(theta, phi, psi, pooled["field_nT"], field_nT=FIELD_NT, dip_deg_local=DIP_DEG,
-                                     **temperature)
-    return ProbeCalibration(accel, mag)
+    pooled = Measurements.joined([sequence.measurements(r["accel"], r["field_nT"], r["temperature_c"])
+                                  for r in readings])
+    return ProbeCalibration(fit_accelerometer(pooled, OPTIONS, temperature_degree=degree),
+                            fit_magnetometer(pooled, OPTIONS, temperature_degree=degree))
 
 
 def check(calibration, probe, rng, sequence, temperature_c):
@@ -60,10 +55,9 @@ def check(calibration, probe, rng, sequence, temperature_c):
                                         sequence.azimuths_deg, rng, field_nT=FIELD_NT, dip_deg=DIP_DEG,
                                         temperature_c=temperature_c)
     compensated = calibration.temperature_range_c is not None
-    return verify_survey(calibration, sequence.name, [p.position for p in sequence.poses], sequence.inclinations_deg,
-                         sequence.toolfaces_deg, sequence.azimuths_deg, readings["accel"], readings["field_nT"],
-                         field_nT=FIELD_NT, dip_deg_local=DIP_DEG,
-                         temperature_c=readings["temperature_c"] if compensated else None)
+    measurements = sequence.measurements(readings["accel"], readings["field_nT"],
+                                         readings["temperature_c"] if compensated else None)
+    return verify_sweep(calibration, sequence.name, measurements, OPTIONS)
 
 
 def main() -> int:

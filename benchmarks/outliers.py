@@ -28,16 +28,18 @@ import numpy as np
 
 from rig.plans import sequences
 from rig.calibration.frames import field_vector, gravity_vector
-from rig.calibration.magnetic import DEFAULT_DIP_DEG, DEFAULT_FIELD_NT, fit_magnetometer_at_angles
+from rig.calibration.magnetic import DEFAULT_DIP_DEG, DEFAULT_FIELD_NT
 from rig.calibration.models import MAG12, YAN2017
 from rig.calibration.simprobe import SimulatedProbe, simulate_mean_readings, simulate_survey_readings
-from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD, fit_at_angles
+from rig.calibration.procedure import CalibrationOptions, fit_accelerometer, fit_magnetometer
+from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD
 from benchmarks_index import rebuild  # noqa: E402
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 POSE_ERRORS_DEG = (0.0, 0.01, 0.025, 0.05)
 SLIPS_DEG = (0.0, 0.2, 0.5)
 #: Each sensor's calibration sequence, loaded once.
+OPTIONS = CalibrationOptions(field_nT=DEFAULT_FIELD_NT, dip_deg=DEFAULT_DIP_DEG)  # yan2017 and mag12
 SEQUENCES = {"accelerometer": sequences.load("yan2017-36"), "magnetometer": sequences.load("yan2017-36-mag")}
 
 
@@ -72,14 +74,13 @@ def one_run(sensor: str, seed: int, pose_error_deg: float, slip_deg: float) -> t
     inclination, toolface = sequence.inclinations_deg, sequence.toolfaces_deg
     if sensor == "accelerometer":
         measured = simulate_mean_readings(probe, inclination, toolface_actual, rng, stand_sigma_deg=pose_error_deg)
-        solution = fit_at_angles(YAN2017, inclination, toolface, measured)
+        solution = fit_accelerometer(sequence.measurements(measured), OPTIONS)
         model, true_normalised = YAN2017, gravity_vector(inclination, toolface)
     else:
         readings = simulate_survey_readings(probe, inclination, toolface_actual, sequence.azimuths_deg, rng,
                                             field_nT=DEFAULT_FIELD_NT, dip_deg=DEFAULT_DIP_DEG,
                                             stand_sigma_deg=pose_error_deg)
-        solution = fit_magnetometer_at_angles(inclination, toolface, sequence.azimuths_deg, readings["field_nT"],
-                                              field_nT=DEFAULT_FIELD_NT, dip_deg_local=DEFAULT_DIP_DEG)
+        solution = fit_magnetometer(sequence.measurements(readings["accel"], readings["field_nT"]), OPTIONS)
         model = MAG12
         true_normalised = field_vector(inclination, toolface, sequence.azimuths_deg, DEFAULT_FIELD_NT,
                                        DEFAULT_DIP_DEG) / DEFAULT_FIELD_NT

@@ -22,9 +22,8 @@ import numpy as np
 
 from benchmarks_index import rebuild
 from rig.plans import sequences
-from rig.calibration.models import MODELS, YAN2017
+from rig.calibration.procedure import CalibrationOptions, calibrate
 from rig.calibration.simprobe import SAMPLE_NOISE_G, STAND_POSE_SIGMA_DEG, SimulatedProbe, simulate_mean_readings
-from rig.calibration.solver import fit_at_angles
 from rig.calibration.verification import angle_errors
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -56,7 +55,7 @@ def run_probe(seed: int, fig4a, fig4b, calibration_sets) -> dict:
         measured = simulate_mean_readings(probe, calibration.inclinations_deg, calibration.toolfaces_deg, rng,
                                           samples_per_pose=SAMPLES_PER_POSE)
         for model_name in MODEL_ORDER:
-            solution = fit_at_angles(MODELS[model_name], calibration.inclinations_deg, calibration.toolfaces_deg, measured)
+            solution = calibrate(calibration.measurements(measured), CalibrationOptions(model=model_name)).accelerometer
             errors_a = angle_errors(solution, fig4a.inclinations_deg, fig4a.toolfaces_deg, sweep_a)
             result["fig3"][(set_name, model_name)] = (max_abs(errors_a["inclination_error_deg"][small]),
                                                      max_abs(errors_a["inclination_error_deg"][large]))
@@ -74,7 +73,7 @@ def time_solver() -> tuple[float, float]:
     solve_ms = []
     for _ in range(300):
         start = time.perf_counter()
-        fit_at_angles(YAN2017, table1.inclinations_deg, table1.toolfaces_deg, measured)
+        calibrate(table1.measurements(measured), CalibrationOptions())
         solve_ms.append((time.perf_counter() - start) * 1e3)
     rng = np.random.default_rng(2)
     directions = rng.normal(size=(1_000_000, 3))

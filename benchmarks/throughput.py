@@ -53,9 +53,8 @@ sys.path.insert(0, str(REPO))
 from benchmarks_index import rebuild  # noqa: E402
 from rig.plans import sequences  # noqa: E402
 from rig.calibration.frames import gravity_vector  # noqa: E402
-from rig.calibration.models import YAN2017  # noqa: E402
+from rig.calibration.procedure import CalibrationOptions, calibrate  # noqa: E402
 from rig.calibration.simprobe import SimulatedProbe, perturb_pose  # noqa: E402
-from rig.calibration.solver import fit_at_angles  # noqa: E402
 from rig.calibration.verification import angle_errors  # noqa: E402
 from rig.certificates.content import expanded_uncertainty_deg  # noqa: E402
 from rig.runner.options import RunOptions  # noqa: E402
@@ -68,6 +67,7 @@ from rig.store import open_db, run_state  # noqa: E402
 DOCS = REPO / "docs"
 RIG = [sys.executable, "-m", "rig.cli.main"]
 G0_MS2 = 9.7949  # local gravity, m/s²
+OPTIONS = CalibrationOptions(g0=G0_MS2)  # yan2017, readings in m/s²
 STAND_SIGMA_DEG = 0.02
 CROSS_AXIS_MAX_G = 5e-4
 MEASURED_TIME_SCALE = 10.0
@@ -219,8 +219,7 @@ def accuracy(config: Config, probes: int, folder: Path) -> dict:
         sweep_b = readings(probe, fig4b.inclinations_deg, fig4b.toolfaces_deg, rng, cross, 64)
         checks = readings(probe, verification.inclinations_deg, verification.toolfaces_deg, rng, cross, samples)
         measured = readings(probe, calibration.inclinations_deg, calibration.toolfaces_deg, rng, cross, samples)
-        solution = fit_at_angles(YAN2017, calibration.inclinations_deg, calibration.toolfaces_deg, measured,
-                                 g0=G0_MS2)
+        solution = calibrate(calibration.measurements(measured), OPTIONS).accelerometer
         errors_a = angle_errors(solution, fig4a.inclinations_deg, fig4a.toolfaces_deg, sweep_a)
         errors_b = angle_errors(solution, fig4b.inclinations_deg, fig4b.toolfaces_deg, sweep_b)
         errors_v = angle_errors(solution, verification.inclinations_deg, verification.toolfaces_deg, checks)

@@ -1,8 +1,8 @@
-"""Simulated run facts for tests and demonstrations: a probe from simprobe, fitted and verified.
+"""Simulated run facts for the certificate tests: a probe from simprobe, fitted and verified.
 
 Everything a certificate needs, without devices: poses from the yan2017-36 and verify-production
-sequences, mean readings with stand error and noise (rig.calibration.simprobe), a fit
-(fit_at_angles), and the verification dict of rig.calibration.verification.
+sequences, mean readings with stand error and noise (rig.calibration.simprobe), and the fit and the
+verification record of the calibration procedure (rig.calibration.procedure), as a run makes them.
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ from datetime import date, timedelta
 
 import numpy as np
 
+from rig.calibration.magnetic import ProbeCalibration
 from rig.calibration.models import YAN2017
+from rig.calibration.procedure import CalibrationOptions, calibrate, verify
 from rig.calibration.simprobe import SimulatedProbe, simulate_mean_readings
-from rig.calibration.solver import fit_at_angles
-from rig.calibration.verification import verify as verify_solution
 from rig.plans.sequences import load as load_sequence
 
 STAND = {"id": "SIM-1", "name": "Simulated TX-3S", "model": "TX-3S (simulated)",
@@ -53,14 +53,14 @@ def simulated_readings(seed: int = 1, sequence: str = "yan2017-36", samples_per_
 def simulated_facts(seed: int = 1, serial: str | None = None, model=YAN2017) -> dict:
     """Keyword arguments for content.build (without number and authorised_by), from a simulated run."""
     probe, seq, readings = simulated_readings(seed, serial=serial)
+    options = CalibrationOptions(model=model.name)
     measured = np.array([[r["ax"], r["ay"], r["az"]] for r in readings])
-    solution = fit_at_angles(model, seq.inclinations_deg, seq.toolfaces_deg, measured,
-                             positions=[p.position for p in seq.poses])
+    solution = calibrate(seq.measurements(measured), options).accelerometer
     check = load_sequence("verify-production")
     rng = np.random.default_rng([seed, 18])
     verification_measured = simulate_mean_readings(probe, check.inclinations_deg, check.toolfaces_deg, rng)
-    verification = verify_solution(solution, check.name, [p.position for p in check.poses],
-                                   check.inclinations_deg, check.toolfaces_deg, verification_measured)
+    verification = verify(ProbeCalibration(solution), [(check.name, check.measurements(verification_measured))],
+                          options)
     now = date.today().isoformat() + "T08:00:00.000000Z"
     for r in readings:
         r["at"] = now

@@ -22,7 +22,6 @@ from rig.calibration.magnetic import (
     DEFAULT_FIELD_NT,
     ProbeCalibration,
     QualityTolerances,
-    fit_magnetometer_at_angles,
     survey_quality,
 )
 from rig.calibration.models import DEFAULT_MAGNETIC_MODEL, DEFAULT_MODEL, MAGNETIC_MODELS, MODELS, get_model
@@ -34,6 +33,15 @@ from rig.calibration.simprobe import (
     simulate_mean_readings,
     simulate_survey_readings,
 )
+from rig.calibration.procedure import (
+    CalibrationOptions,
+    Measurements,
+    calibrate,
+    decide,
+    fit_accelerometer,
+    fit_magnetometer,
+    verify,
+)
 from rig.calibration.solver import (
     DEFAULT_OUTLIER_THRESHOLD,
     DEFAULT_STAND_ACCURACY_DEG,
@@ -41,10 +49,8 @@ from rig.calibration.solver import (
     Solution,
     check_plausible,
     check_unit,
-    fit_at_angles,
 )
 from rig.calibration.temperature import OUTSIDE_RANGE_POLICIES, REFERENCE_TEMPERATURE_C
-from rig.calibration.verification import verify
 from rig.cli import sequence_commands
 from rig.cli.main import CommandError
 
@@ -148,9 +154,7 @@ def _field(table) -> np.ndarray:
 
 def run_solve(args) -> int:
     table = readings_csv.read(args.readings, need_angles=True)
-    model = get_model(args.model)
-    measured = table.accel
-    check_unit(measured, args.g0)
+    check_unit(table.accel, args.g0)
     unit = args.unit or ("g" if args.g0 == 1.0 else "readings' unit")
     if (args.field_nt is None) != (args.dip_deg is None):
         raise CommandError("give both --field-nt and --dip-deg (the local field at the stand), or neither")
@@ -163,16 +167,15 @@ def run_solve(args) -> int:
     degree = {"none": 0, "t1": 1, "t2": 2}[args.temperature_model]
     if degree and not table.has("temperature_c"):
         raise CommandError(f"{args.readings}: --temperature-model {args.temperature_model} needs column temperature_c")
-    temperature = dict(temperature_c=table.column("temperature_c") if table.has("temperature_c") else None,
-                       temperature_degree=degree, reference_temperature_c=args.reference_temperature_c)
-    inclination, toolface = table.column("inclination_deg"), table.column("toolface_deg")
+    temperature = dict(temperature_degree=degree, reference_temperature_c=args.reference_temperature_c)
     if not args.stand_accuracy_deg > 0:
         raise CommandError("--stand-accuracy-deg must be a positive number of degrees")
-    solution = fit_at_angles(model, inclination, toolface, measured, g0=args.g0, unit=unit,
-                             positions=table.positions, outlier_threshold=args.outlier_threshold, check=False,
-                             **temperature)
+    options = CalibrationOptions(model=args.model, g0=args.g0, outlier_threshold=args.outlier_threshold,
+                                 field_nT=args.field_nt, dip_deg=args.dip_deg)
+    measurements = _measurements(table, calibrate_field)
+    solution = fit_accelerometer(measurements, options, check=False, unit=unit, **temperature)
     try:
-        check_plausible(solution, _reading_noise(table), args.stand_accuracy_deg)
+        check_plausible(solution, measurements.gravity_noise, args.stand_accuracy_deg)
     except ImplausibleFit as error:
         if not args.force:
             raise CommandError(f"{args.readings}: {error}; nothing written (--force writes it anyway)") from None
@@ -180,10 +183,7 @@ def run_solve(args) -> int:
               file=sys.stderr)
     magnetometer = None
     if calibrate_field:
-        magnetometer = fit_magnetometer_at_angles(
-            inclination, toolface, table.column("azimuth_deg"), _field(table), field_nT=args.field_nt,
-            dip_deg_local=args.dip_deg, model=get_model(args.mag_model, "magnetometer"), positions=table.positions,
-            outlier_threshold=args.outlier_threshold, **temperature)
+        magnetometer = fit_magnetometer(measurements, options, model=args.mag_model, **temperature)
     calibration = ProbeCalibration(solution, magnetometer)
     Path(args.output).write_text(json.dumps(calibration.to_dict(), indent=2) + "\n", encoding="utf-8")
     print(format_solution_summary(solution))
@@ -194,6 +194,14 @@ def run_solve(args) -> int:
               "calibrate them")
     print(f"wrote {args.output}")
     return 0
+
+
+def _measurements(table, with_field: bool) -> Measurements:
+    """READINGS.csv's columns as the calibration procedure takes them (the field only where it is calibrated)."""
+    return Measurements(table.positions, table.column("inclination_deg"), table.column("toolface_deg"), table.accel,
+                        azimuth_deg=table.column("azimuth_deg") if with_field else None,
+                        field_nT=_field(table) if with_field else None, gravity_noise=_reading_noise(table),
+                        temperature_c=table.column("temperature_c") if table.has("temperature_c") else None)
 
 
 def _reading_noise(table) -> np.ndarray | None:
@@ -388,26 +396,25 @@ def run_simulate_readings(args) -> int:
 
 def run_demo(args) -> int:
     """A whole calibration of a simulated probe, offline: what the stand will do, without a stand."""
-    model = get_model(args.model)
+    options = CalibrationOptions(model=args.model)
     calibration = sequences.load(args.sequence)
     verification = sequences.load(args.verify)
     probe = SimulatedProbe.random(args.seed)
     rng = np.random.default_rng(args.seed)
     measured = simulate_mean_readings(probe, calibration.inclinations_deg, calibration.toolfaces_deg, rng)
-    solution = fit_at_angles(model, calibration.inclinations_deg, calibration.toolfaces_deg, measured,
-                             positions=[p.position for p in calibration.poses])
+    fitted = calibrate(calibration.measurements(measured), options)
     print(f"simulated probe {probe.serial}, calibrated on {calibration.name} ({len(calibration.poses)} poses)")
-    print(format_solution_summary(solution))
-    check = simulate_mean_readings(probe, verification.inclinations_deg, verification.toolfaces_deg, rng)
-    record = verify(solution, verification.name, [p.position for p in verification.poses],
-                    verification.inclinations_deg, verification.toolfaces_deg, check)
-    raw = verify(Solution(model, model.identity()), verification.name, [p.position for p in verification.poses],
-                 verification.inclinations_deg, verification.toolfaces_deg, check)
+    print(format_solution_summary(fitted.accelerometer))
+    check = [(verification.name, verification.measurements(simulate_mean_readings(
+        probe, verification.inclinations_deg, verification.toolfaces_deg, rng)))]
+    model = get_model(args.model)
+    record = verify(fitted, check, options)
+    raw = verify(ProbeCalibration(Solution(model, model.identity())), check, options)
     print(f"verification on {verification.name} ({record['poses']} poses), max |error| / rms, degrees:")
     for label, result in (("uncorrected", raw), ("corrected", record)):
         inc, tf = result["inclination_error_deg"], result["toolface_error_deg"]
         print(f"  {label:<12} inclination {inc['max_abs']:.4f} / {inc['rms']:.4f}   "
               f"toolface {tf['max_abs']:.4f} / {tf['rms']:.4f}")
     print(f"decision rule: {record['decision_rule']['text']}")
-    print(f"RESULT: {record['result'].upper()}")
+    print(f"RESULT: {decide(fitted, record).upper()}")
     return 0

@@ -238,11 +238,9 @@ def _check_options(procedure: Procedure, origin: str) -> None:
 
 @functools.lru_cache(maxsize=1)
 def _run_option_names() -> frozenset[str]:
-    from dataclasses import fields
-
     from rig.runner.options import RunOptions
 
-    return frozenset(f.name for f in fields(RunOptions))
+    return frozenset(RunOptions.option_names())
 
 
 def overrides(procedure: Procedure, options: dict, sequence: str | None = None) -> dict:
@@ -274,7 +272,7 @@ def _as_list(value) -> list:
 def _default_option(key: str):
     from rig.runner.options import RunOptions
 
-    return getattr(RunOptions(), key, None)
+    return RunOptions().to_dict().get(key)
 
 
 def _normalise(value):

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rig.calibration.procedure import Measurements
 from rig.resources import data_dir
 
 PURPOSES = ("calibration", "verification")
@@ -54,6 +55,12 @@ class Sequence:
     @property
     def azimuths_deg(self) -> np.ndarray:
         return np.array([pose.azimuth_deg for pose in self.poses])
+
+    def measurements(self, gravity, field_nT=None, temperature_c=None) -> Measurements:
+        """Mean readings taken at these poses (simulated, or from a file), as the calibration procedure takes them."""
+        return Measurements([pose.position for pose in self.poses], self.inclinations_deg, self.toolfaces_deg,
+                            np.asarray(gravity, dtype=float), azimuth_deg=self.azimuths_deg, field_nT=field_nT,
+                            temperature_c=temperature_c)
 
     def summary(self) -> dict:
         return {"name": self.name, "purpose": self.purpose, "poses": len(self.poses),

@@ -130,7 +130,7 @@ class RunEngine:
         plan = RunPlan.make(sequence, run_options)
         with closing(open_db(self.db_path)) as db:
             run_id = create_run(db, stand_id, serial, plan.calibration.name, plan.calibration.sha256,
-                                run_options.model, operator, run_options.to_dict(),
+                                run_options.calibration.model, operator, run_options.to_dict(),
                                 poses_total=len(plan.poses), probe_model=run_options.probe_model or None,
                                 procedure=procedure, operator_user=operator_user)
         self.bus.publish({"type": "state", "run_id": run_id, "stand_id": stand_id, "state": "queued"})
@@ -436,7 +436,7 @@ class _RunExecution:
         options = self.options
         if not options.adaptive_sampling:
             return self.probe.sample(options.samples_per_pose)
-        target = options.sampling_target_g * options.g0
+        target = options.sampling_target_g * options.calibration.g0
         first = options.samples_min if self.noise_estimate is None else adaptive_count(options, self.noise_estimate)
         sample = self.probe.sample(first)
         for _ in range(options.samples_max):  # each round adds at least one reading: bounded

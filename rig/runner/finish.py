@@ -14,10 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.calibration.magnetic import ProbeCalibration, SurveyDecisionRule, fit_magnetometer_at_angles, verify_survey
-from rig.calibration.models import get_model
-from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG, CalibrationError, fit_at_angles
-from rig.calibration.verification import DecisionRule, verify
+from rig.calibration.magnetic import ProbeCalibration
+from rig.calibration.procedure import Measurements, calibrate, decide, outliers, verify
+from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG, CalibrationError
 from rig.runner.certify import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
@@ -70,67 +69,37 @@ def _readings_of(db, run_id: int, indices: list[int]) -> _Readings:
     return _Readings(sorted(rows, key=lambda row: row["pose_index"]))
 
 
+def _measurements(readings: _Readings, options: RunOptions) -> Measurements:
+    """The readings as the calibration procedure takes them (the magnetometer's only where it is calibrated)."""
+    field = options.calibration.calibrates_magnetometer
+    return Measurements(readings.positions, readings.column("inclination_deg"), readings.column("toolface_deg"),
+                        readings.vectors(("ax", "ay", "az")),
+                        azimuth_deg=readings.column("azimuth_deg") if field else None,
+                        field_nT=readings.vectors(("bx", "by", "bz")) if field else None,
+                        gravity_noise=readings.standard_errors(("ax", "ay", "az")))
+
+
 def fit_calibration(db, run_id: int, plan: RunPlan, options: RunOptions) -> ProbeCalibration:
     """Fit the run's model to its calibration readings (the latest attempt of each pose), and the
     magnetometer's where the run has a field reference."""
     readings = _readings_of(db, run_id, plan.indices_of("calibration"))
-    inclination, toolface = readings.column("inclination_deg"), readings.column("toolface_deg")
-    accelerometer = fit_at_angles(get_model(options.model), inclination, toolface, readings.vectors(("ax", "ay", "az")),
-                                  g0=options.g0, positions=readings.positions,
-                                  outlier_threshold=options.outlier_threshold,
-                                  reading_noise=readings.standard_errors(("ax", "ay", "az")),
-                                  stand_accuracy_deg=_stand_accuracy_deg(db, run_id))
-    magnetometer = None
-    if options.calibrates_magnetometer:
-        magnetometer = fit_magnetometer_at_angles(
-            inclination, toolface, readings.column("azimuth_deg"), readings.vectors(("bx", "by", "bz")),
-            field_nT=options.field_nT, dip_deg_local=options.dip_deg, positions=readings.positions,
-            outlier_threshold=options.outlier_threshold)
-    return ProbeCalibration(accelerometer, magnetometer)
-
-
-def outliers(calibration: ProbeCalibration) -> list[dict]:
-    """Poses either sensor's fit flags (the runner measures them once more)."""
-    parts = [calibration.accelerometer, calibration.magnetometer]
-    return [o for part in parts if part is not None for o in part.diagnostics["outliers"]]
-
-
-def _verify_one(calibration: ProbeCalibration, name: str, readings: _Readings, options: RunOptions) -> dict:
-    inclination, toolface = readings.column("inclination_deg"), readings.column("toolface_deg")
-    gravity = readings.vectors(("ax", "ay", "az"))
-    if calibration.magnetometer is None:
-        rule = DecisionRule(options.max_inclination_error_deg, options.max_toolface_error_deg)
-        return verify(calibration.accelerometer, name, readings.positions, inclination, toolface, gravity, rule)
-    rule = SurveyDecisionRule(options.max_inclination_error_deg, options.max_toolface_error_deg,
-                              options.max_azimuth_error_deg)
-    return verify_survey(calibration, name, readings.positions, inclination, toolface, readings.column("azimuth_deg"),
-                         gravity, readings.vectors(("bx", "by", "bz")), field_nT=options.field_nT,
-                         dip_deg_local=options.dip_deg, rule=rule)
+    return calibrate(_measurements(readings, options), options.calibration,
+                     stand_accuracy_deg=_stand_accuracy_deg(db, run_id))
 
 
 def verification_record(db, run_id: int, plan: RunPlan, options: RunOptions,
                         calibration: ProbeCalibration) -> dict | None:
     """The verification over every verification sequence of the plan (None if it has none)."""
-    if not plan.verifications:
-        return None
-    indices = [i for v in plan.verifications for i in plan.indices_of(v.name)]
-    name = " + ".join(v.name for v in plan.verifications)
-    record = _verify_one(calibration, name, _readings_of(db, run_id, indices), options)
-    if len(plan.verifications) > 1:
-        record["sweeps"] = []
-        for sequence in plan.verifications:
-            sweep = _verify_one(calibration, sequence.name, _readings_of(db, run_id, plan.indices_of(sequence.name)),
-                                options)
-            record["sweeps"].append({k: v for k, v in sweep.items() if k not in ("points", "decision_rule")})
-    return record
+    sweeps = [(sequence.name, _measurements(_readings_of(db, run_id, plan.indices_of(sequence.name)), options))
+              for sequence in plan.verifications]
+    return verify(calibration, sweeps, options.calibration)
 
 
 def _decide(db, run_id: int, plan: RunPlan, options: RunOptions) -> tuple[ProbeCalibration, dict | None, str]:
     """Fit, verify and apply the decision rule, from the committed readings alone (the same answer every time)."""
     calibration = fit_calibration(db, run_id, plan, options)
     record = verification_record(db, run_id, plan, options, calibration)
-    result = record["result"] if record else ("pass" if not outliers(calibration) else "fail")
-    return calibration, record, result
+    return calibration, record, decide(calibration, record)
 
 
 def _summary(result: str, record: dict | None) -> dict:

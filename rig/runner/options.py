@@ -1,27 +1,23 @@
-"""What a run may be told: every knob of the sequencer, with units in the names and stated defaults.
+"""What a run may be told: every knob of the sequencer, with units in the names and stated defaults,
+and the calibration's own options (rig.calibration.procedure.CalibrationOptions) as one member.
 
-Options are stored with the run (runs.options, JSON), so a resumed run behaves exactly as it
-started, and the certificate can state them.
+Options are stored with the run (runs.options, JSON, one flat object: the calibration's names beside
+the sequencer's), so a resumed run behaves exactly as it started, and the certificate can state them.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, field, fields
 
-from rig.calibration.models import DEFAULT_MODEL, get_model
-from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD
+from rig.calibration.procedure import CalibrationOptions
 
 
 @dataclass(frozen=True)
 class RunOptions:
-    model: str = DEFAULT_MODEL
+    calibration: CalibrationOptions = field(default_factory=CalibrationOptions)
     verification: str | tuple[str, ...] = "verify-production"  # verification sequence(s); "" or () for none
     qualification: bool = False  # True: verify over the Fig. 4 sweeps (verify-fig4a + verify-fig4b)
     samples_per_pose: int = 64
-    g0: float = 1.0
-    max_inclination_error_deg: float = 0.2  # the decision rule, per product
-    max_toolface_error_deg: float = 0.2
-    outlier_threshold: float = DEFAULT_OUTLIER_THRESHOLD
     remeasure_outliers: bool = True
     move_timeout_s: float = 120.0
     position_tolerance_deg: float = 0.01
@@ -32,9 +28,6 @@ class RunOptions:
     retry_interval_max_s: float = 10.0
     time_scale: float = 1.0  # divides the runner's own waits (settle, retry): for simulated stands
     probe_model: str = ""
-    field_nT: float | None = None  # the site's total field: with dip_deg, the magnetometer is calibrated too
-    dip_deg: float | None = None
-    max_azimuth_error_deg: float = 0.3  # the decision rule's azimuth limit, with a magnetometer
     release: str = "automatic"  # "automatic": the decision rule signs; "qa": the run awaits a QA user's release
 
     # --- adaptive sampling (throughput): a pose's sampling ends when the standard error of its mean reaches
@@ -47,7 +40,6 @@ class RunOptions:
     samples_max: int = 64
 
     def __post_init__(self):
-        get_model(self.model)
         _check_adaptive_sampling(self)
         if isinstance(self.verification, list):  # JSON gives a list back: keep the options hashable and equal
             object.__setattr__(self, "verification", tuple(self.verification))
@@ -59,29 +51,30 @@ class RunOptions:
             raise ValueError(f"release must be 'automatic' or 'qa', not {self.release!r}")
         if self.samples_per_pose < 2:
             raise ValueError("samples_per_pose must be at least 2 (the spread needs two samples)")
-        for name in ("move_timeout_s", "time_scale", "g0", "max_inclination_error_deg", "max_toolface_error_deg"):
+        for name in ("move_timeout_s", "time_scale"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"option {name} must be positive, not {getattr(self, name)!r}")
         if self.settle_attempts < 1:
             raise ValueError("settle_attempts must be at least 1")
-        if (self.field_nT is None) != (self.dip_deg is None):
-            raise ValueError("give both field_nT and dip_deg (the site's field reference), or neither")
 
-    @property
-    def calibrates_magnetometer(self) -> bool:
-        return self.field_nT is not None
+    @classmethod
+    def option_names(cls) -> list[str]:
+        """Every name a run's options object may hold: the calibration's and the sequencer's."""
+        return [*CalibrationOptions.names(), *(f.name for f in fields(cls) if f.name != "calibration")]
 
     @classmethod
     def from_dict(cls, data: dict | None) -> "RunOptions":
         data = dict(data or {})
-        known = {f.name for f in fields(cls)}
+        known = set(cls.option_names())
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"unknown run option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        return cls(**data)
+        calibration = CalibrationOptions(**{name: data.pop(name) for name in CalibrationOptions.names() if name in data})
+        return cls(calibration=calibration, **data)
 
     def to_dict(self) -> dict:
-        data = asdict(self)
+        data = {**self.calibration.to_dict(),
+                **{f.name: getattr(self, f.name) for f in fields(self) if f.name != "calibration"}}
         if isinstance(self.verification, tuple):
             data["verification"] = list(self.verification)
         return data

@@ -89,7 +89,7 @@ ADAPTIVE_MARGIN = 1.2
 def adaptive_count(options: RunOptions, noise: float) -> int:
     """Readings whose mean reaches the target at this per-reading noise (in the probe's unit), with the margin,
     between samples_min and samples_max: n = ⌈margin·(σ/target)²⌉ from σ/√n ≤ target."""
-    target = options.sampling_target_g * options.g0
+    target = options.sampling_target_g * options.calibration.g0
     needed = math.ceil(ADAPTIVE_MARGIN * (noise / target) ** 2)
     return min(options.samples_max, max(options.samples_min, needed))
 
@@ -98,7 +98,7 @@ def expected_samples(options: RunOptions, noise_g: float = NOMINAL_PROBE_NOISE_G
     """Readings a pose takes: samples_per_pose, or with adaptive sampling those its target needs for this noise."""
     if not options.adaptive_sampling:
         return options.samples_per_pose
-    return adaptive_count(options, noise_g * options.g0)
+    return adaptive_count(options, noise_g * options.calibration.g0)
 
 
 def pose_times(poses: list[Pose], options: RunOptions, profile: MotionProfile = DEFAULT_PROFILE,
