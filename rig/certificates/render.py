@@ -20,6 +20,3 @@ def write_json(certificate: dict, path: str | os.PathLike) -> Path:
     target.write_text(to_json(certificate), encoding="utf-8")
     return target
 
-
-def read_json(path: str | os.PathLike) -> dict:
-    return json.loads(Path(path).read_text(encoding="utf-8"))
