@@ -23,8 +23,6 @@ from rig.calibration.frames import (
     azimuth_deg,
     dip_deg,
     field_vector,
-    inclination_deg,
-    toolface_deg,
     total_field,
     total_gravity,
 )
@@ -109,13 +107,6 @@ def alignment(solution: Solution) -> dict:
         "text": "M = R·S: R the magnetometer's alignment to the accelerometer frame (rotation vector), "
                 "S symmetric scale and soft iron",
     }
-
-
-def survey_angles(corrected_gravity, corrected_field) -> dict[str, np.ndarray]:
-    """Inclination, toolface (eq. 2, 3) and azimuth (eq. 4) of corrected readings."""
-    g = np.asarray(corrected_gravity, dtype=float)
-    return {"inclination_deg": inclination_deg(g), "toolface_deg": toolface_deg(g),
-            "azimuth_deg": azimuth_deg(g, corrected_field)}
 
 
 def survey_quality(corrected_g, corrected_b, g0: float, field_nT: float, dip_deg_local: float,

@@ -255,10 +255,6 @@ def _load_json(path: str) -> dict:
         raise CommandError(f"{path}: not a JSON coefficient file ({error})") from None
 
 
-def load_solution(path: str) -> Solution:
-    return Solution.from_dict(_load_json(path))
-
-
 def load_calibration(path: str) -> ProbeCalibration:
     """The accelerometer's solution and, where the file has one, the magnetometer's."""
     return ProbeCalibration.from_dict(_load_json(path))

@@ -32,9 +32,6 @@ from server.permissions import CERTIFY, EXPORT, READ
 
 router = APIRouter(tags=["certificates"])
 
-CERTIFICATE_ID = "a certificate's id, or its number (RIG-2026-000001)"
-
-
 def _checked_id(certificate_id: str) -> str:
     """The id or number as given; ids SQLite cannot hold (too large, non-ASCII digits) answered as 404."""
     ascii_number = re.fullmatch(r"[0-9]+", certificate_id) is not None
