@@ -48,7 +48,7 @@ def pooled_flags(model, true_normalised, solution, threshold: float) -> set[int]
     flagged = set()
     for axis, name in enumerate(("x", "y", "z")):
         design = model.design_matrix(true_normalised, axis)
-        residuals = np.asarray(solution.diagnostics["axes"][name]["residuals"]) / solution.g0
+        residuals = np.asarray(solution.diagnostics["axes"][name]["residuals"]) / solution.reference
         u, _, _ = np.linalg.svd(design / np.linalg.norm(design, axis=0), full_matrices=False)
         free = 1.0 - np.sum(u**2, axis=1)
         dof = len(residuals) - design.shape[1]

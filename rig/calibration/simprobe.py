@@ -50,7 +50,7 @@ def random_truth(rng: np.random.Generator, model: ErrorModel = YAN2017, g0: floa
         power_bounds = {2: 0.002, 3: 0.0015, 4: 0.001, 5: 0.0005}
         for power in range(2, model.max_power + 1):
             coefficients[f"k{j}{power + 2}"] = rng.uniform(-power_bounds[power], power_bounds[power])
-    return Solution(model, coefficients, g0=g0, unit="g" if g0 == 1.0 else "g0")
+    return Solution(model, coefficients, reference=g0, unit="g" if g0 == 1.0 else "g0")
 
 
 def _signed(rng: np.random.Generator, low: float, high: float) -> float:
@@ -69,7 +69,7 @@ def random_magnetometer_truth(rng: np.random.Generator, field_nT: float) -> Solu
     matrix = rotation @ symmetric
     coefficients = {f"k{j + 1}{m + 1}": float(matrix[j, m]) for j in range(3) for m in range(3)}
     coefficients.update({f"b{j + 1}": float(rng.uniform(-1500.0, 1500.0) / field_nT) for j in range(3)})
-    return Solution(MAG12, coefficients, g0=field_nT, unit="nT", sensor="magnetometer")
+    return Solution(MAG12, coefficients, reference=field_nT, unit="nT", sensor="magnetometer")
 
 
 def random_tempco(rng: np.random.Generator, sensor: str, reference_magnitude: float) -> TemperatureTerms:

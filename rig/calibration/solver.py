@@ -88,22 +88,30 @@ class UnderdeterminedError(CalibrationError):
 
 @dataclass
 class Solution:
-    """A fitted (or known) set of coefficients that knows its model, G0, unit and format version.
+    """A fitted (or known) set of coefficients that knows its model, reference magnitude, unit and format version.
 
-    ``g0`` is the reference magnitude the model is normalised by: local gravity for the accelerometer,
-    the local total field (nT) for the magnetometer (``sensor``). ``temperature``, when present, makes the
+    ``reference`` is the magnitude the model is normalised by, in ``unit``: local gravity G0 for the
+    accelerometer, the site's total field (nT) for the magnetometer (``sensor``); the coefficient file
+    names it after the sensor (SENSOR_SCALE: "g0" or "field_nT"). ``temperature``, when present, makes the
     scale factors and biases functions of temperature (temperature.py); forward and correct then need
     each reading's temperature_c, and correction refuses temperatures outside the calibrated range.
     """
 
     model: ErrorModel
     coefficients: dict[str, float]
-    g0: float = 1.0
+    reference: float = 1.0
     unit: str = "g"
     standard_errors: dict[str, float | None] = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
     sensor: str = "accelerometer"
     temperature: TemperatureTerms | None = None
+
+    @property
+    def g0(self) -> float:
+        """The accelerometer's local gravity G0, in its readings' unit (``reference``). A magnetometer solution
+        answers with its reference too (the field in nT), because older callers read g0 of either: code that
+        handles both sensors reads ``reference``."""
+        return self.reference
 
     def _offsets(self, readings: np.ndarray, temperature_c, operation: str):
         """(scale, bias) offsets normalised like the readings, or (None, None) without temperature terms."""
@@ -122,9 +130,9 @@ class Solution:
         t = np.asarray(true_readings, dtype=float)
         scale, bias = self._offsets(t, temperature_c, "forward")
         if scale is not None:
-            return (self.g0 * self.model.forward(self.coefficients, np.atleast_2d(t) / self.g0, scale, bias)
+            return (self.reference * self.model.forward(self.coefficients, np.atleast_2d(t) / self.reference, scale, bias)
                     ).reshape(t.shape)
-        return self.g0 * self.model.forward(self.coefficients, t / self.g0)
+        return self.reference * self.model.forward(self.coefficients, t / self.reference)
 
     def correct(self, measured_readings, temperature_c=None, outside_range: str = "refuse") -> np.ndarray:
         """True readings from measured ones (the inverse of eq. 5), in the readings' unit.
@@ -136,9 +144,9 @@ class Solution:
         scale, bias = self._offsets(m, temperature_c, "correction")
         if scale is not None:
             self.temperature.check(temperature_c, outside_range)
-            return (self.g0 * self.model.correct(self.coefficients, np.atleast_2d(m) / self.g0, scale, bias)
+            return (self.reference * self.model.correct(self.coefficients, np.atleast_2d(m) / self.reference, scale, bias)
                     ).reshape(m.shape)
-        return self.g0 * self.model.correct(self.coefficients, m / self.g0)
+        return self.reference * self.model.correct(self.coefficients, m / self.reference)
 
     def to_dict(self) -> dict:
         """The coefficient file (docs/formats.md): plain JSON, readable without this software.
@@ -154,7 +162,7 @@ class Solution:
             "model": self.model.name,
             "model_version": self.model.version,
             "model_description": self.model.description,
-            scale_key: self.g0,
+            scale_key: self.reference,
             "unit": self.unit,
             "convention": convention,
             "coefficients": {
@@ -347,7 +355,7 @@ def check_plausible(solution: Solution, reading_noise=None,
     readings' unit; None counts the stand's accuracy alone.
     """
     # the residual first: a fit that explains nothing has meaningless coefficients, K included
-    g0 = solution.g0
+    g0 = solution.reference
     noise = np.zeros(3) if reading_noise is None else np.asarray(reading_noise, dtype=float) / g0
     noise_rms = np.sqrt(np.mean(np.broadcast_to(noise, noise.shape[:-1] + (3,) if noise.ndim else (3,))
                                 .reshape(-1, 3) ** 2, axis=0))

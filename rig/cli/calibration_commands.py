@@ -221,7 +221,7 @@ def _reading_noise(table) -> np.ndarray | None:
 def format_solution_summary(solution: Solution) -> str:
     d = solution.diagnostics
     reference = (f"g0 {solution.g0:g} {solution.unit}" if solution.sensor == "accelerometer" else
-                 f"field {solution.g0:g} nT, dip {d.get('field_reference', {}).get('dip_deg', float('nan')):g}°")
+                 f"field {solution.reference:g} nT, dip {d.get('field_reference', {}).get('dip_deg', float('nan')):g}°")
     lines = [f"{solution.sensor}: " if solution.sensor != "accelerometer" else ""]
     lines = [f"{lines[0]}model {solution.model.name} v{solution.model.version} "
              f"({len(solution.model.coefficient_names)} coefficients), {d['poses']} poses, {reference}"]
@@ -273,7 +273,7 @@ def run_correct(args) -> int:
                            "column temperature_c")
     with_field = magnetometer is not None and _has_field(table)
     if with_field:
-        check_unit(_field(table), magnetometer.g0, sensor="magnetometer")
+        check_unit(_field(table), magnetometer.reference, sensor="magnetometer")
     corrected, corrected_field = calibration.correct(measured, _field(table) if with_field else None, temperature,
                                                      args.outside_temperature)
     calc_inclination = inclination_deg(corrected)
@@ -282,7 +282,7 @@ def run_correct(args) -> int:
     columns = [*corrected.T, calc_inclination, calc_toolface]
     if with_field:
         reference = magnetometer.diagnostics.get("field_reference", {})
-        field_nt = args.field_nt if args.field_nt is not None else reference.get("field_nT", magnetometer.g0)
+        field_nt = args.field_nt if args.field_nt is not None else reference.get("field_nT", magnetometer.reference)
         dip = args.dip_deg if args.dip_deg is not None else reference.get("dip_deg")
         if dip is None:
             raise CommandError("the coefficient file does not name the calibration site's dip: give --dip-deg")
