@@ -1,4 +1,4 @@
-"""Accelerometer error models: the paper's eq. 5 and the two linear baselines it beats.
+"""Error models as data: the paper's eq. 5, the two linear baselines it beats, and the magnetometer's.
 
 Every model maps true (theoretical) readings to measured ones, axis by axis, as a linear combination
 of terms of the true reading, so that one least-squares solver fits them all:
@@ -6,10 +6,12 @@ of terms of the true reading, so that one least-squares solver fits them all:
     yan2017  (eq. 5)  a_j = k_j1·a_xi + k_j2·a_yi + k_j3·a_zi + b_j + k_j4·a_ji² + … + k_j7·a_ji⁵
     linear12          a_j = k_j1·a_xi + k_j2·a_yi + k_j3·a_zi + b_j
     linear6           a_j = k_jj·a_ji + b_j
+    mag12    (eq. M6) the magnetometer: linear12's shape, b = M·b_true + h (MAG12 below)
 
-The models work on readings normalised by G0 (local gravity in the readings' unit), so a coefficient
-means the same whatever unit the probe reports in: k are dimensionless, b is in units of G0, and the
-nonlinear terms are powers of the normalised true value. `Solution` (solver.py) does the scaling.
+The models work on readings normalised by the sensor's reference magnitude (local gravity G0 for the
+accelerometer, the site's total field F for the magnetometer), so a coefficient means the same whatever
+unit the probe reports in: k are dimensionless, b is in units of the reference, and the nonlinear terms
+are powers of the normalised true value. `Solution` (solver.py) does the scaling (Solution.reference).
 """
 
 from __future__ import annotations
