@@ -1,4 +1,5 @@
-"""After the last pose: fit, verify, decide, and issue the certificate together with 'completed'.
+"""After the last pose: fit, verify, decide (rig.calibration.procedure, on the journal's readings), and
+issue the certificate (rig.runner.certify) together with 'completed'.
 
 The certificate and the run's 'completed' state commit in one transaction: a run is completed,
 and says PASS, only if its certificate is in the database. Everything here reads the committed
