@@ -17,7 +17,7 @@ from starlette.concurrency import run_in_threadpool
 
 from rig.certificates import signing
 from rig.certificates.firmware import certificate_coefficient_file
-from rig.certificates.issue import reissue_certificate, trusted_keys_for
+from rig.runner.certify import reissue_certificate, trusted_keys_for
 from rig.certificates.pdf import pdf_stamp, render_pdf
 from rig.certificates.render import to_json
 from rig.store import (chain_numbers, find_certificates, get_certificate, list_stands, revoke_certificate,
@@ -31,9 +31,6 @@ from server.models import (CertificateDetail, CertificateSummary, FileVerificati
 from server.permissions import CERTIFY, EXPORT, READ
 
 router = APIRouter(tags=["certificates"])
-
-CERTIFICATE_ID = "a certificate's id, or its number (RIG-2026-000001)"
-
 
 def _checked_id(certificate_id: str) -> str:
     """The id or number as given; ids SQLite cannot hold (too large, non-ASCII digits) answered as 404."""
