@@ -21,6 +21,7 @@ import importlib.util
 from pathlib import Path
 
 import rig
+from rig.errors import ErrorKind, RigError
 
 #: The folders shipped as rig_data.<name>; setup.py maps each from the repository's top level.
 DATA_FOLDERS = ("sequences", "procedures")
@@ -28,8 +29,9 @@ DATA_FOLDERS = ("sequences", "procedures")
 CHECKOUT_MARKER = "pyproject.toml"
 
 
-class DataFolderMissing(FileNotFoundError):
+class DataFolderMissing(RigError, FileNotFoundError):
     """A shipped data folder is not where it should be: a broken installation or checkout."""
+    error_kind = ErrorKind.NOT_FOUND
 
 
 def checkout_root() -> Path | None:

@@ -31,6 +31,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+from rig.errors import ErrorKind, RigError
 from rig.runner import EventBus, Subscription
 from rig.runner.stations import Station
 from server.engine_wire import EngineUnavailable, decode, encode, error_from_payload
@@ -51,8 +52,9 @@ STABLE_RUN_S = 60.0
 RESTARTING = "the run engine is restarting; try again in a few seconds"
 
 
-class EngineStartError(RuntimeError):
+class EngineStartError(RigError, RuntimeError):
     """The engine process could not start: the message says why (its stderr says more)."""
+    error_kind = ErrorKind.UNAVAILABLE
 
 
 class _Pending:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 
+from rig.errors import ErrorKind, RigError
 from rig.runner import InvalidTransition, RunLocked
 from rig.plans.sequences import SequenceError
 from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy, StandCalibrationOverdue,
@@ -25,12 +26,15 @@ from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew,
 from rig.json_values import plain
 
 
-class EngineError(RuntimeError):
+class EngineError(RigError, RuntimeError):
     """The engine process failed in a way the API has no status of its own for."""
+    error_kind = ErrorKind.INTERNAL
 
 
-class EngineUnavailable(RuntimeError):
+class EngineUnavailable(RigError, RuntimeError):
     """The engine process is not running (starting, restarting after it ended, or stopped): try again."""
+    error_kind = ErrorKind.UNAVAILABLE
+    code = "run_engine_unavailable"
 
 
 #: Errors rebuilt as their own class on the API side, by name; order does not matter (exact names).

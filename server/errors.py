@@ -24,6 +24,7 @@ from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rig.certificates.content import CertificateContentError
+from rig.errors import RigError
 from rig.certificates.firmware import FirmwareFileError
 from rig.plans.procedures import ProcedureError
 from rig.runner import InvalidTransition, RunLocked
@@ -43,8 +44,11 @@ class ErrorBody(BaseModel):
     detail: str = Field(description="what is wrong and what to do, in the caller's language (Accept-Language)")
 
 
-class ApiError(HTTPException):
-    """An HTTP error with a catalogue code and its params: the handler words it in the caller's language."""
+class ApiError(HTTPException, RigError):
+    """An HTTP error with a catalogue code and its params: the handler words it in the caller's language.
+
+    A RigError too (the project's one root); its status is its own, and HTTPException comes first in its
+    bases so that the HTTP handler, not the domain errors' one, answers it."""
 
     def __init__(self, status_code: int, code: str, headers: dict | None = None, **params):
         super().__init__(status_code, detail=message(code, params, DEFAULT_LANGUAGE), headers=headers)

@@ -26,6 +26,7 @@ import numpy as np
 from rig.calibration.frames import gravity_vector
 from rig.calibration.models import ErrorModel
 from rig.calibration.solver import RANK_TOLERANCE
+from rig.errors import RigError
 
 #: Candidate grid steps, degrees.
 INCLINATION_STEP_DEG = 10.0
@@ -35,7 +36,7 @@ STARTS = 6
 MAX_SWAPS = 400
 
 
-class DesignError(ValueError):
+class DesignError(RigError, ValueError):
     """A design that cannot be made: too few poses for the model, or too few candidates."""
 
 

@@ -19,6 +19,8 @@ from functools import cached_property
 
 import numpy as np
 
+from rig.errors import RigError
+
 AXES = ("x", "y", "z")
 
 #: Correction stops when the forward map reproduces the measurement to this, in units of G0.
@@ -26,7 +28,7 @@ CORRECTION_TOLERANCE = 1e-13
 CORRECTION_MAX_ITERATIONS = 30
 
 
-class CorrectionError(ValueError):
+class CorrectionError(RigError, ValueError):
     """The correction could not invert the forward map for some readings."""
 
 

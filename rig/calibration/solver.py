@@ -31,6 +31,7 @@ from rig.calibration.temperature import (
     temperature_levels,
     term_names,
 )
+from rig.errors import RigError
 
 COEFFICIENT_FORMAT = "rig-coefficients"
 COEFFICIENT_FORMAT_VERSION = 1
@@ -65,7 +66,7 @@ SENSOR_SCALE = {
 }
 
 
-class CalibrationError(ValueError):
+class CalibrationError(RigError, ValueError):
     """Data that cannot give a calibration; the message says what is wrong and what to do."""
 
 

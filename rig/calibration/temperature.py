@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rig.errors import RigError
+
 #: T0: the temperature the base coefficients hold at, °C. Fixed (not the mean of a run) so that the
 #: coefficients of two probes, or of two calibrations of one probe, mean the same.
 REFERENCE_TEMPERATURE_C = 25.0
@@ -29,7 +31,7 @@ RANGE_MARGIN_C = 1.0
 OUTSIDE_RANGE_POLICIES = ("refuse", "flag")
 
 
-class TemperatureRangeError(ValueError):
+class TemperatureRangeError(RigError, ValueError):
     """A reading's temperature lies outside the range the calibration holds for."""
 
 

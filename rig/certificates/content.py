@@ -14,6 +14,7 @@ import math
 from datetime import datetime, timezone
 
 from rig import __version__
+from rig.errors import RigError
 from rig.json_values import plain
 
 CERTIFICATE_FORMAT = "rig-certificate"
@@ -37,8 +38,10 @@ DEFAULT_STATEMENTS = [
 ]
 
 
-class CertificateContentError(ValueError):
+class CertificateContentError(RigError, ValueError):
     """Facts that cannot make a certificate; the message says which and what to do."""
+    code = "certificate_invalid"
+    reason_param = True
 
 
 def expanded_uncertainty_deg(rms_error_deg: float | None, stand_accuracy_deg: float = DEFAULT_STAND_ACCURACY_DEG,

@@ -25,6 +25,8 @@ from __future__ import annotations
 import re
 import zlib
 
+from rig.errors import RigError
+
 FIRMWARE_FORMAT = "RIGCOEF"
 FIRMWARE_FORMAT_VERSION = 1  # the accelerometer-only layout; version 2 appends temperature and magnetometer lines
 #: Eq. 5's coefficients in the order the firmware reads them: per axis k_j1 k_j2 k_j3 b_j k_j4..k_j7.
@@ -33,8 +35,10 @@ ORDER = [name for j in (1, 2, 3) for name in (f"k{j}1", f"k{j}2", f"k{j}3", f"b{
 _TOKEN = re.compile(r"^[A-Za-z0-9._:/+-]{1,64}$")
 
 
-class FirmwareFileError(ValueError):
+class FirmwareFileError(RigError, ValueError):
     """A coefficient file the firmware would refuse; the message says why."""
+    code = "firmware_file_invalid"
+    reason_param = True
 
 
 def _token(value, what: str) -> str:

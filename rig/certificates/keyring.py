@@ -27,6 +27,7 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig.certificates import signing
+from rig.errors import ErrorKind
 from rig.store import keys as key_table
 from rig.store.connection import db_path_of, resolve_db_path, utc_now, write_transaction
 from rig.store.errors import StoreError
@@ -34,6 +35,7 @@ from rig.store.errors import StoreError
 
 class SigningKeyRefused(StoreError):
     """The key folder's key is not the database's current key (retired, untrusted, or another's): no signing."""
+    error_kind = ErrorKind.REFUSED
 
 
 #: Where rotate() puts the new private key until the database has recorded it.

@@ -45,6 +45,8 @@ from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
+from rig.errors import RigError
+
 ALGORITHM = "Ed25519"
 #: What format_version 1 signed (the body alone); still accepted when checking old certificates.
 CANONICALISATION_V1 = "json: sorted keys, separators (',', ':'), ensure_ascii false, utf-8, without 'signature'"
@@ -170,7 +172,7 @@ def sign(certificate: dict, key: Ed25519PrivateKey, signed_at: str | None = None
 
 
 # ----- reading a file strictly ---------------------------------------------------------------------------------
-class CertificateFormatError(ValueError):
+class CertificateFormatError(RigError, ValueError):
     """A file that is not a certificate as it was signed: not JSON, a duplicate key, NaN, too large."""
 
 

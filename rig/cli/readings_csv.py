@@ -17,13 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
+from rig.errors import RigError
+
 ACCEL_COLUMNS = ("ax", "ay", "az")
 ANGLE_COLUMNS = ("inclination_deg", "toolface_deg")
 #: Optional numeric columns: checked when present, carried through.
 OPTIONAL_NUMERIC = ("position", "azimuth_deg", "bx", "by", "bz", "temperature_c", "samples")
 
 
-class ReadingsError(ValueError):
+class ReadingsError(RigError, ValueError):
     """A readings file that cannot be used; the message names the file, the line and the fix."""
 
 

@@ -20,6 +20,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rig.errors import RigError
 from rig.plans import sequences
 from rig.calibration.models import MODELS
 from rig.resources import data_dir
@@ -52,8 +53,10 @@ _FIELD_KEYS = {"field_nT", "dip_deg"}
 _INSTRUCTION_KEYS = {"pass", "fail", "pass_zh", "fail_zh"}
 
 
-class ProcedureError(ValueError):
+class ProcedureError(RigError, ValueError):
     """A procedure that cannot be used; the message names the procedure (or file) and what to fix."""
+    code = "procedure_invalid"
+    reason_param = True
 
 
 @dataclass(frozen=True)

@@ -17,13 +17,16 @@ from pathlib import Path
 
 import numpy as np
 
+from rig.errors import RigError
 from rig.resources import data_dir
 
 PURPOSES = ("calibration", "verification")
 
 
-class SequenceError(ValueError):
+class SequenceError(RigError, ValueError):
     """A sequence file that cannot be used; the message names the file and what to fix."""
+    code = "sequence_invalid"
+    reason_param = True
 
 
 @dataclass(frozen=True)

@@ -12,12 +12,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from rig.errors import RigError
+
 TERMINATOR = b"\r\n"
 #: Decimal places of each channel on the wire: 1 µg for accelerations, 1 nT-ish for the field, 0.01 °C.
 CHANNEL_DECIMALS = {"ax": 6, "ay": 6, "az": 6, "bx": 6, "by": 6, "bz": 6, "temperature_c": 2}
 
 
-class FrameError(ValueError):
+class FrameError(RigError, ValueError):
     """A line that is not a frame; ``kind`` is "checksum" or "malformed"."""
 
     def __init__(self, kind: str, message: str):

@@ -22,6 +22,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rig.errors import RigError
+
 FORMATS_DIR = Path(__file__).parent / "formats"
 DEFAULT_FORMAT = "rig-sentences"
 MODES = ("stream", "request")
@@ -49,7 +51,7 @@ KEYS = {
 }
 
 
-class ProbeFormatError(ValueError):
+class ProbeFormatError(RigError, ValueError):
     """A format file that cannot be used; the message names the file and the key."""
 
 

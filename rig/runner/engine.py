@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from rig.errors import ErrorKind, RigError
 from rig.probe.base import ACCEL_CHANNELS, DRIFT_LIMIT_G, SPREAD_LIMIT_G, Probe, ProbeNotSettled, ProbeSample, summarise
 from rig.runner.events import EventBus, Subscription
 from rig.runner.finish import finish_run, fit_calibration, outliers
@@ -67,8 +68,9 @@ LIVE_READBACK_S = 0.25
 OPEN_RETRY_S, OPEN_RETRY_MAX_S = 0.2, 5.0
 
 
-class Aborted(Exception):
+class Aborted(RigError):
     """An operator aborted the run."""
+    error_kind = ErrorKind.STOPPED
 
 
 @dataclass
@@ -621,12 +623,14 @@ class WrongProbe(DeviceError):
     """The probe on the stand is not the one the run is for."""
 
 
-class _Shutdown(Exception):
-    pass
+class _Shutdown(RigError):
+    """The engine stops: the run stays unfinished, to resume on restart."""
+    error_kind = ErrorKind.STOPPED
 
 
-class RepeatedFault(RuntimeError):
+class RepeatedFault(RigError, RuntimeError):
     """A device fault came back unchanged MAX_SAME_SUSPENSIONS times in a row: the run fails instead of cycling."""
+    error_kind = ErrorKind.DEVICE
 
 
 _NUMBERS = re.compile(r"[-+]?\d+(?:\.\d+)?")

@@ -10,11 +10,14 @@ from __future__ import annotations
 import fcntl
 import os
 
+from rig.errors import ErrorKind, RigError
 from rig.store.connection import resolve_db_path
 
 
-class RunLocked(RuntimeError):
+class RunLocked(RigError, RuntimeError):
     """Another process executes this run now."""
+    error_kind = ErrorKind.BUSY
+    code = "run_locked"
 
 
 class RunLock:

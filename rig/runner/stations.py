@@ -31,6 +31,7 @@ from datetime import date, timedelta
 from pathlib import Path
 from urllib.parse import parse_qsl, quote, urlencode
 
+from rig.errors import RigError
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
 from rig.stand import open_stand
@@ -58,7 +59,7 @@ def has_reference_record(stand: dict) -> bool:
     return bool(str((stand or {}).get("reference_certificate") or "").strip())
 
 
-class StationsError(ValueError):
+class StationsError(RigError, ValueError):
     """A stations file that cannot be used; the message names the file, the stand and the fix."""
 
 

@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from rig.errors import ErrorKind
 from rig.transport.errors import DeviceError, DeviceTimeout
 
 AXES = ("inclination", "toolface", "azimuth")
@@ -42,6 +43,7 @@ def alarm_in_words(kind: str, axis: str | None = None) -> str:
 
 class WaitCancelled(DeviceError):
     """wait_in_position ended because its caller cancelled it (an abort), not because of the stand."""
+    error_kind = ErrorKind.STOPPED
 
 
 class StandAlarm(DeviceError):

@@ -20,6 +20,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rig.errors import RigError
+
 MAPS_DIR = Path(__file__).parent / "maps"
 DEFAULT_MAP = "tx3s"
 
@@ -42,7 +44,7 @@ AXES = ("inclination", "toolface", "azimuth")
 MAX_READ_GAP = 125
 
 
-class RegisterMapError(ValueError):
+class RegisterMapError(RigError, ValueError):
     """The map file is wrong; the message names the file and the field."""
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import sqlite_utils
 
+from rig.errors import ErrorKind
 from rig.store.backup import backup_before_upgrade
 from rig.store.connection import db_path_of, utc_now
 from rig.store.errors import SchemaTooNew, StoreError
@@ -108,6 +109,7 @@ def schema_version(db: sqlite_utils.Database) -> int:
 
 class UpgradeBackupFailed(StoreError):
     """The backup before an upgrade's migrations could not be made, so the database was left as it was."""
+    error_kind = ErrorKind.UNAVAILABLE
 
 
 def refuse_if_too_new(version: int, where: object = "the database") -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sqlite_utils
 
+from rig.errors import ErrorKind
 from rig.plans import procedures as procedure_files
 from rig.plans.procedures import Procedure, ProcedureError
 from rig.store.connection import utc_now, write_transaction
@@ -127,3 +128,5 @@ def add_procedure_version(db: sqlite_utils.Database, text: str, created_by: str)
 
 class ProcedureVersionConflict(ProcedureError):
     """A new version whose number is not the next one (someone else added a version, or a typo)."""
+    error_kind = ErrorKind.CONFLICT
+    code = "procedure_version_conflict"

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import errno
 
+from rig.errors import ErrorKind, RigError
+
 try:
     from termios import error as _TermiosError
 except ImportError:  # not a POSIX system: pyserial raises OSError there
@@ -29,8 +31,9 @@ def interrupted(error: BaseException) -> bool:
     return code == errno.EINTR
 
 
-class DeviceError(Exception):
+class DeviceError(RigError):
     """A device failed; ``device`` names it (a stand or probe name, or its URL)."""
+    error_kind = ErrorKind.DEVICE
 
     def __init__(self, device: str, message: str):
         self.device = device
@@ -39,7 +42,9 @@ class DeviceError(Exception):
 
 class DeviceTimeout(DeviceError):
     """The device gave no (valid) answer within its timeout, after every retry."""
+    error_kind = ErrorKind.TRANSIENT
 
 
 class LinkLost(DeviceError):
     """The port or connection dropped and reconnecting failed for now."""
+    error_kind = ErrorKind.TRANSIENT

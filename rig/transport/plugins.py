@@ -15,10 +15,12 @@ from __future__ import annotations
 
 from importlib.metadata import EntryPoint, entry_points
 
+from rig.errors import RigError
+
 GROUPS = ("rig.probes", "rig.stands")
 
 
-class PluginError(ValueError):
+class PluginError(RigError, ValueError):
     """A plugin that cannot be loaded or that returned something other than a driver."""
 
 
