@@ -26,6 +26,7 @@ import threading
 import time
 from contextlib import closing
 
+from rig.errors import ErrorKind, kind_of
 from rig.runner.gc_pauses import freeze_startup_objects
 from rig.runner import RunEngine
 from rig.stand import open_stand
@@ -180,7 +181,7 @@ class EngineHost:
         try:  # encoded here, so that an answer JSON cannot hold is an error answer too
             data = encode({"id": request_id, "result": self._call(message.get("op"), message.get("args") or {})})
         except Exception as error:  # noqa: BLE001 - every failure goes back to the request that caused it
-            if error_payload(error)["type"] == "EngineError":
+            if kind_of(error) is ErrorKind.INTERNAL:  # not a project error: a bug, logged with its trace
                 log.exception("engine request %s failed", message.get("op"))
             data = encode({"id": request_id, "error": error_payload(error)})
         try:

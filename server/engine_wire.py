@@ -6,12 +6,13 @@ every pose's software overhead (docs/benchmarks-load.md). The two processes shar
 database (each opens it itself) and these messages:
 
     API -> engine   {"id": 7, "op": "start_run", "args": {...}}
-    engine -> API   {"id": 7, "result": 42}   or   {"id": 7, "error": {"type": "StandBusy", "message": "..."}}
+    engine -> API   {"id": 7, "result": 42}   or   {"id": 7, "error": {"kind": "busy", "type": "StandBusy",
+                                                   "message": "...", "code": "stand_busy", "params": {...}}}
     engine -> API   {"event": {...}}           a live runner event (rig.runner.events), unsolicited
     engine -> API   {"ready": {"resumed": [3, 4]}}   once, after start-up;   {"fatal": "..."} if it cannot start
 
-An error keeps its class across the wire when it is one the API answers with a status of its own
-(server/errors.py: 404, 409, 422, 503); any other arrives as EngineError (a server error, 500).
+A project error (rig.errors.RigError) keeps its class, kind, code and params across the wire, so the API
+answers it as if it were raised there (server/errors.py); any other arrives as EngineError (a server error, 500).
 """
 
 from __future__ import annotations
@@ -19,10 +20,6 @@ from __future__ import annotations
 import json
 
 from rig.errors import ErrorKind, RigError
-from rig.runner import InvalidTransition, RunLocked
-from rig.plans.sequences import SequenceError
-from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy, StandCalibrationOverdue,
-                       StoreError)
 from rig.json_values import plain
 
 
@@ -37,10 +34,8 @@ class EngineUnavailable(RigError, RuntimeError):
     code = "run_engine_unavailable"
 
 
-#: Errors rebuilt as their own class on the API side, by name; order does not matter (exact names).
-_CARRIED = {cls.__name__: cls for cls in (
-    InvalidTransition, RunLocked, SequenceError, NotFound, StandBusy, StandCalibrationOverdue, RunFinished,
-    CertificateConflict, SchemaTooNew, StoreError, ValueError, TypeError, EngineUnavailable)}
+#: Builtin errors carried by name: routes of the API still catch these (an unexpected one of them is a 500).
+_BUILTINS = {cls.__name__: cls for cls in (ValueError, TypeError)}
 
 
 def encode(message: dict) -> bytes:
@@ -57,16 +52,23 @@ def decode(line: bytes) -> dict:
 
 
 def error_payload(error: BaseException) -> dict:
+    """A project error as its kind, class name, message, code and params (rig.errors); a builtin ValueError or
+    TypeError by name; anything else as an EngineError naming its class (a bug: 500)."""
     name = type(error).__name__
-    if name in _CARRIED and isinstance(error, _CARRIED[name]):
+    if isinstance(error, RigError):
+        return {"kind": error.error_kind.label, "type": name, "message": str(error), "code": error.code,
+                "params": dict(getattr(error, "params", {}))}
+    if _BUILTINS.get(name) is type(error):
         return {"type": name, "message": str(error)}
     return {"type": "EngineError", "message": f"{name}: {error}"}
 
 
 def error_from_payload(payload: dict) -> Exception:
-    """The exception the engine raised, as the same class where the API maps it to a status."""
-    cls = _CARRIED.get(str(payload.get("type")), EngineError)
+    """The exception the engine raised: its own class, through the registry of the project's classes."""
+    name = str(payload.get("type"))
     message = str(payload.get("message", "the run engine failed"))
-    error = cls.__new__(cls)  # not cls(message): StandBusy and others build their message from fields
-    Exception.__init__(error, message)
-    return error
+    if "kind" in payload:
+        return RigError.rebuild(name, message, str(payload["kind"]), payload.get("code"), payload.get("params") or {})
+    if name in _BUILTINS:
+        return _BUILTINS[name](message)
+    return EngineError(message)

@@ -6,7 +6,8 @@ en), from the one catalogue in server/messages.py. Why not the domain errors' ow
 written for the command line (they may name a `rig` command); the API speaks to operators.
 
 - New code raises `ApiError(status, "code", stand="sim-1", ...)` with a code from the catalogue.
-- Domain errors (rig.store, rig.runner, rig.plans.sequences...) get their code and params here, by class.
+- Project errors (rig.errors.RigError) get their status from their kind and their code and params from the
+  error itself (a class's code, or one its raiser gave: NotFound(..., code="run_not_found", run_id=3)).
 - An HTTPException raised with a plain string still gets a code: a known message's own, else the
   generic code of its status; its English detail is the string as raised.
 """
@@ -23,16 +24,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from rig.certificates.content import CertificateContentError
-from rig.errors import RigError
-from rig.certificates.firmware import FirmwareFileError
-from rig.plans.procedures import ProcedureError
-from rig.runner import InvalidTransition, RunLocked
-from rig.plans.sequences import SequenceError
-from rig.store import (CertificateConflict, NotFound, RunFinished, SchemaTooNew, StandBusy,
-                       StandCalibrationOverdue)
-from rig.store.procedures import ProcedureVersionConflict
-from server.engine_wire import EngineUnavailable
+from rig.errors import REGISTRY, ErrorKind, RigError
 from server.messages import CODE_OF_STATUS, DEFAULT_LANGUAGE, language, message
 
 log = logging.getLogger("rig.server")
@@ -85,37 +77,9 @@ def _number(value: str):
     return int(value) if value.isascii() and value.isdigit() and len(value) < 19 else value  # "³" is a digit too
 
 
-#: Domain errors: (class, status, [(pattern of its message, code)], fallback code). First class that matches
-#: wins, so subclasses go first. The patterns read the facts back from the message (the error crosses the
-#: engine wire as class name and message only).
-_DOMAIN = [
-    (NotFound, 404, [(r"^no run (?P<run_id>\d+)", "run_not_found"),
-                     (r"^run id (?P<run_id>.+?) is not a number", "run_not_found"),
-                     (r"^no stand '(?P<stand>.+?)'", "stand_not_found"),
-                     (r"^no certificate '?(?P<certificate_id>.+?)'?;", "certificate_not_found"),
-                     (r"^no probe with serial '(?P<serial>.+?)'", "probe_not_found"),
-                     (r"^no user '(?P<user>.+?)'", "user_not_found")], "not_found"),
-    (InvalidTransition, 409, [(r"^run (?P<run_id>\d+) is (?:already )?(?P<state>\w+)", "run_state_conflict")],
-     "conflict"),
-    (StandBusy, 409, [(r"^stand '(?P<stand>.+?)' is busy with run (?P<run_id>\d+)", "stand_busy"),
-                      (r"^stand '(?P<stand>.+?)' is busy", "stand_busy")], "stand_busy"),
-    (StandCalibrationOverdue, 409, [(r"^stand '(?P<stand>.+?)': its own calibration was due on (?P<due_date>[\d-]+)",
-                                     "stand_calibration_overdue")], "stand_calibration_overdue"),
-    (CertificateConflict, 409, [(r"^(?P<reason>.*)$", "certificate_conflict")], "certificate_conflict"),
-    (RunFinished, 409, [], "run_finished"),
-    (RunLocked, 409, [], "run_locked"),
-    (ProcedureVersionConflict, 409, [(r"^(?P<reason>.*)$", "procedure_version_conflict")],
-     "procedure_version_conflict"),
-    (ProcedureError, 422, [(r"^(?P<reason>.*)$", "procedure_invalid")], "procedure_invalid"),
-    (SequenceError, 422, [(r"^(?P<reason>.*)$", "sequence_invalid")], "sequence_invalid"),
-    (CertificateContentError, 422, [(r"^(?P<reason>.*)$", "certificate_invalid")], "certificate_invalid"),
-    (FirmwareFileError, 422, [(r"^(?P<reason>.*)$", "firmware_file_invalid")], "firmware_file_invalid"),
-    (SchemaTooNew, 503, [], "database_too_new"),
-    (EngineUnavailable, 503, [], "run_engine_unavailable"),
-]
-
-#: (class, status) of the domain errors, first match wins (the engine wire's tests check it).
-_STATUS_OF = [(error_class, status) for error_class, status, _patterns, _fallback in _DOMAIN]
+#: (class, status) of the project's error classes as the API answers them (the engine wire's tests compare them).
+_STATUS_OF = [(error_class, error_class.error_kind.http_status) for error_class in REGISTRY.values()
+              if not issubclass(error_class, HTTPException)]
 
 #: HTTPExceptions raised with a plain string in the routes: their own code where the message is known.
 #: (Transitional: new code raises ApiError with its code instead.)
@@ -189,13 +153,20 @@ async def _unexpected_handler(request: Request, error: Exception) -> JSONRespons
     return error_response(request, 500, "server_error")
 
 
+async def _project_handler(request: Request, error: RigError) -> JSONResponse:
+    """A project error: the status is its kind's; the code and params its own, else the generic code of the
+    status with the error's own message as the English detail (as a plain HTTPException's)."""
+    if error.error_kind is ErrorKind.INTERNAL:
+        return await _unexpected_handler(request, error)
+    status = error.error_kind.http_status
+    params = {key: _number(value) if isinstance(value, str) else value for key, value in error.facts().items()}
+    if error.code is None:
+        return error_response(request, status, CODE_OF_STATUS[status], params, detail_en=str(error) or None)
+    return error_response(request, status, error.code, params)
+
+
 def install_error_handlers(app: FastAPI) -> None:
-    for error_class, status, patterns, fallback in _DOMAIN:
-        async def handler(request: Request, error: Exception, status=status, patterns=patterns,
-                          fallback=fallback) -> JSONResponse:
-            code, params = _match(str(error), patterns) or (fallback, {})
-            return error_response(request, status, code, params)
-        app.add_exception_handler(error_class, handler)
+    app.add_exception_handler(RigError, _project_handler)
     app.add_exception_handler(StarletteHTTPException, _http_handler)
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(Exception, _unexpected_handler)

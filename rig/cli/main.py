@@ -1,7 +1,9 @@
 """The `rig` command: one sub-command module per group of operations, each with register(subparsers).
 
 Every command exits non-zero with one clear message on bad input (no traceback): commands raise
-`CommandError`, or any of the domain errors of expected_errors(), and main() prints them.
+`CommandError` or another project error (rig.errors.RigError), and main() prints it and exits with its
+kind's code (1). An unexpected exception is a bug: main() prints it as an internal error with its
+traceback and exits with rig.errors.INTERNAL_EXIT_CODE, never as a polite message.
 """
 
 from __future__ import annotations
@@ -9,9 +11,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 
 from rig import __version__
 from rig.cli.errors import CommandError
+from rig.errors import INTERNAL_EXIT_CODE, ErrorKind, RigError, kind_of
 
 #: The modules that add sub-commands, in the order `rig --help` lists them.
 COMMAND_MODULES = [
@@ -28,14 +32,28 @@ COMMAND_MODULES = [
 __all__ = ["CommandError", "main", "build_parser"]
 
 
-def expected_errors() -> tuple[type[BaseException], ...]:
-    """Errors that are the user's to fix: printed as one line, never as a traceback."""
-    from rig.plans.procedures import ProcedureError
-    from rig.runner.lock import RunLocked
-    from rig.store.errors import StoreError
-    from rig.transport.errors import DeviceError
+#: Builtin errors still taken as the user's to fix (a value or a file the user named): many checks of the
+#: offline commands raise these rather than a project error (transitional: rig.errors.InvalidInput replaces them).
+USER_BUILTIN_ERRORS = (ValueError, OSError)
 
-    return (CommandError, ValueError, OSError, StoreError, DeviceError, RunLocked, ProcedureError)
+
+def exit_code_of(error: BaseException) -> int:
+    """The exit code for an exception that ended a command: its kind's (rig.errors), the one place it is decided."""
+    if isinstance(error, USER_BUILTIN_ERRORS) and not isinstance(error, RigError):
+        return ErrorKind.INVALID.exit_code
+    return kind_of(error).exit_code
+
+
+def report(command: str, error: BaseException) -> int:
+    """Print an error that ended a command; returns the exit code."""
+    code = exit_code_of(error)
+    if code == INTERNAL_EXIT_CODE:
+        traceback.print_exception(error, file=sys.stderr)
+        print(f"rig {command}: internal error: {type(error).__name__}: {error}; this is a bug, please report it "
+              "with the lines above", file=sys.stderr)
+    else:
+        print(f"rig {command}: error: {error}", file=sys.stderr)
+    return code
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,9 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("rig: interrupted", file=sys.stderr)
         return 130
-    except expected_errors() as error:
-        print(f"rig {args.command}: error: {error}", file=sys.stderr)
-        return 1
+    except Exception as error:  # noqa: BLE001 - every error is printed; its kind decides the exit code
+        return report(args.command, error)
 
 
 if __name__ == "__main__":

@@ -6,11 +6,12 @@
     with engine.subscribe(run_id) as events: events.get(timeout_s=1.0)
 """
 
-from rig.runner.engine import Aborted, InvalidTransition, RunEngine, StandBinding, WrongProbe
+from rig.runner.engine import Aborted, RunEngine, StandBinding, WrongProbe
 from rig.runner.events import EventBus, Subscription
 from rig.runner.lock import RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
+from rig.store.run_states import InvalidTransition
 
 __all__ = ["Aborted", "EventBus", "InvalidTransition", "RunEngine", "RunLocked", "RunOptions", "RunPlan",
            "StandBinding", "Subscription", "WrongProbe"]

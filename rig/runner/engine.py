@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from rig.errors import ErrorKind, RigError
+from rig.errors import ErrorKind, InvalidInput, RigError
 from rig.probe.base import ACCEL_CHANNELS, DRIFT_LIMIT_G, SPREAD_LIMIT_G, Probe, ProbeNotSettled, ProbeSample, summarise
 from rig.runner.events import EventBus, Subscription
 from rig.runner.finish import finish_run, fit_calibration, outliers
@@ -37,13 +37,13 @@ from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan, adaptive_count, remaining_s
 from rig.runner.time_left import measured_pose_seconds
-from rig.runner.transitions import InvalidTransition
 from rig.stand.base import Stand, WaitCancelled, alarm_error
 from rig.stand.motion import DEFAULT_PROFILE, MotionProfile
 from rig.store import (
     STANDLESS_STATES,
     append_event,
     attempts_by_pose,
+    check_operation,
     create_run,
     next_pose_index,
     open_db,
@@ -119,16 +119,19 @@ class RunEngine:
                   operator_user: str | None = None) -> int:
         """Create the run (queued, holding the stand) and start it in its own thread; returns its id.
 
-        Raises StandBusy, StandCalibrationOverdue, NotFound (stand), SequenceError, or ValueError for
-        a bad serial, operator or option, before anything moves. procedure ({"name", "version", "sha256",
+        Raises StandBusy, StandCalibrationOverdue, NotFound (stand), SequenceError, or InvalidInput (a
+        ValueError) for a bad serial, operator or option, before anything moves. procedure ({"name", "version", "sha256",
         "overrides"}) and operator_user are recorded with the run (rig.store.create_run).
         """
         if stand_id not in self.stands:
-            raise ValueError(f"stand {stand_id!r} is not configured here; known stands: {', '.join(self.stands)}")
+            raise InvalidInput(f"stand {stand_id!r} is not configured here; known stands: {', '.join(self.stands)}")
         serial = str(probe_serial or "").strip()
         if not serial or len(serial) > 64 or not serial.isprintable():
-            raise ValueError("the probe serial is empty, too long or has control characters; scan or type it again")
-        run_options = RunOptions.from_dict(options)
+            raise InvalidInput("the probe serial is empty, too long or has control characters; scan or type it again")
+        try:
+            run_options = RunOptions.from_dict(options)
+        except ValueError as error:  # the caller's options break a rule of RunOptions: its message says which
+            raise InvalidInput(str(error)) from error
         plan = RunPlan.make(sequence, run_options)
         with closing(open_db(self.db_path)) as db:
             run_id = create_run(db, stand_id, serial, plan.calibration.name, plan.calibration.sha256,
@@ -142,8 +145,7 @@ class RunEngine:
     def resume(self, run_id: int) -> str:
         """Resume a paused run, retry a suspended one now, or take up a run a crash left unfinished."""
         state = self._state(run_id)
-        if state in STANDLESS_STATES:
-            raise InvalidTransition(f"run {run_id} is {state}; it cannot be resumed")
+        check_operation(run_id, state, "resume")
         with self._lock:
             control = self._controls.get(run_id)
             alive = run_id in self._threads and self._threads[run_id].is_alive()
@@ -156,8 +158,7 @@ class RunEngine:
 
     def pause(self, run_id: int) -> str:
         state = self._state(run_id)
-        if state not in ("queued", "running", "suspended"):
-            raise InvalidTransition(f"run {run_id} is {state}; only a queued, running or suspended run can be paused")
+        check_operation(run_id, state, "pause")
         control = self._control(run_id)
         control.pause = True
         control.wake.set()
@@ -165,9 +166,7 @@ class RunEngine:
 
     def abort(self, run_id: int, by: str = "") -> str:
         state = self._state(run_id)
-        if state in STANDLESS_STATES:
-            raise InvalidTransition(f"run {run_id} is already {state}"
-                                    + ("; QA releases or rejects it" if state == "awaiting_release" else ""))
+        check_operation(run_id, state, "abort")
         with self._lock:
             alive = run_id in self._threads and self._threads[run_id].is_alive()
         if not alive:  # a crashed run nobody executes: end it here, and stop its stand

@@ -21,8 +21,8 @@ from rig.calibration.verification import DecisionRule, verify
 from rig.certificates.issue import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
-from rig.runner.transitions import InvalidTransition
-from rig.store import append_event, committed_values, get_stand, run_state, store_solution, write_transaction
+from rig.store import (InvalidTransition, append_event, check_operation, committed_values, get_stand, run_state,
+                       store_solution, write_transaction)
 
 
 @dataclass
@@ -164,7 +164,7 @@ def _certify(db, run_id: int, record: dict | None, result: str, solution_dict: d
         if expected_state is not None:
             state = run_state(db, run_id)["state"]
             if state != expected_state:
-                raise InvalidTransition(f"run {run_id} is {state}, not {expected_state}")
+                raise InvalidTransition(f"run {run_id} is {state}, not {expected_state}", run_id=run_id, state=state)
         if store:
             store_solution(db, run_id, solution_dict)
         issued = commit_certificate(db, prepared)
@@ -175,9 +175,7 @@ def _certify(db, run_id: int, record: dict | None, result: str, solution_dict: d
 
 def _awaiting(db, run_id: int) -> dict:
     run = run_state(db, run_id)
-    if run["state"] != "awaiting_release":
-        raise InvalidTransition(f"run {run_id} is {run['state']}; only a run awaiting release can be released or "
-                                "rejected")
+    check_operation(run_id, run["state"], "release")  # release and reject apply to the same states
     return run
 
 

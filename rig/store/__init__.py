@@ -16,7 +16,9 @@ from rig.store.migrations import LATEST_VERSION, MIGRATIONS, migrate, schema_ver
 from rig.store.runs import (all_readings, append_event, attempts_by_pose, committed_readings, committed_values,
                             create_run, get_run, list_runs, next_pose_index, record_reading, release_stand,
                             run_events, run_state, superseded_values, unfinished_runs)
-from rig.store.schema import ACTIVE_STATES, ROLES, RUN_STATES, STANDLESS_STATES, TERMINAL_STATES
+from rig.store.run_states import (ACTIVE_STATES, NEXT_STATES, OPERATIONS, RUN_STATES, STANDLESS_STATES,
+                                  TERMINAL_STATES, InvalidTransition, allows, check_operation)
+from rig.store.schema import ROLES
 from rig.store.stands import (ensure_probe, get_probe, get_stand, last_runs, list_probes, list_stands,
                               stand_references, upsert_stand)
 from rig.store.users import (BEARER, DEFAULT_TOKEN_DAYS, MIN_PASSWORD_LENGTH, SESSION, add_user, audit,

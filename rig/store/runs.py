@@ -18,10 +18,11 @@ import sqlite_utils
 
 from rig import __version__
 from rig import json_values
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import (DuplicateReading, NotFound, RunFinished, StandBusy,
                               StandCalibrationOverdue)
-from rig.store.schema import ACTIVE_STATES, RUN_STATES, TERMINAL_STATES
+from rig.store.run_states import ACTIVE_STATES, RUN_STATES, TERMINAL_STATES, check_next_state
 from rig.store.stands import ensure_probe, get_stand
 
 #: Columns of pose_readings that a reading dict may set; other keys go into its `extra` JSON.
@@ -38,7 +39,8 @@ def _run_id(run_id) -> int:
     try:
         return int(run_id)
     except (TypeError, ValueError):
-        raise NotFound(f"run id {run_id!r} is not a number; `rig runs list` shows the ids") from None
+        raise NotFound(f"run id {run_id!r} is not a number; `rig runs list` shows the ids", code="run_not_found",
+                       run_id=repr(run_id)) from None
 
 
 def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequence_name: str,
@@ -57,7 +59,7 @@ def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequ
     """
     today = today or date.today()
     if not operator or not str(operator).strip():
-        raise ValueError("the operator is empty; give the name of the person running the calibration")
+        raise InvalidInput("the operator is empty; give the name of the person running the calibration")
     with write_transaction(db):
         stand = get_stand(db, stand_id)
         due = stand.get("reference_due_date")
@@ -102,7 +104,8 @@ def append_event(db: sqlite_utils.Database, run_id, kind: str, state: str | None
 
     A reason may be given as ``reason=`` or as detail["reason"]. A terminal state (aborted, failed,
     completed) releases the stand (trigger run_events_release_lease). No state change is accepted
-    after a terminal state: raises RunFinished.
+    after a terminal state: raises RunFinished; nor one the table of run states (run_states.NEXT_STATES)
+    does not allow after the current state: raises InvalidTransition.
     """
     run_id = _run_id(run_id)
     if kind == "state":
@@ -116,13 +119,15 @@ def append_event(db: sqlite_utils.Database, run_id, kind: str, state: str | None
         current = _current_state(db, run_id)
         if kind == "state" and current in TERMINAL_STATES:
             raise RunFinished(f"run {run_id} is already {current}; it takes no further state changes")
+        if kind == "state":
+            check_next_state(run_id, current, state)
         return _insert_event(db, run_id, kind, state, reason, pose_index, detail)
 
 
 def _current_state(db, run_id: int) -> str:
     row = db.execute("SELECT state FROM run_status WHERE run_id = ?", [run_id]).fetchone()
     if row is None:
-        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs")
+        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs", code="run_not_found", run_id=run_id)
     return row[0]
 
 
@@ -134,7 +139,7 @@ def run_state(db: sqlite_utils.Database, run_id) -> dict:
         "FROM run_status s "
         "JOIN runs r ON r.id = s.run_id WHERE s.run_id = ?", [run_id]))
     if not rows:
-        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs")
+        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs", code="run_not_found", run_id=run_id)
     row = rows[0]
     row["options"] = json_values.loads(row["options"], {})
     overrides = row.pop("procedure_overrides")

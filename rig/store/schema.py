@@ -17,12 +17,7 @@ history (the journal is): it is deleted when its run reaches a terminal state (t
 
 from __future__ import annotations
 
-RUN_STATES = ("queued", "running", "paused", "suspended", "awaiting_release", "aborted", "failed", "rejected",
-              "completed")
-TERMINAL_STATES = ("aborted", "failed", "rejected", "completed")
-ACTIVE_STATES = ("queued", "running", "paused", "suspended")
-#: States in which a run holds no stand: the probe is off the stand (awaiting_release waits for QA, not for it).
-STANDLESS_STATES = ("awaiting_release", *TERMINAL_STATES)
+from rig.store.run_states import RUN_STATES, STANDLESS_STATES  # the one table of run states
 #: The states and terminal states as schema version 1 wrote them into its CHECK and trigger (never edited).
 _V1_RUN_STATES = ("queued", "running", "paused", "suspended", "aborted", "failed", "completed")
 _V1_TERMINAL_STATES = ("aborted", "failed", "completed")

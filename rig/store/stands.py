@@ -83,7 +83,8 @@ def get_stand(db: sqlite_utils.Database, stand_id: str) -> dict:
         "LEFT JOIN stand_references r ON r.id = (SELECT MAX(x.id) FROM stand_references x WHERE x.stand_id = s.id) "
         "WHERE s.id = ?", [stand_id]))
     if not rows:
-        raise NotFound(f"no stand {stand_id!r}; add it with upsert_stand (or the stands configuration)")
+        raise NotFound(f"no stand {stand_id!r}; add it with upsert_stand (or the stands configuration)",
+                       code="stand_not_found", stand=stand_id)
     return rows[0]
 
 
@@ -136,7 +137,7 @@ def ensure_probe(db: sqlite_utils.Database, serial: str, model: str | None = Non
 def get_probe(db: sqlite_utils.Database, serial: str) -> dict:
     rows = list(db.query("SELECT * FROM probes WHERE serial = ?", [serial]))
     if not rows:
-        raise NotFound(f"no probe with serial {serial!r}")
+        raise NotFound(f"no probe with serial {serial!r}", code="probe_not_found", serial=serial)
     return rows[0]
 
 

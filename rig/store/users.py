@@ -129,7 +129,8 @@ def add_user(db: sqlite_utils.Database, name: str, role: str, password: str | No
 def get_user(db: sqlite_utils.Database, name: str) -> dict:
     rows = list(db.query(f"SELECT {_USER_COLUMNS} FROM users WHERE name = ?", [name]))
     if not rows:
-        raise NotFound(f"no user {name!r}; add one with `rig users add NAME --role ROLE`")
+        raise NotFound(f"no user {name!r}; add one with `rig users add NAME --role ROLE`", code="user_not_found",
+                       user=name)
     return _user_row(rows[0])
 
 

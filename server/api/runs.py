@@ -63,14 +63,11 @@ def start(body: RunStart, request: Request, principal: Principal = Depends(requi
         operator = printed_name(db, principal.name)
     check_probe_on_stand(runtime, body.stand_id, body.probe_serial)  # the right probe, before any record exists
     options = {**runtime.run_defaults(), **procedure.options(), **requested}
-    try:
-        run_id = engine.start_run(body.stand_id, body.probe_serial.strip(), procedure.calibration, operator=operator,
-                                  options=options, procedure={**procedure.reference(), "overrides": {}},
-                                  operator_user=principal.name)
-    except SequenceError:
-        raise  # 422 with the sequence's own message (server.errors)
-    except ValueError as error:  # a bad serial: the runner's message says what to do
-        raise HTTPException(422, str(error)) from None
+    # A bad serial or option is the runner's InvalidInput, a bad sequence its SequenceError: 422 by their kind
+    # (server.errors); any other exception is a bug, answered 500.
+    run_id = engine.start_run(body.stand_id, body.probe_serial.strip(), procedure.calibration, operator=operator,
+                              options=options, procedure={**procedure.reference(), "overrides": {}},
+                              operator_user=principal.name)
     with request_db(request) as db:
         record(db, principal, "run.start", run_id, stand_id=body.stand_id, probe_serial=body.probe_serial,
                procedure=procedure.reference(), operator=operator, options=requested)
