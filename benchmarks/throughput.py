@@ -63,7 +63,7 @@ from rig.runner.plan import RunPlan, expected_samples, pose_times  # noqa: E402
 from rig.runner.time_left import run_remaining_s  # noqa: E402
 from rig.plans.design import design_sequence, order_sequence, pose_tuple  # noqa: E402
 from rig.stand.motion import DEFAULT_PROFILE  # noqa: E402
-from rig.store import open_db, run_state  # noqa: E402
+from rig.store import get_run, open_db  # noqa: E402
 
 DOCS = REPO / "docs"
 RIG = [sys.executable, "-m", "rig.cli.main"]
@@ -255,7 +255,7 @@ def time_left_at_real_speed(tmp: Path, env: dict) -> dict:
                 continue
             try:
                 with closing(open_db(db)) as conn:
-                    run = run_state(conn, 1)
+                    run = get_run(conn, 1)
                     if run["state"] == "running":
                         left = run_remaining_s(conn, run)
                         samples.append((time.time(), left, run["poses_done"] / run["poses_total"]))

@@ -47,7 +47,7 @@ def engine(line, tmp_path, monkeypatch):
 
 def state(engine, run_id):
     with closing(store.open_db(engine.db_path)) as db:
-        return store.run_state(db, run_id)
+        return store.get_run(db, run_id)
 
 
 def integrity(engine) -> str:

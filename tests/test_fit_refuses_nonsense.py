@@ -148,6 +148,6 @@ def test_in_a_run_a_reversed_axis_fails_the_run_and_no_certificate_is_issued(tmp
                                   options={"time_scale": 50.0, "verification": "verify-smoke", "samples_per_pose": 16})
         assert engine.wait(run_id, 90) == "failed"
     with closing(store.open_db(tmp_path / "runs.db")) as db:
-        run = store.run_state(db, run_id)
+        run = store.get_run(db, run_id)
         assert "axis x reads reversed" in run["reason"], run["reason"]
         assert store.find_certificates(db, run_id=run_id) == []

@@ -43,7 +43,7 @@ def serial(line, k=0):
 
 def state_of(engine, run_id):
     with closing(store.open_db(engine.db_path)) as db:
-        return store.run_state(db, run_id)
+        return store.get_run(db, run_id)
 
 
 def test_pause_holds_and_resume_completes(engine, line):

@@ -70,7 +70,7 @@ def engine_for(tmp_path, monkeypatch, chosen: Station) -> RunEngine:
 
 def run_state(engine, run_id):
     with closing(store.open_db(engine.db_path)) as db:
-        return store.run_state(db, run_id)
+        return store.get_run(db, run_id)
 
 
 def states_of(engine, run_id) -> list[str]:

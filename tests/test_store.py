@@ -76,14 +76,14 @@ def test_foreign_keys_enforced(db):
 
 def test_journal_is_append_only_and_state_derived(db):
     run = new_run(db)
-    assert store.run_state(db, run)["state"] == "queued"
+    assert store.get_run(db, run)["state"] == "queued"
     store.append_event(db, run, "state", "running")
     store.append_event(db, run, "state", "suspended", detail={"reason": "link dropped"})
-    status = store.run_state(db, run)
+    status = store.get_run(db, run)
     assert (status["state"], status["reason"]) == ("suspended", "link dropped")
     store.append_event(db, run, "note", detail={"text": "cable replugged"})
     store.append_event(db, run, "state", "running")
-    assert store.run_state(db, run)["state"] == "running"
+    assert store.get_run(db, run)["state"] == "running"
     assert [e["state"] for e in store.run_events(db, run, kind="state")] == ["queued", "running", "suspended",
                                                                               "running"]
     with pytest.raises(sqlite3.IntegrityError, match="append-only"):
@@ -101,7 +101,7 @@ def test_terminal_state_releases_stand_and_is_final(db):
         new_run(db, serial="P0002")
     store.append_event(db, run, "state", "running")
     store.append_event(db, run, "state", "aborted", reason="operator pressed abort")
-    assert store.run_state(db, run)["holds_stand"] is False
+    assert store.get_run(db, run)["holds_stand"] is False
     with pytest.raises(store.RunFinished):
         store.append_event(db, run, "state", "running")
     second = new_run(db, serial="P0002")
@@ -137,7 +137,7 @@ def test_readings_latest_attempt_and_next_pose(db):
     assert "raw_samples" not in values[0] and "extra" not in values[0]
     assert store.attempts_by_pose(db, run) == {0: 1, 1: 2, 2: 1}
     assert [(r["pose_index"], r["attempt"]) for r in store.superseded_values(db, run)] == [(1, 1)]
-    assert store.run_state(db, run)["poses_done"] == 3
+    assert store.get_run(db, run)["poses_done"] == 3
     assert len(store.all_readings(db, run)) == 4
     assert len(store.run_events(db, run, kind="pose")) == 4
     with pytest.raises(store.DuplicateReading, match="next pose to measure is 3"):

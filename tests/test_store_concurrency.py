@@ -76,7 +76,7 @@ def test_readers_and_a_writer_in_threads(tmp_path):
         conn = store.open_db(path)
         try:
             while not done.is_set():
-                status = store.run_state(conn, run)
+                status = store.get_run(conn, run)
                 readings = store.committed_readings(conn, run)
                 assert status["poses_done"] <= 60 and len(readings) <= 60
         except Exception as error:

@@ -152,7 +152,7 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
           statements: list[str] | None = None) -> dict:
     """The certificate body (unsigned) for one finished run.
 
-    run: a run_state() dict (id, probe_serial, sequence_name, sequence_sha256, model, operator,
+    run: a get_run() dict (id, probe_serial, sequence_name, sequence_sha256, model, operator,
     created_at, software_version, options); stand: a stands row; solution: Solution.to_dict();
     readings: the committed pose readings; verification: the runner's verification dict (or None,
     then ``result`` must be given); supersedes: {"id", "number", "reason"} for a reissue.

@@ -73,7 +73,7 @@ def simulated_facts(seed: int = 1, serial: str | None = None, model=YAN2017) -> 
 
 def record_simulated_run(db, seed: int = 1, serial: str | None = None, stand: dict | None = None,
                          finish: bool = True) -> dict:
-    """Store a simulated run (stand, run, readings, solution) in db; facts with run = run_state.
+    """Store a simulated run (stand, run, readings, solution) in db; facts with run = get_run.
 
     finish: end it as completed (which frees the stand), as a runner does once the certificate is stored.
     """
@@ -93,7 +93,7 @@ def record_simulated_run(db, seed: int = 1, serial: str | None = None, stand: di
     store.store_solution(db, run_id, facts["solution"])
     if finish:
         store.append_event(db, run_id, "state", "completed")
-    facts["run"] = store.run_state(db, run_id)
+    facts["run"] = store.get_run(db, run_id)
     facts["stand"] = store.get_stand(db, stand["id"])
     facts["readings"] = store.committed_readings(db, run_id)
     return facts

@@ -59,7 +59,7 @@ def prepare_certificate(db, run_id, verification: dict | None, authorised_by: st
     """
     key = signing_key_for(db, key_dir)
     laboratory = {**lab.certificate_block(db, key_dir), **{k: v for k, v in (laboratory or {}).items() if k != "code"}}
-    run = store.run_state(db, run_id)
+    run = store.get_run(db, run_id)
     stand = store.get_stand(db, run["stand_id"])
     probe = store.get_probe(db, run["probe_serial"])
     solution = solution or store.latest_solution(db, run_id)

@@ -193,7 +193,7 @@ def run_calibrate(args) -> int:
 
 def run_runs_resume(args) -> int:
     with closing(store.open_db(args.db)) as db:
-        run = store.run_state(db, args.run_id)
+        run = store.get_run(db, args.run_id)
         if run["state"] in store.TERMINAL_STATES:
             raise CommandError(f"run {args.run_id} is already {run['state']}: nothing to resume")
         stand = store.get_stand(db, run["stand_id"])
@@ -235,7 +235,7 @@ def _follow(engine: RunEngine, run_id: int, db_path, quiet: bool) -> int:
         signal.signal(signal.SIGTERM, previous)
     progress.end()
     with closing(store.open_db(db_path)) as db:
-        state = store.run_state(db, run_id)
+        state = store.get_run(db, run_id)
         certificates = store.find_certificates(db, run_id=run_id)
     if state["state"] == "awaiting_release":
         result = (_last_state_detail(db_path, run_id) or {}).get("result", "?")
@@ -305,7 +305,7 @@ class _Progress:
 
 def run_runs_abort(args) -> int:
     with closing(store.open_db(args.db)) as db:
-        run = store.run_state(db, args.run_id)
+        run = store.get_run(db, args.run_id)
         stand = store.get_stand(db, run["stand_id"])
     station = Station(stand["id"], stand.get("url") or "", stand.get("probe_url") or "")
     engine = RunEngine(args.db, bindings([station]) if station.stand_url else {})
@@ -331,7 +331,7 @@ def run_runs_list(args) -> int:
 
 def run_runs_show(args) -> int:
     with closing(store.open_db(args.db)) as db:
-        run = store.run_state(db, args.run_id)
+        run = store.get_run(db, args.run_id)
         events = store.run_events(db, args.run_id)
         readings = store.committed_readings(db, args.run_id)
     if args.json:

@@ -48,6 +48,7 @@ from rig.store import (
     next_pose_index,
     open_db,
     record_reading,
+    get_run,
     run_state,
     unfinished_runs,
     utc_now,
@@ -174,8 +175,8 @@ class RunEngine:
             lock.acquire()  # RunLocked if another process executes it: abort it there instead
             try:
                 with closing(open_db(self.db_path)) as db:
-                    run = run_state(db, run_id)
-                    self._stop_stand(db, run_id, run["stand_id"])
+                    run = get_run(db, run_id)
+                    _stop_stand(db, run_id, run["stand_id"], self.stands.get(run["stand_id"]))
                     append_event(db, run_id, "state", "aborted", reason=f"aborted by {by or 'an operator'}")
             finally:
                 lock.release()
@@ -190,7 +191,7 @@ class RunEngine:
     def resume_unfinished(self) -> list[int]:
         """At start-up: take up every run a crash left queued, running, paused or suspended."""
         with closing(open_db(self.db_path)) as db:
-            ids = [run_id for run_id in unfinished_runs(db) if run_state(db, run_id)["stand_id"] in self.stands]
+            ids = [run_id for run_id in unfinished_runs(db) if get_run(db, run_id)["stand_id"] in self.stands]
         resumed = []
         for run_id in ids:
             try:
@@ -230,7 +231,7 @@ class RunEngine:
     # ----- internals -----------------------------------------------------------------------------
     def _state(self, run_id: int) -> str:
         with closing(open_db(self.db_path)) as db:
-            return run_state(db, run_id)["state"]
+            return run_state(db, run_id)
 
     def _control(self, run_id: int) -> _Control:
         with self._lock:
@@ -253,17 +254,13 @@ class RunEngine:
             self._threads[run_id] = thread
         thread.start()
 
-    def _publish_state(self, db, run_id: int, state: str, reason: str | None = None, detail: dict | None = None):
-        append_event(db, run_id, "state", state, detail=detail or {}, reason=reason)
-        self.bus.publish({"type": "state", "run_id": run_id, "state": state, "reason": reason, **(detail or {})})
-
     def _execute(self, run_id: int, control: _Control, lock: RunLock) -> None:
         try:
             db = self._open_db_when_possible(run_id, control)
             if db is None:  # the engine stopped while the database could not be opened: resumes on restart
                 return
             with closing(db):
-                _RunExecution(self, db, run_id, control).run()
+                _RunExecution(db, run_id, control, self.stands, self.bus).run()
         except Exception:  # the run's own handler failed to record an outcome: keep a trace
             log.exception("run %s: the executor stopped unexpectedly", run_id)
         finally:
@@ -283,34 +280,43 @@ class RunEngine:
                     return None
                 delay = min(delay * 2, OPEN_RETRY_MAX_S)
 
-    def _stop_stand(self, db, run_id: int, stand_id: str, stand: Stand | None = None) -> None:
-        """Command the stand to stop: on the run's own connection, or on a new one if that is gone."""
-        binding = self.stands.get(stand_id)
-        try:
-            if stand is not None:
-                stand.stop()
-                return
-            if binding is not None:
-                fresh = binding.open_stand()
-                try:
-                    fresh.stop()
-                finally:
-                    fresh.close()
-        except Exception as error:  # noqa: BLE001 - cleanup must not hide the run's outcome
+
+def _stop_stand(db, run_id: int, stand_id: str, binding: StandBinding | None, stand: Stand | None = None) -> None:
+    """Command the stand to stop: on the run's own connection, or on a new one (from its binding) if that is gone."""
+    try:
+        if stand is not None:
+            stand.stop()
+            return
+        if binding is not None:
+            fresh = binding.open_stand()
             try:
-                append_event(db, run_id, "note", detail={"note": f"stop command to stand {stand_id} failed: {error}"})
-            except Exception:  # noqa: BLE001
-                log.exception("run %s: could not note the failed stop", run_id)
+                fresh.stop()
+            finally:
+                fresh.close()
+    except Exception as error:  # noqa: BLE001 - cleanup must not hide the run's outcome
+        try:
+            append_event(db, run_id, "note", detail={"note": f"stop command to stand {stand_id} failed: {error}"})
+        except Exception:  # noqa: BLE001
+            log.exception("run %s: could not note the failed stop", run_id)
 
 
 class _RunExecution:
-    """One thread's execution of one run; every decision reads the journal first."""
+    """One thread's execution of one run; every decision reads the journal first.
 
-    def __init__(self, engine: RunEngine, db, run_id: int, control: _Control):
-        self.engine = engine
+    Given what it needs (the connection, the operator's control, the stands' bindings, the bus) rather than
+    the engine; what it learns from the run's row (its stand, plan, options) is set when run() starts."""
+
+    def __init__(self, db, run_id: int, control: _Control, stands: dict[str, StandBinding], bus: EventBus):
         self.db = db
         self.run_id = run_id
         self.control = control
+        self.stands = stands
+        self.bus = bus
+        self.stand_id: str | None = None
+        self.probe_serial: str | None = None
+        self.options: RunOptions | None = None
+        self.plan: RunPlan | None = None
+        self.binding: StandBinding | None = None
         self.stand: Stand | None = None
         self.probe: Probe | None = None
         self.pose_seconds: list[float] = []
@@ -319,7 +325,7 @@ class _RunExecution:
         self.pose_started = time.monotonic()
 
     def run(self) -> None:
-        run = run_state(self.db, self.run_id)
+        run = get_run(self.db, self.run_id)
         if run["state"] in STANDLESS_STATES:
             return
         self.stand_id = run["stand_id"]
@@ -328,7 +334,7 @@ class _RunExecution:
         try:
             self.options = RunOptions.from_dict(run["options"])
             self.plan = RunPlan.make(run["sequence_name"], self.options, run["sequence_sha256"])
-            self.binding = self.engine.stands[self.stand_id]
+            self.binding = self.stands[self.stand_id]
             self.measured_s = measured_pose_seconds(self.db, self.run_id)
             self._checkpoint()
             self._write_when_possible(lambda: self._set_state(
@@ -347,7 +353,7 @@ class _RunExecution:
             self._end("failed", _reason(error))
         finally:
             if outcome not in ("completed", "shutdown"):
-                self.engine._stop_stand(self.db, self.run_id, self.stand_id, self.stand)
+                _stop_stand(self.db, self.run_id, self.stand_id, self.stands.get(self.stand_id), self.stand)
             self._close_devices()
 
     # --- the steps -------------------------------------------------------------------------------
@@ -368,7 +374,7 @@ class _RunExecution:
         self._checkpoint()
         result = finish_run(self.db, self.run_id, self.plan, self.options)
         state = "awaiting_release" if result.get("awaiting_release") else "completed"
-        self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": state, **result})
+        self.bus.publish({"type": "state", "run_id": self.run_id, "state": state, **result})
 
     def _measure_from(self, start: int, stop: int) -> None:
         for index in range(start, stop):
@@ -418,7 +424,7 @@ class _RunExecution:
         self.pose_seconds.append(committed - started)
         if attempt == 1:
             self.measured_s[planned.index] = sampled - started
-        self.engine.bus.publish({"type": "timing", "run_id": self.run_id, "pose_index": planned.index,
+        self.bus.publish({"type": "timing", "run_id": self.run_id, "pose_index": planned.index,
                                  "move_and_wait_s": in_position - started, "settle_and_sample_s": sampled - in_position,
                                  "commit_s": committed - sampled})
         self._publish_pose(planned, "committed", attempt=attempt, **stand_angles,
@@ -506,7 +512,7 @@ class _RunExecution:
             except TRANSIENT_ERRORS as error:
                 self._close_devices()
                 delay = min(delay * 2, self.options.retry_interval_max_s)
-                self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error),
+                self.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error),
                                          "retry_in_s": self.options.scaled(delay)})
 
     def _try_set_state(self, state: str, reason: str) -> bool:
@@ -515,7 +521,7 @@ class _RunExecution:
             self._set_state(state, reason=reason)
             return True
         except sqlite3.OperationalError as error:  # the database itself is the fault: say so live
-            self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": state,
+            self.bus.publish({"type": "state", "run_id": self.run_id, "state": state,
                                      "reason": f"{reason} (not journaled yet: {error})"})
             return False
 
@@ -530,7 +536,7 @@ class _RunExecution:
             try:
                 return write()
             except sqlite3.OperationalError as error:
-                self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error)})
+                self.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error)})
                 self.control.wait(self.options.scaled(delay))
                 if self.control.shutdown:
                     raise _Shutdown() from None
@@ -561,7 +567,8 @@ class _RunExecution:
         self.stand = self.probe = None
 
     def _set_state(self, state: str, reason: str | None = None, detail: dict | None = None) -> None:
-        self.engine._publish_state(self.db, self.run_id, state, reason, detail)
+        append_event(self.db, self.run_id, "state", state, detail=detail or {}, reason=reason)
+        self.bus.publish({"type": "state", "run_id": self.run_id, "state": state, "reason": reason, **(detail or {})})
 
     def _end(self, state: str, reason: str) -> None:
         try:
@@ -575,7 +582,7 @@ class _RunExecution:
         done = planned.index
         remaining = len(self.plan.poses) - done
         average = sum(self.pose_seconds) / len(self.pose_seconds) if self.pose_seconds else None
-        self.engine.bus.publish({
+        self.bus.publish({
             "type": "pose", "run_id": self.run_id, "stand_id": self.stand_id, "stage": stage,
             "pose_index": planned.index, "position": planned.pose.position, "phase": planned.phase,
             "inclination_deg": planned.pose.inclination_deg, "toolface_deg": planned.pose.toolface_deg,

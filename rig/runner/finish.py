@@ -21,8 +21,8 @@ from rig.calibration.verification import DecisionRule, verify
 from rig.certificates.issue import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
-from rig.store import (InvalidTransition, append_event, check_operation, committed_values, get_stand, run_state,
-                       store_solution, write_transaction)
+from rig.store import (InvalidTransition, append_event, check_operation, committed_values, get_run, get_stand,
+                       run_state, store_solution, write_transaction)
 
 
 @dataclass
@@ -57,7 +57,7 @@ class _Readings:
 
 def _stand_accuracy_deg(db, run_id: int) -> float:
     """The stand's attitude accuracy from its record, for the fit's plausibility check (the TX-3S ±0.05° without one)."""
-    accuracy = get_stand(db, run_state(db, run_id)["stand_id"]).get("reference_uncertainty_deg")
+    accuracy = get_stand(db, get_run(db, run_id)["stand_id"]).get("reference_uncertainty_deg")
     return float(accuracy) if accuracy else DEFAULT_STAND_ACCURACY_DEG
 
 
@@ -162,7 +162,7 @@ def _certify(db, run_id: int, record: dict | None, result: str, solution_dict: d
                                    result=None if record else result)
     with write_transaction(db):  # short: the body is built; number, signature, rows and state commit together
         if expected_state is not None:
-            state = run_state(db, run_id)["state"]
+            state = run_state(db, run_id)
             if state != expected_state:
                 raise InvalidTransition(f"run {run_id} is {state}, not {expected_state}", run_id=run_id, state=state)
         if store:
@@ -174,7 +174,7 @@ def _certify(db, run_id: int, record: dict | None, result: str, solution_dict: d
 
 
 def _awaiting(db, run_id: int) -> dict:
-    run = run_state(db, run_id)
+    run = get_run(db, run_id)
     check_operation(run_id, run["state"], "release")  # release and reject apply to the same states
     return run
 

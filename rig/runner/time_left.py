@@ -30,7 +30,7 @@ def measured_pose_seconds(db, run_id: int) -> dict[int, float]:
 
 
 def run_remaining_s(db, run: dict, profile: MotionProfile = DEFAULT_PROFILE, now: datetime | None = None) -> float | None:
-    """``run`` is a run_state() row; None where the time left is not known (see the module's note)."""
+    """``run`` is a get_run() row; None where the time left is not known (see the module's note)."""
     state = run["state"]
     if state in ("completed", "awaiting_release"):  # nothing left for the stand to do
         return 0.0

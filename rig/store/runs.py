@@ -116,7 +116,7 @@ def append_event(db: sqlite_utils.Database, run_id, kind: str, state: str | None
     if reason is None and detail and isinstance(detail.get("reason"), str):
         reason = detail["reason"]
     with write_transaction(db):
-        current = _current_state(db, run_id)
+        current = run_state(db, run_id)
         if kind == "state" and current in TERMINAL_STATES:
             raise RunFinished(f"run {run_id} is already {current}; it takes no further state changes")
         if kind == "state":
@@ -124,15 +124,17 @@ def append_event(db: sqlite_utils.Database, run_id, kind: str, state: str | None
         return _insert_event(db, run_id, kind, state, reason, pose_index, detail)
 
 
-def _current_state(db, run_id: int) -> str:
+def run_state(db: sqlite_utils.Database, run_id) -> str:
+    """The run's state: its journal's last state event (view run_status). NotFound for an unknown run."""
+    run_id = _run_id(run_id)
     row = db.execute("SELECT state FROM run_status WHERE run_id = ?", [run_id]).fetchone()
     if row is None:
         raise NotFound(f"no run {run_id}; `rig runs list` shows the runs", code="run_not_found", run_id=run_id)
     return row[0]
 
 
-def run_state(db: sqlite_utils.Database, run_id) -> dict:
-    """The run with its derived state: state, reason, state_at, poses_done, poses_total, holds_stand..."""
+def get_run(db: sqlite_utils.Database, run_id) -> dict:
+    """The run's row with its derived state: state, reason, state_at, poses_done, poses_total, holds_stand..."""
     run_id = _run_id(run_id)
     rows = list(db.query(
         "SELECT s.*, r.sequence_sha256, r.options, r.software_version, r.procedure_sha256, r.procedure_overrides "
@@ -150,8 +152,6 @@ def run_state(db: sqlite_utils.Database, run_id) -> dict:
     row["id"] = row["run_id"]
     return row
 
-
-get_run = run_state
 
 
 def run_events(db: sqlite_utils.Database, run_id, after_id: int = 0, kind: str | None = None) -> list[dict]:
@@ -193,7 +193,7 @@ def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: 
     columns = ", ".join(row)
     placeholders = ", ".join("?" for _ in row)
     with write_transaction(db):
-        current = _current_state(db, run_id)
+        current = run_state(db, run_id)
         if current in TERMINAL_STATES:
             raise RunFinished(f"run {run_id} is {current}; it takes no more readings")
         try:

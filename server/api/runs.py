@@ -19,7 +19,7 @@ from rig.runner.finish import reject_run, release_run
 from rig.runner.time_left import run_remaining_s
 from rig.plans.sequences import SequenceError
 from rig.stand.motion import DEFAULT_PROFILE
-from rig.store import (RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state,
+from rig.store import (RUN_STATES, committed_values, find_certificates, get_run, list_runs, open_db, run_state,
                        superseded_values)
 from server.api.certificates import date_range
 from server.auth import Principal, record, require
@@ -71,7 +71,7 @@ def start(body: RunStart, request: Request, principal: Principal = Depends(requi
     with request_db(request) as db:
         record(db, principal, "run.start", run_id, stand_id=body.stand_id, probe_serial=body.probe_serial,
                procedure=procedure.reference(), operator=operator, options=requested)
-        return {"id": run_id, "state": run_state(db, run_id)["state"]}
+        return {"id": run_id, "state": run_state(db, run_id)}
 
 
 @router.get("/runs", response_model=list[Run], responses=declared(401, 403, 422),
@@ -107,7 +107,7 @@ def _plan(run: dict) -> list[dict]:
             summary="A run: its state, plan of poses, committed readings and certificates")
 def run(request: Request, run_id: int = RunId, principal: Principal = Depends(require(READ))) -> dict:
     with request_db(request) as db:
-        row = run_state(db, run_id)
+        row = get_run(db, run_id)
         return {**row, "plan": _plan(row), "reason_message": reason_message(request, row),
                 "readings": committed_values(db, run_id),  # no JSON columns to decode
                 "superseded_readings": superseded_values(db, run_id),
@@ -189,7 +189,7 @@ def reject(body: RunReject, request: Request, run_id: int = RunId,
 
 def _refuse_own_run(db, run_id: int, principal: Principal) -> None:
     """Separation of duties: whoever started a run does not release or reject it."""
-    if run_state(db, run_id).get("operator_user") == principal.name:
+    if get_run(db, run_id).get("operator_user") == principal.name:
         raise ApiError(403, "release_own_run", run_id=run_id)
 
 

@@ -13,7 +13,7 @@ from typing import Any
 from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import BaseModel, ConfigDict, Field
 
-from rig.store import get_stand, last_runs, list_stands, run_state, stand_references, upsert_stand
+from rig.store import get_run, get_stand, last_runs, list_stands, stand_references, upsert_stand
 from rig.store.trend import acknowledge_trend, stand_trend
 from server.auth import Principal, record, require
 from server.db import request_db
@@ -109,7 +109,7 @@ def stand_status(db, runtime, row: dict) -> dict:
               "procedures": list(runtime.stations[stand_id].procedures) if stand_id in runtime.stations else []}
     last = runtime.monitor.last_pose(stand_id) if runtime.monitor else None
     if run_id is not None:
-        run = run_state(db, run_id)
+        run = get_run(db, run_id)
         status["state"] = run["state"]
         status["run"] = {key: run[key] for key in ("probe_serial", "operator", "sequence_name", "poses_done",
                                                    "poses_total", "reason", "created_at")}
