@@ -17,6 +17,7 @@ from datetime import date, timedelta
 import sqlite_utils
 
 from rig import json_values
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import CertificateConflict, NotFound
 
@@ -199,9 +200,9 @@ def chain_numbers(db: sqlite_utils.Database, status: dict) -> dict:
 def revoke_certificate(db: sqlite_utils.Database, id_or_number, by: str, reason: str) -> int:
     """Record a revocation (a row; the certificate stays as issued); returns the revocation id."""
     if not reason or not reason.strip():
-        raise ValueError("a revocation needs a reason; say why the certificate is withdrawn")
+        raise InvalidInput("a revocation needs a reason; say why the certificate is withdrawn")
     if not by or not str(by).strip():
-        raise ValueError("a revocation needs the name of who revokes it")
+        raise InvalidInput("a revocation needs the name of who revokes it")
     with write_transaction(db):
         cert_id = _certificate_id(db, id_or_number)
         try:

@@ -13,6 +13,7 @@ from datetime import date
 
 import sqlite_utils
 
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import NotFound
 
@@ -28,7 +29,7 @@ def _check_date(value: str | None) -> str | None:
     try:
         return date.fromisoformat(str(value)).isoformat()
     except ValueError:
-        raise ValueError(f"reference_due_date {value!r} is not an ISO date; write it as YYYY-MM-DD") from None
+        raise InvalidInput(f"reference_due_date {value!r} is not an ISO date; write it as YYYY-MM-DD") from None
 
 
 def upsert_stand(db: sqlite_utils.Database, id: str, name: str | None = None, *, by: str | None = None,
@@ -40,7 +41,7 @@ def upsert_stand(db: sqlite_utils.Database, id: str, name: str | None = None, *,
     """
     unknown = set(fields) - set(STAND_FIELDS)
     if unknown:
-        raise ValueError(f"unknown stand field(s) {', '.join(sorted(unknown))}; known: {', '.join(STAND_FIELDS)}")
+        raise InvalidInput(f"unknown stand field(s) {', '.join(sorted(unknown))}; known: {', '.join(STAND_FIELDS)}")
     if "reference_due_date" in fields:
         fields["reference_due_date"] = _check_date(fields["reference_due_date"])
     now = utc_now()
@@ -123,7 +124,7 @@ def ensure_probe(db: sqlite_utils.Database, serial: str, model: str | None = Non
     """The probe row, made on first sight (first_seen keeps the first time)."""
     serial = str(serial).strip()
     if not serial:
-        raise ValueError("the probe serial is empty; scan or type the serial from the probe's label")
+        raise InvalidInput("the probe serial is empty; scan or type the serial from the probe's label")
     with write_transaction(db):
         db.execute(
             "INSERT INTO probes (serial, model, first_seen) VALUES (?, ?, ?) ON CONFLICT(serial) DO NOTHING",

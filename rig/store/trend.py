@@ -14,8 +14,9 @@ import threading
 import sqlite_utils
 
 from rig.calibration.control_chart import BASELINE_RUNS, judge
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
-from rig.store.errors import NotFound
+from rig.store.errors import NotFound, StoreError
 from rig.store.stands import get_stand
 
 _POINTS_SQL = """
@@ -140,18 +141,18 @@ def acknowledge_trend(db: sqlite_utils.Database, stand_id: str, by: str, reason:
     """Record QA's acknowledgement of the stand's chart up to its latest point; returns the row.
 
     ``rebaseline``: the stand was repaired or re-referenced, so its baseline starts again with the next
-    runs. Refused (ValueError) without a reason, or with nothing to acknowledge.
+    runs. Refused without a reason (InvalidInput), or with nothing to acknowledge (StoreError: a conflict).
     """
     if not reason or not reason.strip():
-        raise ValueError("an acknowledgement needs a reason: say what was checked or done about the stand")
+        raise InvalidInput("an acknowledgement needs a reason: say what was checked or done about the stand")
     if not by or not str(by).strip():
-        raise ValueError("an acknowledgement needs the name of who acknowledges it")
+        raise InvalidInput("an acknowledgement needs the name of who acknowledges it")
     with write_transaction(db):
         trend = stand_trend(db, stand_id)
         if not trend["points"]:
-            raise ValueError(f"stand {stand_id} has no completed runs yet: there is nothing to acknowledge")
+            raise StoreError(f"stand {stand_id} has no completed runs yet: there is nothing to acknowledge")
         if not trend["out_of_control"] and not rebaseline:
-            raise ValueError(f"stand {stand_id} has no out-of-control point waiting for acknowledgement")
+            raise StoreError(f"stand {stand_id} has no out-of-control point waiting for acknowledgement")
         run_id = trend["points"][-1]["run_id"]
         ack_id = db.execute(
             "INSERT INTO stand_trend_acknowledgements (stand_id, run_id, at, by, reason, rebaseline) "

@@ -21,6 +21,7 @@ from datetime import datetime, timedelta, timezone
 import sqlite_utils
 
 from rig import json_values
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import NotFound, StoreError
 from rig.store.schema import ROLES
@@ -79,11 +80,11 @@ def token_hash(token: str) -> str:
 def check_password_rule(password: str) -> str:
     """The password if it may be used; ValueError saying what is wrong otherwise (CLI and API share this)."""
     if not isinstance(password, str) or len(password) < MIN_PASSWORD_LENGTH:
-        raise ValueError(f"the password is too short: use at least {MIN_PASSWORD_LENGTH} characters")
+        raise InvalidInput(f"the password is too short: use at least {MIN_PASSWORD_LENGTH} characters")
     if len(password) > MAX_PASSWORD_LENGTH:
-        raise ValueError(f"the password is too long: use at most {MAX_PASSWORD_LENGTH} characters")
+        raise InvalidInput(f"the password is too long: use at most {MAX_PASSWORD_LENGTH} characters")
     if password.strip() == "":
-        raise ValueError("the password is only spaces; choose a real one")
+        raise InvalidInput("the password is only spaces; choose a real one")
     return password
 
 
@@ -95,9 +96,9 @@ def clean_full_name(full_name: str | None) -> str | None:
     if not full_name:
         return None
     if not full_name.isprintable():
-        raise ValueError("the full name has control characters (newline, tab, escape ...); type it on one line")
+        raise InvalidInput("the full name has control characters (newline, tab, escape ...); type it on one line")
     if len(full_name) > MAX_FULL_NAME_LENGTH:
-        raise ValueError(f"the full name is longer than {MAX_FULL_NAME_LENGTH} characters; shorten it")
+        raise InvalidInput(f"the full name is longer than {MAX_FULL_NAME_LENGTH} characters; shorten it")
     return full_name
 
 
@@ -110,12 +111,12 @@ def add_user(db: sqlite_utils.Database, name: str, role: str, password: str | No
              full_name: str | None = None) -> str:
     """Create a user; returns the password (generated when none is given: show it once)."""
     if role not in ROLES:
-        raise ValueError(f"role {role!r} is not one of {', '.join(ROLES)}")
+        raise InvalidInput(f"role {role!r} is not one of {', '.join(ROLES)}")
     name = str(name).strip()
     if not name:
-        raise ValueError("the user name is empty")
+        raise InvalidInput("the user name is empty")
     if not USER_NAME_PATTERN.fullmatch(name):
-        raise ValueError(f"the user name {name!r} may hold only letters, digits and . _ @ - (at most 100)")
+        raise InvalidInput(f"the user name {name!r} may hold only letters, digits and . _ @ - (at most 100)")
     password = check_password_rule(password) if password is not None else secrets.token_urlsafe(12)
     full_name = clean_full_name(full_name)
     with write_transaction(db):
@@ -208,10 +209,10 @@ def create_token(db: sqlite_utils.Database, user: str, label: str | None = None,
     accepted only the way it was made for. expires_in_s: its lifetime (default 365 days).
     """
     if kind not in (SESSION, BEARER):
-        raise ValueError(f"token kind {kind!r} is not session or bearer")
+        raise InvalidInput(f"token kind {kind!r} is not session or bearer")
     lifetime_s = DEFAULT_TOKEN_DAYS * 86400.0 if expires_in_s is None else float(expires_in_s)
     if not lifetime_s > 0:
-        raise ValueError("a token's lifetime must be positive: give --expires-days 1 or more")
+        raise InvalidInput("a token's lifetime must be positive: give --expires-days 1 or more")
     found = get_user(db, user)
     token = TOKEN_PREFIX + secrets.token_urlsafe(32)
     with write_transaction(db):

@@ -214,10 +214,7 @@ def revoke(certificate_id: str, body: Reason, request: Request,
            principal: Principal = Depends(require(CERTIFY))) -> dict:
     with request_db(request) as db:
         old = fetch(db, certificate_id)
-        try:
-            revocation_id = revoke_certificate(db, old["id"], principal.name, body.reason)
-        except ValueError as error:
-            raise HTTPException(422, str(error)) from None
+        revocation_id = revoke_certificate(db, old["id"], principal.name, body.reason)  # no reason: InvalidInput (422)
         record(db, principal, "certificate.revoke", old["number"], reason=body.reason)
     return {"id": old["id"], "revocation_id": revocation_id, "status": "revoked"}
 

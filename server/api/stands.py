@@ -197,10 +197,7 @@ def acknowledge(stand_id: str, body: Acknowledge, request: Request,
         raise HTTPException(422, "reason is empty: say what was checked or done about the stand")
     with request_db(request) as db:
         get_stand(db, stand_id)
-        try:
-            ack = acknowledge_trend(db, stand_id, principal.name, body.reason, body.rebaseline)
-        except ValueError as error:
-            raise HTTPException(409, str(error)) from None
+        ack = acknowledge_trend(db, stand_id, principal.name, body.reason, body.rebaseline)  # nothing to ack: 409
         record(db, principal, "stand.trend_acknowledge", stand_id, run_id=ack["run_id"], reason=ack["reason"],
                rebaseline=ack["rebaseline"], acknowledged_run_ids=ack["acknowledged_run_ids"])
         return stand_trend(db, stand_id)
@@ -212,10 +209,7 @@ def update(stand_id: str, body: StandUpdate, request: Request, principal: Princi
     changes = body.model_dump(exclude_none=True)
     with request_db(request) as db:
         before = get_stand(db, stand_id)
-        try:
-            after = upsert_stand(db, stand_id, by=principal.name, **changes)
-        except ValueError as error:
-            raise HTTPException(422, str(error)) from None
+        after = upsert_stand(db, stand_id, by=principal.name, **changes)  # a bad date: InvalidInput (422)
         record(db, principal, "stand.update", stand_id, reference_id=after.get("reference_id"),
                changes={key: {"from": before.get(key), "to": value} for key, value in changes.items()})
         return _stand({**_row(db, stand_id), **_reference(db, stand_id)}, request.app.state.runtime, None, db)

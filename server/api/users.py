@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Depends, HTTPException, Request
 
-from rig.store import (StoreError, add_user, create_token, get_user, list_tokens, list_users,
+from rig.store import (add_user, create_token, get_user, list_tokens, list_users,
                        revoke_token, set_disabled, set_full_name, write_transaction)
 from server.auth import Principal, record, require
 from server.db import request_db
@@ -28,12 +28,8 @@ def users(request: Request, principal: Principal = Depends(require(ADMIN))) -> l
              summary="Add a user (admin); a generated password is returned once")
 def add(body: NewUser, request: Request, principal: Principal = Depends(require(ADMIN))) -> dict:
     with request_db(request) as db:
-        try:
-            password = add_user(db, body.name, body.role, body.password, full_name=body.full_name)
-        except StoreError as error:
-            raise HTTPException(409, str(error)) from None
-        except ValueError as error:  # the password or full name breaks a rule: say which
-            raise HTTPException(422, str(error)) from None
+        # a name taken is a StoreError (409), a password or full name that breaks a rule InvalidInput (422)
+        password = add_user(db, body.name, body.role, body.password, full_name=body.full_name)
         record(db, principal, "user.add", body.name, role=body.role, full_name=get_user(db, body.name)["full_name"],
                password_generated=body.password is None)
         return {**get_user(db, body.name), "password": password}
@@ -50,17 +46,14 @@ def update(name: str, body: UserUpdate, request: Request, principal: Principal =
         raise HTTPException(409, "you cannot disable yourself; ask another admin")
     with request_db(request) as db:
         get_user(db, name)
-        try:
-            with write_transaction(db):
-                if body.full_name is not None:
-                    set_full_name(db, name, body.full_name)
-                    record(db, principal, "user.full_name", name, full_name=get_user(db, name)["full_name"])
-                if body.disabled is not None:
-                    ended = set_disabled(db, name, body.disabled)
-                    record(db, principal, "user.disable" if body.disabled else "user.enable", name,
-                           **({"sessions_ended": ended} if body.disabled else {}))
-        except ValueError as error:
-            raise HTTPException(422, str(error)) from None
+        with write_transaction(db):  # a full name that breaks a rule: InvalidInput (422)
+            if body.full_name is not None:
+                set_full_name(db, name, body.full_name)
+                record(db, principal, "user.full_name", name, full_name=get_user(db, name)["full_name"])
+            if body.disabled is not None:
+                ended = set_disabled(db, name, body.disabled)
+                record(db, principal, "user.disable" if body.disabled else "user.enable", name,
+                       **({"sessions_ended": ended} if body.disabled else {}))
         return get_user(db, name)
 
 
