@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from urllib.parse import urlsplit
 
-from fastapi import Depends, HTTPException, Request
+from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from rig.store import BEARER, SESSION, audit, user_for_token
@@ -78,9 +78,7 @@ def current_principal(request: Request,
         if token and request.method not in SAFE_METHODS:
             refuse_cross_site(request)
     if not token:
-        raise HTTPException(401, "not signed in: sign in, or send `Authorization: Bearer TOKEN` "
-                                 "(make one with `rig tokens create --user NAME`)",
-                            headers={"WWW-Authenticate": "Bearer"})
+        raise ApiError(401, "not_signed_in", headers={"WWW-Authenticate": "Bearer"})
     with cached_db(runtime.db_path) as db:
         principal = _principal_for(db, token, via, runtime.settings.session_max_age_s)
     if principal is None:
@@ -100,8 +98,7 @@ def refuse_cross_site(request: Request) -> None:
     else:
         same = request.headers.get("sec-fetch-site", "same-origin") in ("same-origin", "none")
     if not same:
-        raise HTTPException(403, f"a request from another site ({origin or 'cross-site'}) may not use the session "
-                                 "cookie: open the rig page itself, or send a bearer token")
+        raise ApiError(403, "cross_site_refused", origin=origin or "cross-site")
 
 
 def require(permission: str):
@@ -109,8 +106,8 @@ def require(permission: str):
     def check(principal: Principal = Depends(current_principal)) -> Principal:
         if permission not in principal.permissions:
             from server.permissions import roles_with
-            raise HTTPException(403, f"user {principal.name!r} has role {principal.role!r}, which may not do this; "
-                                     f"it needs one of the roles: {', '.join(roles_with(permission))}")
+            raise ApiError(403, "role_forbidden", user=principal.name, role=principal.role,
+                           roles=list(roles_with(permission)))
         return principal
     check.__name__ = f"require_{permission}"
     return check

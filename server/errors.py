@@ -8,14 +8,13 @@ written for the command line (they may name a `rig` command); the API speaks to 
 - New code raises `ApiError(status, "code", stand="sim-1", ...)` with a code from the catalogue.
 - Project errors (rig.errors.RigError) get their status from their kind and their code and params from the
   error itself (a class's code, or one its raiser gave: NotFound(..., code="run_not_found", run_id=3)).
-- An HTTPException raised with a plain string still gets a code: a known message's own, else the
+- An HTTPException raised with a plain string (FastAPI's own 404 and 405, a route's one-off check) gets the
   generic code of its status; its English detail is the string as raised.
 """
 
 from __future__ import annotations
 
 import logging
-import re
 from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
@@ -65,14 +64,6 @@ def declared(*codes: int) -> dict:
     return {code: {"model": ErrorBody, "description": _DESCRIPTIONS[code]} for code in codes}
 
 
-def _match(text: str, patterns: list[tuple[str, str]]) -> tuple[str, dict] | None:
-    for pattern, code in patterns:
-        found = re.search(pattern, text, re.S)
-        if found:
-            return code, {key: _number(value) for key, value in found.groupdict().items() if value is not None}
-    return None
-
-
 def _number(value: str):
     return int(value) if value.isascii() and value.isdigit() and len(value) < 19 else value  # "³" is a digit too
 
@@ -80,23 +71,6 @@ def _number(value: str):
 #: (class, status) of the project's error classes as the API answers them (the engine wire's tests compare them).
 _STATUS_OF = [(error_class, error_class.error_kind.http_status) for error_class in REGISTRY.values()
               if not issubclass(error_class, HTTPException)]
-
-#: HTTPExceptions raised with a plain string in the routes: their own code where the message is known.
-#: (Transitional: new code raises ApiError with its code instead.)
-_PLAIN = {
-    401: [(r"^not signed in", "not_signed_in"), (r"session has ended|token is unknown", "session_ended"),
-          (r"^the name or password is wrong", "sign_in_failed")],
-    403: [(r"^a request from another site \((?P<origin>[^)]*)\)", "cross_site_refused"),
-          (r"^user '(?P<user>.+?)' has role '(?P<role>\w+)'", "role_forbidden")],
-    404: [(r"^stand '(?P<stand>.+?)' is not connected", "stand_not_connected"),
-          (r"^no stand '(?P<stand>.+?)'", "stand_not_found"),
-          (r"^no certificate '?(?P<certificate_id>.+?)'?;", "certificate_not_found"),
-          (r"^no sequence '(?P<name>.+?)'", "sequence_not_found")],
-    422: [(r"^(?P<name>\w+) '.*' is not a date", "date_invalid")],
-    429: [(r"try again in (?P<wait_s>\d+) s", "sign_in_rate_limited")],
-    503: [(r"^the run engine", "run_engine_unavailable")],
-}
-
 
 def error_response(request: Request, status: int, code: str, params: dict | None = None,
                    detail_en: str | None = None, headers: dict | None = None) -> JSONResponse:
@@ -109,22 +83,11 @@ def error_response(request: Request, status: int, code: str, params: dict | None
                         media_type="application/json")
 
 
-def _roles_needed(text: str) -> list[str]:
-    found = re.search(r"roles: (.+)$", text)
-    return [role.strip() for role in found.group(1).split(",")] if found else []
-
-
 async def _http_handler(request: Request, error: StarletteHTTPException) -> JSONResponse:
     headers = getattr(error, "headers", None)
     if isinstance(error, ApiError):
         return error_response(request, error.status_code, error.code, error.params, headers=headers)
     text = error.detail if isinstance(error.detail, str) else ""
-    matched = _match(text, _PLAIN.get(error.status_code, []))
-    if matched:
-        code, params = matched
-        if code == "role_forbidden":
-            params["roles"] = _roles_needed(text)
-        return error_response(request, error.status_code, code, params, headers=headers)
     code = CODE_OF_STATUS.get(error.status_code, "bad_request" if error.status_code < 500 else "server_error")
     return error_response(request, error.status_code, code, {}, detail_en=text or None, headers=headers)
 

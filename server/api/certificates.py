@@ -25,7 +25,7 @@ from rig.store import (chain_numbers, find_certificates, get_certificate, list_s
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.downloads import content_disposition
-from server.errors import declared
+from server.errors import ApiError, declared
 from server.models import (CertificateDetail, CertificateSummary, FileVerification, Reason, Reissued, Revoked,
                            Verification)
 from server.permissions import CERTIFY, EXPORT, READ
@@ -39,7 +39,7 @@ def _checked_id(certificate_id: str) -> str:
     """The id or number as given; ids SQLite cannot hold (too large, non-ASCII digits) answered as 404."""
     ascii_number = re.fullmatch(r"[0-9]+", certificate_id) is not None
     if (ascii_number and int(certificate_id) >= 2**63) or (certificate_id.isdigit() and not ascii_number):
-        raise HTTPException(404, f"no certificate {certificate_id!r}; GET /api/certificates searches them")
+        raise ApiError(404, "certificate_not_found", certificate_id=certificate_id)
     return certificate_id
 
 
@@ -54,7 +54,7 @@ def _iso_date(value: str | None, name: str) -> str | None:
     try:
         return dt.date.fromisoformat(value).isoformat()
     except ValueError:
-        raise HTTPException(422, f"{name} {value!r} is not a date; write it as YYYY-MM-DD") from None
+        raise ApiError(422, "date_invalid", name=name) from None
 
 
 def date_range(date_from: str | None, date_to: str | None) -> tuple[str | None, str | None]:

@@ -40,7 +40,7 @@ RunId = Path(ge=1, le=2**62, description="the run's id")
 def _engine(request: Request):
     engine = request.app.state.runtime.engine
     if engine is None:
-        raise HTTPException(503, "the run engine is not running")
+        raise ApiError(503, "run_engine_unavailable")
     return engine
 
 

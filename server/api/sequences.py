@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, Query, Request
 
 from rig.plans import sequences
 from server.auth import Principal, require
-from server.errors import declared
+from server.errors import ApiError, declared
 from server.models import SequenceDetail, SequenceSummary
 from server.permissions import READ
 
@@ -32,7 +32,7 @@ def list_sequences(purpose: str | None = Query(None, pattern="^(calibration|veri
             summary="One sequence with its poses")
 def sequence(name: str, request: Request, principal: Principal = Depends(require(READ))) -> dict:
     if name not in sequences.available():
-        raise HTTPException(404, f"no sequence {name!r}; GET /api/sequences lists them")
+        raise ApiError(404, "sequence_not_found", name=name)
     data = sequences.load(name).to_dict()
     data["pose_list"] = [dict(zip(("position", "inclination_deg", "toolface_deg", "azimuth_deg"), pose))
                          for pose in data["pose_list"]]

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import math
 
-from fastapi import APIRouter, Depends, HTTPException, Request, Response
+from fastapi import APIRouter, Depends, Request, Response
 
 from rig.store import SESSION, create_token, revoke_token, verify_password, write_transaction
 from server.auth import SESSION_COOKIE, SESSION_LABEL, Principal, current_principal, record, refuse_cross_site
 from server.db import request_db
-from server.errors import declared
+from server.errors import ApiError, declared
 from server.models import Me, SignIn
 
 router = APIRouter(tags=["session"])
@@ -41,15 +41,15 @@ def sign_in(body: SignIn, request: Request, response: Response) -> Me:
     address = client_address(request)
     wait_s = max(limits["name"].retry_after_s(body.name), limits["address"].retry_after_s(address))
     if wait_s > 0:
-        raise HTTPException(429, f"too many failed sign-ins; try again in {math.ceil(wait_s)} s",
-                            headers={"Retry-After": str(math.ceil(wait_s))})
+        raise ApiError(429, "sign_in_rate_limited", headers={"Retry-After": str(math.ceil(wait_s))},
+                       wait_s=math.ceil(wait_s))
     with request_db(request) as db:
         user = verify_password(db, body.name, body.password)  # one scrypt, whoever it is: no timing oracle
         if user is None:
             limits["name"].failed(body.name)
             limits["address"].failed(address)
             record(db, None, "session.sign_in_failed", body.name, address=address)
-            raise HTTPException(401, "the name or password is wrong (or the user is disabled)")
+            raise ApiError(401, "sign_in_failed")
         limits["name"].succeeded(body.name)
         with write_transaction(db):  # one commit, as a failure's audit entry is: the same time either way
             token = create_token(db, user["name"], SESSION_LABEL, kind=SESSION,

@@ -17,7 +17,7 @@ from rig.store import get_run, get_stand, last_runs, list_stands, stand_referenc
 from rig.store.trend import acknowledge_trend, stand_trend
 from server.auth import Principal, record, require
 from server.db import request_db
-from server.errors import declared
+from server.errors import ApiError, declared
 from server.models import Stand, StandStatus, StandUpdate
 from server.permissions import ADMIN, CERTIFY, READ
 
@@ -159,7 +159,7 @@ def _row(db, stand_id: str) -> dict:
         if row["id"] == stand_id:
             return row
     get_stand(db, stand_id)  # raises NotFound with the store's message
-    raise HTTPException(404, f"no stand {stand_id!r}")
+    raise ApiError(404, "stand_not_found", stand=stand_id)
 
 
 @router.get("/stands/{stand_id}", response_model=StandRecord, responses=declared(401, 403, 404), summary="One stand")
