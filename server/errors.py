@@ -65,12 +65,14 @@ def declared(*codes: int) -> dict:
 
 
 def _number(value: str):
+    """A param of digits as a number, as the bodies have had it since their params were read off messages."""
     return int(value) if value.isascii() and value.isdigit() and len(value) < 19 else value  # "³" is a digit too
 
 
 #: (class, status) of the project's error classes as the API answers them (the engine wire's tests compare them).
 _STATUS_OF = [(error_class, error_class.error_kind.http_status) for error_class in REGISTRY.values()
               if not issubclass(error_class, HTTPException)]
+
 
 def error_response(request: Request, status: int, code: str, params: dict | None = None,
                    detail_en: str | None = None, headers: dict | None = None) -> JSONResponse:
