@@ -15,6 +15,7 @@ from datetime import datetime, timezone
 
 from rig import __version__
 from rig.calibration.readings import VALUE_COLUMNS, PoseReading
+from rig.errors import RigError
 from rig.json_values import plain
 
 CERTIFICATE_FORMAT = "rig-certificate"
@@ -38,8 +39,10 @@ DEFAULT_STATEMENTS = [
 ]
 
 
-class CertificateContentError(ValueError):
+class CertificateContentError(RigError, ValueError):
     """Facts that cannot make a certificate; the message says which and what to do."""
+    code = "certificate_invalid"
+    reason_param = True
 
 
 def expanded_uncertainty_deg(rms_error_deg: float | None, stand_accuracy_deg: float = DEFAULT_STAND_ACCURACY_DEG,
@@ -150,7 +153,7 @@ def build(*, number: str, run: dict, stand: dict, solution: dict, readings: list
           statements: list[str] | None = None) -> dict:
     """The certificate body (unsigned) for one finished run.
 
-    run: a run_state() dict (id, probe_serial, sequence_name, sequence_sha256, model, operator,
+    run: a get_run() dict (id, probe_serial, sequence_name, sequence_sha256, model, operator,
     created_at, software_version, options); stand: a stands row; solution: Solution.to_dict();
     readings: the committed pose readings; verification: the runner's verification dict (or None,
     then ``result`` must be given); supersedes: {"id", "number", "reason"} for a reissue.

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rig.calibration.readings import ACCELEROMETER, CSV_FIELDS
+from rig.errors import RigError
 
 ACCEL_COLUMNS = ACCELEROMETER
 ANGLE_COLUMNS = ("inclination_deg", "toolface_deg")
@@ -25,7 +26,7 @@ ANGLE_COLUMNS = ("inclination_deg", "toolface_deg")
 OPTIONAL_NUMERIC = (*(name for name in CSV_FIELDS if name not in (*ACCEL_COLUMNS, *ANGLE_COLUMNS)), "samples")
 
 
-class ReadingsError(ValueError):
+class ReadingsError(RigError, ValueError):
     """A readings file that cannot be used; the message names the file, the line and the fix."""
 
 

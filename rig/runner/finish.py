@@ -18,13 +18,13 @@ from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG
 from rig.runner.certify import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
-from rig.runner.transitions import InvalidTransition
-from rig.store import append_event, committed_values, get_stand, run_state, store_solution, write_transaction
+from rig.store import (InvalidTransition, append_event, check_operation, committed_values, get_run, get_stand,
+                       run_state, store_solution, write_transaction)
 
 
 def _stand_accuracy_deg(db, run_id: int) -> float:
     """The stand's attitude accuracy from its record, for the fit's plausibility check (the TX-3S ±0.05° without one)."""
-    accuracy = get_stand(db, run_state(db, run_id)["stand_id"]).get("reference_uncertainty_deg")
+    accuracy = get_stand(db, get_run(db, run_id)["stand_id"]).get("reference_uncertainty_deg")
     return float(accuracy) if accuracy else DEFAULT_STAND_ACCURACY_DEG
 
 
@@ -99,9 +99,9 @@ def _certify(db, run_id: int, record: dict | None, result: str, solution_dict: d
                                    result=None if record else result)
     with write_transaction(db):  # short: the body is built; number, signature, rows and state commit together
         if expected_state is not None:
-            state = run_state(db, run_id)["state"]
+            state = run_state(db, run_id)
             if state != expected_state:
-                raise InvalidTransition(f"run {run_id} is {state}, not {expected_state}")
+                raise InvalidTransition(f"run {run_id} is {state}, not {expected_state}", run_id=run_id, state=state)
         if store:
             store_solution(db, run_id, solution_dict)
         issued = commit_certificate(db, prepared)
@@ -111,10 +111,8 @@ def _certify(db, run_id: int, record: dict | None, result: str, solution_dict: d
 
 
 def _awaiting(db, run_id: int) -> dict:
-    run = run_state(db, run_id)
-    if run["state"] != "awaiting_release":
-        raise InvalidTransition(f"run {run_id} is {run['state']}; only a run awaiting release can be released or "
-                                "rejected")
+    run = get_run(db, run_id)
+    check_operation(run_id, run["state"], "release")  # release and reject apply to the same states
     return run
 
 

@@ -25,7 +25,7 @@ from rig.store import (chain_numbers, find_certificates, get_certificate, list_s
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.downloads import content_disposition
-from server.errors import declared
+from server.errors import ApiError, declared
 from server.models import (CertificateDetail, CertificateSummary, FileVerification, Reason, Reissued, Revoked,
                            Verification)
 from server.permissions import CERTIFY, EXPORT, READ
@@ -36,7 +36,7 @@ def _checked_id(certificate_id: str) -> str:
     """The id or number as given; ids SQLite cannot hold (too large, non-ASCII digits) answered as 404."""
     ascii_number = re.fullmatch(r"[0-9]+", certificate_id) is not None
     if (ascii_number and int(certificate_id) >= 2**63) or (certificate_id.isdigit() and not ascii_number):
-        raise HTTPException(404, f"no certificate {certificate_id!r}; GET /api/certificates searches them")
+        raise ApiError(404, "certificate_not_found", certificate_id=certificate_id)
     return certificate_id
 
 
@@ -51,7 +51,7 @@ def _iso_date(value: str | None, name: str) -> str | None:
     try:
         return dt.date.fromisoformat(value).isoformat()
     except ValueError:
-        raise HTTPException(422, f"{name} {value!r} is not a date; write it as YYYY-MM-DD") from None
+        raise ApiError(422, "date_invalid", name=name) from None
 
 
 def date_range(date_from: str | None, date_to: str | None) -> tuple[str | None, str | None]:
@@ -211,10 +211,7 @@ def revoke(certificate_id: str, body: Reason, request: Request,
            principal: Principal = Depends(require(CERTIFY))) -> dict:
     with request_db(request) as db:
         old = fetch(db, certificate_id)
-        try:
-            revocation_id = revoke_certificate(db, old["id"], principal.name, body.reason)
-        except ValueError as error:
-            raise HTTPException(422, str(error)) from None
+        revocation_id = revoke_certificate(db, old["id"], principal.name, body.reason)  # no reason: InvalidInput (422)
         record(db, principal, "certificate.revoke", old["number"], reason=body.reason)
     return {"id": old["id"], "revocation_id": revocation_id, "status": "revoked"}
 

@@ -19,7 +19,7 @@ from rig.runner.finish import reject_run, release_run
 from rig.runner.time_left import run_remaining_s
 from rig.plans.sequences import SequenceError
 from rig.stand.motion import DEFAULT_PROFILE
-from rig.store import (RUN_STATES, committed_values, find_certificates, list_runs, open_db, run_state,
+from rig.store import (RUN_STATES, committed_values, find_certificates, get_run, list_runs, open_db, run_state,
                        superseded_values)
 from server.api.certificates import date_range
 from server.auth import Principal, record, require
@@ -40,7 +40,7 @@ RunId = Path(ge=1, le=2**62, description="the run's id")
 def _engine(request: Request):
     engine = request.app.state.runtime.engine
     if engine is None:
-        raise HTTPException(503, "the run engine is not running")
+        raise ApiError(503, "run_engine_unavailable")
     return engine
 
 
@@ -63,18 +63,15 @@ def start(body: RunStart, request: Request, principal: Principal = Depends(requi
         operator = printed_name(db, principal.name)
     check_probe_on_stand(runtime, body.stand_id, body.probe_serial)  # the right probe, before any record exists
     options = {**runtime.run_defaults(), **procedure.options(), **requested}
-    try:
-        run_id = engine.start_run(body.stand_id, body.probe_serial.strip(), procedure.calibration, operator=operator,
-                                  options=options, procedure={**procedure.reference(), "overrides": {}},
-                                  operator_user=principal.name)
-    except SequenceError:
-        raise  # 422 with the sequence's own message (server.errors)
-    except ValueError as error:  # a bad serial: the runner's message says what to do
-        raise HTTPException(422, str(error)) from None
+    # A bad serial or option is the runner's InvalidInput, a bad sequence its SequenceError: 422 by their kind
+    # (server.errors); any other exception is a bug, answered 500.
+    run_id = engine.start_run(body.stand_id, body.probe_serial.strip(), procedure.calibration, operator=operator,
+                              options=options, procedure={**procedure.reference(), "overrides": {}},
+                              operator_user=principal.name)
     with request_db(request) as db:
         record(db, principal, "run.start", run_id, stand_id=body.stand_id, probe_serial=body.probe_serial,
                procedure=procedure.reference(), operator=operator, options=requested)
-        return {"id": run_id, "state": run_state(db, run_id)["state"]}
+        return {"id": run_id, "state": run_state(db, run_id)}
 
 
 @router.get("/runs", response_model=list[Run], responses=declared(401, 403, 422),
@@ -110,7 +107,7 @@ def _plan(run: dict) -> list[dict]:
             summary="A run: its state, plan of poses, committed readings and certificates")
 def run(request: Request, run_id: int = RunId, principal: Principal = Depends(require(READ))) -> dict:
     with request_db(request) as db:
-        row = run_state(db, run_id)
+        row = get_run(db, run_id)
         return {**row, "plan": _plan(row), "reason_message": reason_message(request, row),
                 "readings": committed_values(db, run_id),  # no JSON columns to decode
                 "superseded_readings": superseded_values(db, run_id),
@@ -192,7 +189,7 @@ def reject(body: RunReject, request: Request, run_id: int = RunId,
 
 def _refuse_own_run(db, run_id: int, principal: Principal) -> None:
     """Separation of duties: whoever started a run does not release or reject it."""
-    if run_state(db, run_id).get("operator_user") == principal.name:
+    if get_run(db, run_id).get("operator_user") == principal.name:
         raise ApiError(403, "release_own_run", run_id=run_id)
 
 

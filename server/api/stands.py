@@ -13,11 +13,11 @@ from typing import Any
 from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import BaseModel, ConfigDict, Field
 
-from rig.store import get_stand, last_runs, list_stands, run_state, stand_references, upsert_stand
+from rig.store import get_run, get_stand, last_runs, list_stands, stand_references, upsert_stand
 from rig.store.trend import acknowledge_trend, stand_trend
 from server.auth import Principal, record, require
 from server.db import request_db
-from server.errors import declared
+from server.errors import ApiError, declared
 from server.models import Stand, StandStatus, StandUpdate
 from server.permissions import ADMIN, CERTIFY, READ
 
@@ -109,7 +109,7 @@ def stand_status(db, runtime, row: dict) -> dict:
               "procedures": list(runtime.stations[stand_id].procedures) if stand_id in runtime.stations else []}
     last = runtime.monitor.last_pose(stand_id) if runtime.monitor else None
     if run_id is not None:
-        run = run_state(db, run_id)
+        run = get_run(db, run_id)
         status["state"] = run["state"]
         status["run"] = {key: run[key] for key in ("probe_serial", "operator", "sequence_name", "poses_done",
                                                    "poses_total", "reason", "created_at")}
@@ -159,7 +159,7 @@ def _row(db, stand_id: str) -> dict:
         if row["id"] == stand_id:
             return row
     get_stand(db, stand_id)  # raises NotFound with the store's message
-    raise HTTPException(404, f"no stand {stand_id!r}")
+    raise ApiError(404, "stand_not_found", stand=stand_id)
 
 
 @router.get("/stands/{stand_id}", response_model=StandRecord, responses=declared(401, 403, 404), summary="One stand")
@@ -197,10 +197,7 @@ def acknowledge(stand_id: str, body: Acknowledge, request: Request,
         raise HTTPException(422, "reason is empty: say what was checked or done about the stand")
     with request_db(request) as db:
         get_stand(db, stand_id)
-        try:
-            ack = acknowledge_trend(db, stand_id, principal.name, body.reason, body.rebaseline)
-        except ValueError as error:
-            raise HTTPException(409, str(error)) from None
+        ack = acknowledge_trend(db, stand_id, principal.name, body.reason, body.rebaseline)  # nothing to ack: 409
         record(db, principal, "stand.trend_acknowledge", stand_id, run_id=ack["run_id"], reason=ack["reason"],
                rebaseline=ack["rebaseline"], acknowledged_run_ids=ack["acknowledged_run_ids"])
         return stand_trend(db, stand_id)
@@ -212,10 +209,7 @@ def update(stand_id: str, body: StandUpdate, request: Request, principal: Princi
     changes = body.model_dump(exclude_none=True)
     with request_db(request) as db:
         before = get_stand(db, stand_id)
-        try:
-            after = upsert_stand(db, stand_id, by=principal.name, **changes)
-        except ValueError as error:
-            raise HTTPException(422, str(error)) from None
+        after = upsert_stand(db, stand_id, by=principal.name, **changes)  # a bad date: InvalidInput (422)
         record(db, principal, "stand.update", stand_id, reference_id=after.get("reference_id"),
                changes={key: {"from": before.get(key), "to": value} for key, value in changes.items()})
         return _stand({**_row(db, stand_id), **_reference(db, stand_id)}, request.app.state.runtime, None, db)
