@@ -1,4 +1,4 @@
-"""The messages between rig serve's API process and its engine process (server.engine_wire), and its start."""
+"""The messages between rig serve's API process and its engine process (rig.runner.remote.wire), and its start."""
 
 from __future__ import annotations
 

@@ -20,7 +20,7 @@ from rig.errors import INTERNAL_EXIT_CODE, REGISTRY, ErrorKind, InvalidInput, Ri
 from rig.store import NotFound, StandBusy
 from rig.store.run_states import (ACTIVE_STATES, NEXT_STATES, OPERATIONS, RUN_STATES, STANDLESS_STATES,
                                   TERMINAL_STATES, InvalidTransition, check_operation)
-from server.engine_wire import EngineError, decode, encode, error_from_payload, error_payload
+from rig.runner.remote.wire import EngineError, decode, encode, error_from_payload, error_payload
 from server.errors import install_error_handlers
 
 def _project_modules():

@@ -19,6 +19,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from rig.calibration.solver import CalibrationError
+from rig.errors import InvalidInput
 
 ACCELEROMETER = ("ax", "ay", "az")
 MAGNETOMETER = ("bx", "by", "bz")
@@ -68,7 +69,7 @@ class PoseReading:
         reading cannot lack."""
         missing = [name for name in REQUIRED if row.get(name) is None]
         if missing:
-            raise ValueError(f"the reading of pose {row.get('pose_index')} lacks {', '.join(missing)}")
+            raise InvalidInput(f"the reading of pose {row.get('pose_index')} lacks {', '.join(missing)}")
         extra = {**(row.get("extra") or {}), **{k: v for k, v in row.items() if k not in _FIELDS and k not in ROW_KEYS}}
         stored_phase = extra.pop("phase", None)
         phase = row.get("phase") or stored_phase
