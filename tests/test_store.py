@@ -106,8 +106,6 @@ def test_terminal_state_releases_stand_and_is_final(db):
         store.append_event(db, run, "state", "running")
     second = new_run(db, serial="P0002")
     assert store.unfinished_runs(db) == [second]
-    assert store.release_stand(db, second) is True
-    assert store.release_stand(db, second) is False
 
 
 def test_overdue_stand_refused(db):

@@ -14,7 +14,7 @@ from rig.store.errors import (CertificateConflict, DuplicateReading, NotFound, R
                               StandBusy, StandCalibrationOverdue, StoreError)
 from rig.store.migrations import LATEST_VERSION, MIGRATIONS, migrate, schema_version
 from rig.store.runs import (all_readings, append_event, attempts_by_pose, committed_readings, committed_values,
-                            create_run, get_run, list_runs, next_pose_index, record_reading, release_stand,
+                            create_run, get_run, list_runs, next_pose_index, record_reading,
                             run_events, run_state, superseded_values, unfinished_runs)
 from rig.store.run_states import (ACTIVE_STATES, NEXT_STATES, OPERATIONS, RUN_STATES, STANDLESS_STATES,
                                   TERMINAL_STATES, InvalidTransition, allows, check_operation)

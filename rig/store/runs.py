@@ -254,17 +254,6 @@ def next_pose_index(db: sqlite_utils.Database, run_id) -> int:
     return index
 
 
-def release_stand(db: sqlite_utils.Database, run_id) -> bool:
-    """Give up the run's stand lease (idempotent); True if it held one.
-
-    A terminal state event releases the lease by itself; call this only to free a stand without
-    ending the run (there is no such case in normal operation) or to be explicit in cleanup.
-    """
-    with write_transaction(db):
-        cursor = db.execute("DELETE FROM stand_leases WHERE run_id = ?", [_run_id(run_id)])
-    return cursor.rowcount > 0
-
-
 def unfinished_runs(db: sqlite_utils.Database) -> list[int]:
     """Ids of runs whose state is queued, running, paused or suspended: what a restart resumes."""
     placeholders = ", ".join("?" for _ in ACTIVE_STATES)

@@ -12,7 +12,7 @@ it is the last 'state' event in its journal (view `run_status`).
 One run per stand at a time is enforced by `stand_leases`: stand_id is its PRIMARY KEY, so a second
 active run on the same stand fails on insert, whatever process or thread tries. A lease is not
 history (the journal is): it is deleted when its run reaches a terminal state (trigger
-`run_events_release_lease`), or by `release_stand`. Its run_id is UNIQUE so a run holds one lease.
+`run_events_release_lease`) or waits for QA's release (awaiting_release). Its run_id is UNIQUE so a run holds one lease.
 """
 
 from __future__ import annotations
