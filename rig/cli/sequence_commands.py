@@ -98,10 +98,11 @@ def run_time(args, options: dict) -> int:
     if not args.name:
         raise CommandError("time needs one or more sequences, e.g. rig sequences time yan2017-36 verify-production")
     run_options = RunOptions.from_dict(options)
+    knobs = run_options.sequencer
     profile, label = motion_profile(args)
     loaded = [sequences.load(name) for name in args.name]
-    print(f"modelled stand time ({label}; dwell {run_options.dwell_s:g} s, {expected_samples(run_options)} readings "
-          f"a pose{' (adaptive)' if run_options.adaptive_sampling else ''}); each sequence starts where the one "
+    print(f"modelled stand time ({label}; dwell {knobs.dwell_s:g} s, {expected_samples(run_options)} readings "
+          f"a pose{' (adaptive)' if knobs.adaptive_sampling else ''}); each sequence starts where the one "
           "before it ends, as in one run")
     header = f"{'sequence':<24} {'poses':>5} {'motion_s':>9} {'dwell_s':>8} {'settle_s':>9} {'sampling_s':>11} {'total_s':>8}"
     print(header)

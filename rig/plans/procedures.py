@@ -20,13 +20,14 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rig.plans import sequences
 from rig.calibration.models import MODELS
-from rig.resources import data_dir
+from rig.calibration.procedure import CalibrationOptions
+from rig.plans import sequences
+from rig.plans.sequencer_options import RELEASES, SequencerOptions, calibration_and_sequencer, fixable_names
 from rig.plans.sequences import SequenceError
+from rig.resources import data_dir
 
 DEFAULT_PROCEDURE = "yan2017-production"
-RELEASES = ("automatic", "qa")
 #: A name is a bare word: no path separator, no "..", no file suffix, so no request can point at a file.
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,99}$")
 #: The fewest verification poses the fit does not use (the decision needs poses the fit never saw).
@@ -41,8 +42,8 @@ DECISION_OPTIONS = ("model", "verification", "qualification", "samples_per_pose"
 _PROCEDURE_OWN_OPTIONS = {"model", "verification", "qualification", "samples_per_pose", "g0", "release",
                           "max_inclination_error_deg", "max_toolface_error_deg", "max_azimuth_error_deg",
                           "field_nT", "dip_deg"}
-#: Run options that are the line's, not a procedure's: the simulator's clock and the probe's model.
-_LINE_OPTIONS = {"time_scale", "probe_model"}
+#: Every run option a procedure may fix (the line's own, time_scale and probe_model, are not among them).
+_FIXABLE_OPTIONS = frozenset(fixable_names())
 
 _TOP_KEYS = {"name", "version", "description", "calibration", "verification", "model", "samples_per_pose", "g0",
              "release", "allow_unreferenced_stand", "block_on_out_of_control", "decision", "field_reference",
@@ -71,13 +72,13 @@ class Procedure:
     decision: dict
     field_reference: dict | None
     instructions: dict
-    #: sequencer knobs the procedure fixes beyond the fields above (RunOptions names, e.g. adaptive sampling)
+    #: sequencer knobs the procedure fixes beyond the fields above (SequencerOptions names, e.g. adaptive sampling)
     run_options: dict = field(default_factory=dict)
     sha256: str = ""
     text: str = ""
 
     def options(self) -> dict:
-        """The run options this procedure fixes (RunOptions names)."""
+        """The run options this procedure fixes (CalibrationOptions and SequencerOptions names)."""
         options = {"model": self.model, "verification": list(self.verification), "samples_per_pose": self.samples_per_pose,
                    "release": self.release, **self.decision, **self.run_options}
         if self.field_reference:
@@ -126,8 +127,7 @@ def _parse_cached(raw: bytes, origin: str) -> Procedure:
         data = tomllib.loads(text)
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise ProcedureError(f"{origin}: not valid TOML: {error}") from None
-    run_option_names = _run_option_names()
-    unknown = sorted(set(data) - _TOP_KEYS - (run_option_names - _PROCEDURE_OWN_OPTIONS - _LINE_OPTIONS))
+    unknown = sorted(set(data) - _TOP_KEYS - (_FIXABLE_OPTIONS - _PROCEDURE_OWN_OPTIONS))
     if unknown:
         raise ProcedureError(f"{origin}: unknown key(s) {', '.join(unknown)}; a procedure has "
                              f"{', '.join(sorted(_TOP_KEYS))}")
@@ -166,7 +166,7 @@ def _parse_cached(raw: bytes, origin: str) -> Procedure:
     instructions = _table(data, "instructions", _INSTRUCTION_KEYS, origin)
     if not all(isinstance(v, str) for v in instructions.values()):
         raise ProcedureError(f"{origin}: [instructions] texts must be strings")
-    run_options = {key: data[key] for key in data if key in run_option_names and key not in _TOP_KEYS}
+    run_options = {key: data[key] for key in data if key in _FIXABLE_OPTIONS and key not in _TOP_KEYS}
     if "g0" in data:
         run_options["g0"] = data["g0"]
     procedure = Procedure(
@@ -228,19 +228,11 @@ def _check_sequences(procedure: Procedure, origin: str) -> None:
 
 
 def _check_options(procedure: Procedure, origin: str) -> None:
-    from rig.runner.options import RunOptions  # the runner's own checks of every value
-
+    """Every value the procedure fixes passes the checks a run's options do (the same two types)."""
     try:
-        RunOptions.from_dict(procedure.options())
+        calibration_and_sequencer(procedure.options())
     except (ValueError, TypeError) as error:
         raise ProcedureError(f"{origin}: {error}") from None
-
-
-@functools.lru_cache(maxsize=1)
-def _run_option_names() -> frozenset[str]:
-    from rig.runner.options import RunOptions
-
-    return frozenset(RunOptions.option_names())
 
 
 def overrides(procedure: Procedure, options: dict, sequence: str | None = None) -> dict:
@@ -270,9 +262,7 @@ def _as_list(value) -> list:
 
 
 def _default_option(key: str):
-    from rig.runner.options import RunOptions
-
-    return RunOptions().to_dict().get(key)
+    return {**CalibrationOptions().to_dict(), **SequencerOptions().to_dict()}.get(key)
 
 
 def _normalise(value):

@@ -139,7 +139,7 @@ class RunEngine:
         with closing(open_db(self.db_path)) as db:
             run_id = create_run(db, stand_id, serial, plan.calibration.name, plan.calibration.sha256,
                                 run_options.calibration.model, operator, run_options.to_dict(),
-                                poses_total=len(plan.poses), probe_model=run_options.probe_model or None,
+                                poses_total=len(plan.poses), probe_model=run_options.line.probe_model or None,
                                 procedure=procedure, operator_user=operator_user)
         self.bus.publish({"type": "state", "run_id": run_id, "stand_id": stand_id, "state": "queued"})
         self._spawn(run_id)
@@ -369,7 +369,7 @@ class _RunExecution:
         count = self.plan.calibration_count
         self._measure_from(next_pose_index(self.db, self.run_id), count)
         flagged = outliers(fit_calibration(self.db, self.run_id, self.plan, self.options))
-        if self.options.remeasure_outliers and flagged:
+        if self.options.sequencer.remeasure_outliers and flagged:
             attempts = attempts_by_pose(self.db, self.run_id)
             again = sorted({o["pose_index"] for o in flagged if attempts.get(o["pose_index"], 1) == 1})
             for index in again:
@@ -391,14 +391,15 @@ class _RunExecution:
     def _measure(self, planned: PlannedPose, attempt: int) -> None:
         pose = planned.pose
         options = self.options
+        knobs = options.sequencer
         started = self.pose_started = time.monotonic()
         self._publish_pose(planned, "moving")
         self.stand.move_to(pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
         try:
             with _publishing_readbacks(self.stand, lambda moving: self._publish_pose(planned, "moving", **stand_readback(
                     moving.inclination_deg, moving.toolface_deg, moving.azimuth_deg))):
-                state = self.stand.wait_in_position(options.move_timeout_s, options.position_tolerance_deg,
-                                                    options.scaled(options.dwell_s),
+                state = self.stand.wait_in_position(knobs.move_timeout_s, knobs.position_tolerance_deg,
+                                                    options.scaled(knobs.dwell_s),
                                                     cancel=lambda: self.control.abort or self.control.shutdown)
         except WaitCancelled:
             self.control.raise_if_aborted()
@@ -407,18 +408,18 @@ class _RunExecution:
         stand_angles = stand_readback(state.inclination_deg, state.toolface_deg, state.azimuth_deg)
         self._publish_pose(planned, "in_position", **stand_angles)
         sample = None
-        for settle_attempt in range(1, options.settle_attempts + 1):
+        for settle_attempt in range(1, knobs.settle_attempts + 1):
             self._checkpoint(pausable=False)
             sample = self._sample()
             if sample.stationary:
                 break
             self._publish_pose(planned, "settling", spread_g=sample.spread_g, drift_g=sample.drift_g)
-            self.control.wait(options.scaled(options.settle_wait_s))
+            self.control.wait(options.scaled(knobs.settle_wait_s))
         else:
             raise ProbeNotSettled(
                 self.probe.name,
                 f"never settled at position {pose.position} ({pose.inclination_deg:g}°, {pose.toolface_deg:g}°): "
-                f"{options.settle_attempts} samples, last spread {sample.spread_g * 1e6:.0f} µg and drift "
+                f"{knobs.settle_attempts} samples, last spread {sample.spread_g * 1e6:.0f} µg and drift "
                 f"{sample.drift_g * 1e6:.0f} µg; check that the probe is clamped and the stand is not vibrating",
             )
         sampled = time.monotonic()
@@ -445,17 +446,18 @@ class _RunExecution:
         readings it still needs. The stationarity verdict is the probe's own rule over all the readings, so
         settle detection is what it was."""
         options = self.options
-        if not options.adaptive_sampling:
-            return self.probe.sample(options.samples_per_pose)
-        target = options.sampling_target_g * options.calibration.g0
-        first = options.samples_min if self.noise_estimate is None else adaptive_count(options, self.noise_estimate)
+        knobs = options.sequencer
+        if not knobs.adaptive_sampling:
+            return self.probe.sample(knobs.samples_per_pose)
+        target = knobs.sampling_target_g * options.calibration.g0
+        first = knobs.samples_min if self.noise_estimate is None else adaptive_count(options, self.noise_estimate)
         sample = self.probe.sample(first)
-        for _ in range(options.samples_max):  # each round adds at least one reading: bounded
+        for _ in range(knobs.samples_max):  # each round adds at least one reading: bounded
             count = len(sample.raw)
             noise = _pooled_std(sample)
-            if count >= options.samples_max or noise / math.sqrt(max(count, 1)) <= target:
+            if count >= knobs.samples_max or noise / math.sqrt(max(count, 1)) <= target:
                 break
-            more = min(options.samples_max - count, max(1, adaptive_count(options, noise) - count))
+            more = min(knobs.samples_max - count, max(1, adaptive_count(options, noise) - count))
             sample = _merged(sample, self.probe.sample(more), self.probe)
         self.noise_estimate = _pooled_std(sample)
         return sample
@@ -496,7 +498,7 @@ class _RunExecution:
     def _suspend(self, reason: str) -> None:
         suspended_at = utc_now()
         journaled = self._try_set_state("suspended", reason)
-        delay = self.options.retry_interval_s
+        delay = self.options.sequencer.retry_interval_s
         while True:
             self.control.wait(self.options.scaled(delay))
             self.control.raise_if_aborted()
@@ -515,7 +517,7 @@ class _RunExecution:
                 return
             except TRANSIENT_ERRORS as error:
                 self._close_devices()
-                delay = min(delay * 2, self.options.retry_interval_max_s)
+                delay = min(delay * 2, self.options.sequencer.retry_interval_max_s)
                 self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error),
                                          "retry_in_s": self.options.scaled(delay)})
 
@@ -535,7 +537,7 @@ class _RunExecution:
         An engine shutdown gives up (the run stays unfinished and resumes on restart); an abort does too
         when ``abortable`` (the aborted state is then written the same way).
         """
-        delay = self.options.retry_interval_s
+        delay = self.options.sequencer.retry_interval_s
         while True:
             try:
                 return write()
@@ -546,7 +548,7 @@ class _RunExecution:
                     raise _Shutdown() from None
                 if abortable:
                     self.control.raise_if_aborted()
-                delay = min(delay * 2, self.options.retry_interval_max_s)
+                delay = min(delay * 2, self.options.sequencer.retry_interval_max_s)
 
     def _open_devices(self) -> None:
         if self.stand is None:

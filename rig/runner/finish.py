@@ -78,12 +78,12 @@ def _summary(result: str, record: dict | None) -> dict:
 def finish_run(db, run_id: int, plan: RunPlan, options: RunOptions, authorised_by: str = "") -> dict:
     """Fit, verify and certify; returns {"result", "certificate_id", "number", ...error summaries}.
 
-    A run whose procedure wants QA's release (options.release == "qa") stores its solution and ends
+    A run whose procedure wants QA's release (options.sequencer.release == "qa") stores its solution and ends
     awaiting_release instead, with the decision in the journal; `release_run` signs it later.
     """
     calibration, record, result = _decide(db, run_id, plan, options)
     solution_dict = calibration.to_dict()
-    if options.release == "qa":
+    if options.sequencer.release == "qa":
         summary = {**_summary(result, record), "awaiting_release": True}
         with write_transaction(db):
             store_solution(db, run_id, solution_dict)

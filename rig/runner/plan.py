@@ -45,7 +45,7 @@ class RunPlan:
                 f"sequence {sequence_name} has changed since the run started (sha256 {calibration.sha256[:12]}… "
                 f"is not {expected_sha256[:12]}…); restore that file or start a new run"
             )
-        verifications = tuple(sequences.load(name) for name in options.verification_sequences())
+        verifications = tuple(sequences.load(name) for name in options.sequencer.verification_sequences())
         planned = [PlannedPose(i, "calibration", pose) for i, pose in enumerate(calibration.poses)]
         for verification in verifications:
             start = len(planned)
@@ -89,15 +89,15 @@ ADAPTIVE_MARGIN = 1.2
 def adaptive_count(options: RunOptions, noise: float) -> int:
     """Readings whose mean reaches the target at this per-reading noise (in the probe's unit), with the margin,
     between samples_min and samples_max: n = ⌈margin·(σ/target)²⌉ from σ/√n ≤ target."""
-    target = options.sampling_target_g * options.calibration.g0
+    target = options.sequencer.sampling_target_g * options.calibration.g0
     needed = math.ceil(ADAPTIVE_MARGIN * (noise / target) ** 2)
-    return min(options.samples_max, max(options.samples_min, needed))
+    return min(options.sequencer.samples_max, max(options.sequencer.samples_min, needed))
 
 
 def expected_samples(options: RunOptions, noise_g: float = NOMINAL_PROBE_NOISE_G) -> int:
     """Readings a pose takes: samples_per_pose, or with adaptive sampling those its target needs for this noise."""
-    if not options.adaptive_sampling:
-        return options.samples_per_pose
+    if not options.sequencer.adaptive_sampling:
+        return options.sequencer.samples_per_pose
     return adaptive_count(options, noise_g * options.calibration.g0)
 
 
@@ -109,7 +109,7 @@ def pose_times(poses: list[Pose], options: RunOptions, profile: MotionProfile = 
     for pose in poses:
         target = (pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
         move = profile.move(here, target)
-        times.append(PoseTime(move.travel_s, options.dwell_s, move.settle_s, sampling_s))
+        times.append(PoseTime(move.travel_s, options.sequencer.dwell_s, move.settle_s, sampling_s))
         here = target
     return times
 
@@ -125,7 +125,7 @@ def remaining_s(plan: RunPlan, options: RunOptions, next_index: int, measured_s:
     know (the probe's real rate, the wire, polling, the journal) shows in that ratio. The pose under
     way counts with what is left of it (``elapsed_in_pose_s`` since it began).
     """
-    modelled = [t.total_s / options.time_scale for t in pose_times([p.pose for p in plan.poses], options, profile)]
+    modelled = [t.total_s / options.line.time_scale for t in pose_times([p.pose for p in plan.poses], options, profile)]
     done = [(modelled[i], seconds) for i, seconds in measured_s.items() if 0 <= i < len(modelled) and seconds > 0]
     model_done = sum(m for m, _ in done)
     ratio = sum(s for _, s in done) / model_done if model_done > 0 else 1.0
