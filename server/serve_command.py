@@ -16,10 +16,10 @@ import sys
 from contextlib import closing
 from pathlib import Path
 
-from rig.certificates.signing import default_key_dir
 from rig.cli.audit import audit_cli
 from rig.cli.db_commands import permission_warnings
 from rig.cli.errors import CommandError
+from rig.runner.keyring import default_key_dir
 from rig.store import add_user, count_users, open_db, write_transaction
 
 FIRST_ADMIN = "admin"

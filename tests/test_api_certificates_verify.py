@@ -15,6 +15,7 @@ from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 from rig import store
 from rig.certificates import render, signing
 from tests import certificate_demo as demo
+from rig.runner import keyring
 from rig.runner.certify import issue_certificate
 from tests.api_fixtures import finished_run, server  # noqa: F401
 
@@ -99,7 +100,7 @@ def test_a_second_installation_is_invalid_until_its_key_is_trusted(server, finis
     answer = check(server, theirs["certificate"]).json()
     assert answer["valid"] is False and answer["intact"] is True and answer["trusted"] is False
     published = tmp_path / "OTHER.pub.pem"
-    published.write_text(signing.public_key_pem(signing.load_or_create_key(tmp_path / "other-keys")))
+    published.write_text(signing.public_key_pem(keyring.load_or_create_key(tmp_path / "other-keys")))
     server.rig("keys", "trust", str(published), "--label", "the other lab")
     try:
         answer = check(server, theirs["certificate"]).json()

@@ -15,6 +15,7 @@ from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 from rig import store
 from rig.certificates import content, firmware, render, signing
 from tests.certificate_demo import record_simulated_run, simulated_facts
+from rig.runner import certificate_files, keyring
 from rig.runner.certify import PENDING_NUMBER, issue_certificate, reissue_certificate, trusted_keys_for
 
 
@@ -74,17 +75,17 @@ def test_sign_verify_round_trip_and_key_kept_outside_the_database(db, issued, tm
     assert (tmp_path / ".rig" / "signing_key.pub.pem").exists()
     dump = "\n".join(db.iterdump())
     assert "PRIVATE KEY" not in dump
-    assert stored["signature"]["key_id"] == signing.key_id(signing.load_or_create_key(tmp_path / ".rig").public_key())
-    file = render.write_json(stored, tmp_path / "cert.json")
+    assert stored["signature"]["key_id"] == signing.key_id(keyring.load_or_create_key(tmp_path / ".rig").public_key())
+    file = certificate_files.write_json(stored, tmp_path / "cert.json")
     assert signing.verify_file(file, [tmp_path / ".rig" / "signing_key.pub.pem"]) == (True, signing.verify(
         stored, [tmp_path / ".rig" / "signing_key.pub.pem"])[1])
 
 
 def test_key_dir_from_environment(tmp_path, monkeypatch):
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
-    key = signing.load_or_create_key(db_path=tmp_path / "x.db")
+    key = keyring.load_or_create_key(db_path=tmp_path / "x.db")
     assert (tmp_path / "keys" / "signing_key.pem").exists()
-    assert signing.key_id(signing.load_or_create_key().public_key()) == signing.key_id(key.public_key())
+    assert signing.key_id(keyring.load_or_create_key().public_key()) == signing.key_id(key.public_key())
 
 
 @pytest.mark.parametrize("needle", ['"probe_serial": "SIM', '"number": "L', '"k11": {', '"result": "'])
@@ -220,7 +221,7 @@ def test_firmware_file_of_a_linear_model_fills_zeros():
 
 def test_standalone_verification_without_rig_or_database(tmp_path, issued):
     """The copied signing.py checks a file with the lab's published key, and refuses to judge without one."""
-    cert_file = render.write_json(issued["certificate"], tmp_path / "cert.json")
+    cert_file = certificate_files.write_json(issued["certificate"], tmp_path / "cert.json")
     alone = tmp_path / "alone"
     alone.mkdir()
     shutil.copy(signing.__file__, alone / "check_signature.py")

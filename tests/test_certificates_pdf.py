@@ -11,8 +11,9 @@ import threading
 import pytest
 
 from rig import store
-from rig.certificates import pdf, signing
+from rig.certificates import signing
 from tests.certificate_demo import record_simulated_run
+from rig.runner import certificate_files
 from rig.runner.certify import issue_certificate, trusted_keys_for
 from rig.certificates.plots import error_plots_png
 
@@ -35,7 +36,7 @@ def test_pdf_shows_number_serial_and_page_n_of_n(db, tmp_path):
     facts = record_simulated_run(db, seed=4)
     issued = issue_certificate(db, facts["run"]["id"], facts["verification"], "qa-lead")
     path = tmp_path / "cert.pdf"
-    data = pdf.render_pdf(issued["certificate"], path)
+    data = certificate_files.render_pdf(issued["certificate"], path)
     assert data.startswith(b"%PDF")
     text = subprocess.run(["pdftotext", "-layout", str(path), "-"], capture_output=True, text=True,
                           check=True, timeout=60).stdout

@@ -20,6 +20,7 @@ from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 from rig import store
 from rig.certificates import render, signing
 from tests import certificate_demo as demo
+from rig.runner import certificate_files, keyring
 from rig.runner.certify import issue_certificate
 from rig.cli.main import main
 
@@ -60,7 +61,7 @@ def lab(tmp_path) -> dict:
     db_path = tmp_path / "lab" / "rig.db"
     db_path.parent.mkdir()
     issued = issue(db_path)
-    file = render.write_json(issued["certificate"], tmp_path / "cert.json")
+    file = certificate_files.write_json(issued["certificate"], tmp_path / "cert.json")
     return {"db": db_path, "keys": db_path.parent / ".rig", "issued": issued, "file": file,
             "key_id": issued["certificate"]["signature"]["key_id"]}
 
@@ -225,11 +226,10 @@ def test_a_rotation_interrupted_after_its_commit_is_finished_at_the_next_use(cap
 
 def test_another_key_folder_never_signs_for_a_database_nor_is_trusted_by_it(capsys, tmp_path, monkeypatch, lab):
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "stray-keys"))
-    signing.load_or_create_key(tmp_path / "stray-keys")
+    keyring.load_or_create_key(tmp_path / "stray-keys")
     with pytest.raises(store.StoreError, match="not this database's signing key"):
         issue(lab["db"], seed=8, serial="STRAY-2")
     with closing(store.open_db(lab["db"])) as db:
-        from rig.runner import keyring
         assert [key.key_id for key in keyring.trusted_keys(db)] == [lab["key_id"]]
     code, out, err = rig(capsys, "keys", "list", "--db", lab["db"])
     assert code == 0 and lab["key_id"] in out and "not this database's signing key" in err
@@ -306,7 +306,7 @@ def test_a_stored_format_version_1_certificate_of_an_upgraded_database_verifies(
     from rig.runner.certify import trusted_keys_for
 
     db_path = tmp_path / "old.db"
-    key = signing.load_or_create_key(db_path=db_path)
+    key = keyring.load_or_create_key(db_path=db_path)
     with closing(store.open_db(db_path)) as db:
         facts = demo.record_simulated_run(db, seed=5)
         from rig.certificates import content

@@ -10,7 +10,8 @@ import subprocess
 import pytest
 
 from rig import store
-from rig.certificates.pdf import pdf_stamp, render_pdf
+from rig.certificates.pdf import pdf_stamp
+from rig.runner.certificate_files import render_pdf
 from rig.store import migrations
 from rig.store.audit_search import find_audit
 

@@ -47,7 +47,7 @@ def test_survey_run_calibrates_the_magnetometer_and_verifies_azimuth(engine, lin
     assert all(r["bx"] is not None for r in cert["readings"])
     assert cert["uncertainty"]["azimuth"]["expanded_deg"] > 0
     from rig.certificates.firmware import certificate_coefficient_file
-    from rig.certificates.pdf import render_pdf
+    from rig.runner.certificate_files import render_pdf
 
     assert "MAGMODEL mag12 1" in certificate_coefficient_file(cert)
     pdf_path = engine.db_path.parent / "survey.pdf"

@@ -23,6 +23,7 @@ import pytest
 from rig import store
 from rig.certificates import signing
 from tests.certificate_demo import record_simulated_run
+from rig.runner import keyring
 from rig.runner.certify import issue_certificate
 from rig.cli.db_commands import check_database
 from rig.cli.main import main
@@ -76,8 +77,8 @@ def test_the_fixture_is_schema_1_with_signed_certificates():
     report = check_database(FIXTURE / "calibrations.db")
     assert report["schema_version"] == 1 and report["integrity"] == "ok"
     assert report["counts"]["certificates"] == FIXTURE_CERTIFICATES
-    assert (FIXTURE / ".rig" / signing.PUBLIC_KEY_FILE).is_file()
-    assert not (FIXTURE / ".rig" / signing.PRIVATE_KEY_FILE).exists()
+    assert (FIXTURE / ".rig" / keyring.PUBLIC_KEY_FILE).is_file()
+    assert not (FIXTURE / ".rig" / keyring.PRIVATE_KEY_FILE).exists()
 
 
 def test_a_schema_1_database_is_backed_up_migrated_and_every_certificate_still_verifies(v1_folder):
@@ -93,7 +94,7 @@ def test_a_schema_1_database_is_backed_up_migrated_and_every_certificate_still_v
     else:  # nothing to migrate, so nothing backed up and nothing changed
         assert backups == [] and raw_certificates(db_path) == before
     assert raw_certificates(db_path) == before  # the signed bytes are the same after the migrations
-    assert verify_all(db_path, v1_folder / ".rig" / signing.PUBLIC_KEY_FILE) == FIXTURE_CERTIFICATES
+    assert verify_all(db_path, v1_folder / ".rig" / keyring.PUBLIC_KEY_FILE) == FIXTURE_CERTIFICATES
     assert check_database(db_path)["ok"], check_database(db_path)["problems"]
 
 
@@ -127,7 +128,7 @@ def test_the_backup_is_made_before_the_migrations_run_and_only_once(v1_folder, m
         assert store.schema_version(db) == latest
         assert db["upgrade_test"].exists()
     assert len(upgrade_backups(v1_folder)) == 1  # an up-to-date database is not backed up again
-    assert verify_all(db_path, v1_folder / ".rig" / signing.PUBLIC_KEY_FILE) == FIXTURE_CERTIFICATES
+    assert verify_all(db_path, v1_folder / ".rig" / keyring.PUBLIC_KEY_FILE) == FIXTURE_CERTIFICATES
     # the backup is a working database for the rig it came from: a rollback is a copy
     restored = v1_folder / "rolled-back.db"
     shutil.copy(backups[0], restored)
@@ -135,7 +136,7 @@ def test_the_backup_is_made_before_the_migrations_run_and_only_once(v1_folder, m
     monkeypatch.setattr(migrations, "LATEST_VERSION", latest - 1)
     with pytest.raises(store.SchemaTooNew):
         store.open_db(db_path)
-    assert verify_all(restored, v1_folder / ".rig" / signing.PUBLIC_KEY_FILE) == FIXTURE_CERTIFICATES
+    assert verify_all(restored, v1_folder / ".rig" / keyring.PUBLIC_KEY_FILE) == FIXTURE_CERTIFICATES
 
 
 def newer_database(folder: Path) -> Path:
@@ -215,9 +216,9 @@ def test_nightly_backup_keeps_n_copies_with_their_key_folders(live_folder, tmp_p
     for copy in kept:
         keys = copy.with_name(copy.name + ".keys")
         assert stat.S_IMODE(keys.stat().st_mode) == 0o700
-        assert stat.S_IMODE((keys / signing.PRIVATE_KEY_FILE).stat().st_mode) == 0o600
-        assert (keys / signing.PRIVATE_KEY_FILE).read_bytes() == \
-            (live_folder / ".rig" / signing.PRIVATE_KEY_FILE).read_bytes()
+        assert stat.S_IMODE((keys / keyring.PRIVATE_KEY_FILE).stat().st_mode) == 0o600
+        assert (keys / keyring.PRIVATE_KEY_FILE).read_bytes() == \
+            (live_folder / ".rig" / keyring.PRIVATE_KEY_FILE).read_bytes()
         assert not (keys / "locks").exists()
         assert check_database(copy)["ok"]
         assert stat.S_IMODE(copy.stat().st_mode) == 0o600
@@ -228,12 +229,12 @@ def test_nightly_backup_keeps_n_copies_with_their_key_folders(live_folder, tmp_p
     shutil.copy(kept[-1], new_pc / "calibrations.db")
     shutil.copytree(kept[-1].with_name(kept[-1].name + ".keys"), new_pc / ".rig")
     assert main(["db", "check", "--db", str(new_pc / "calibrations.db")]) == 0
-    assert verify_all(new_pc / "calibrations.db", new_pc / ".rig" / signing.PUBLIC_KEY_FILE) == 1
+    assert verify_all(new_pc / "calibrations.db", new_pc / ".rig" / keyring.PUBLIC_KEY_FILE) == 1
     with closing(store.open_db(new_pc / "calibrations.db")) as restored:  # it signs with the same key again
         facts = record_simulated_run(restored, seed=8, serial="BKP00008")
         issued = issue_certificate(restored, facts["run"]["id"], facts["verification"], "qa-lead")
     assert issued["certificate"]["signature"]["key_id"] == signing.key_id(
-        signing.load_or_create_key(live_folder / ".rig").public_key())
+        keyring.load_or_create_key(live_folder / ".rig").public_key())
 
 
 def test_backup_options_are_checked(live_folder, tmp_path, capsys):
@@ -245,7 +246,7 @@ def test_backup_options_are_checked(live_folder, tmp_path, capsys):
     assert main(["db", "backup", str(tmp_path / "two.db"), "--db", db, "--no-keys"]) == 0
     assert not (tmp_path / "two.db.keys").exists()
     assert main(["db", "backup", str(tmp_path / "three.db"), "--db", db]) == 0
-    assert (tmp_path / "three.db.keys" / signing.PRIVATE_KEY_FILE).is_file()
+    assert (tmp_path / "three.db.keys" / keyring.PRIVATE_KEY_FILE).is_file()
 
 
 def test_a_failed_upgrade_backup_leaves_the_database_unmigrated(tmp_path, monkeypatch):

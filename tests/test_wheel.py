@@ -28,6 +28,7 @@ import httpx
 import pytest
 
 from rig.certificates import signing
+from rig.runner import keyring
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
@@ -117,10 +118,10 @@ def test_installed_rig_runs_from_an_empty_folder(installed, tmp_path):
     certificate, served = serve_one_run(installed, work)
     assert served["database"] == str(work / "calibrations.db")
     assert served["keys"] == str(work / ".rig")
-    ok, reason = signing.verify(certificate, [work / ".rig" / signing.PUBLIC_KEY_FILE])
+    ok, reason = signing.verify(certificate, [work / ".rig" / keyring.PUBLIC_KEY_FILE])
     assert ok, reason
     assert certificate["method"]["software_version"] == VERSION
-    assert (work / "calibrations.db").is_file() and (work / ".rig" / signing.PRIVATE_KEY_FILE).is_file()
+    assert (work / "calibrations.db").is_file() and (work / ".rig" / keyring.PRIVATE_KEY_FILE).is_file()
     after = installation_files(installed["venv"])
     assert after == before, f"written inside the installation: {sorted(after ^ before)}"
 

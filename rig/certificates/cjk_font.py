@@ -5,30 +5,23 @@ which it refuses. fontTools subsets the font to the characters a certificate use
 about 0.4 s) and turns the cubic outlines into quadratic ones (cu2qu), so the PDF carries the glyphs it
 shows and reads the same on any machine. Without the font (fonts-noto-cjk not installed) the fallback is
 reportlab's STSong-Light CID font, which the PDF names but does not embed (the reader supplies it).
+
+Which font file is the caller's choice (rig.runner.certificate_files.cjk_font_file finds it): this module
+looks for no file and opens none itself; fontTools opens the path it is given, lazily, reading only the
+tables the subset needs (reading the 19 MB collection whole for each PDF would cost more than the subset).
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
-import os
 import threading
 from pathlib import Path
 
-#: Where fonts-noto-cjk puts the font; RIG_CJK_FONT may name another OpenType/TrueType collection.
-CANDIDATES = ("/usr/share/fonts/opentype/noto/NotoSansCJK-Regular.ttc",
-              "/usr/share/fonts/opentype/noto/NotoSerifCJK-Regular.ttc")
 FAMILY = "Noto Sans CJK SC"
 FALLBACK = "STSong-Light"
 _lock = threading.RLock()
 _registered: dict[str, str] = {}
-
-
-def font_path() -> Path | None:
-    for candidate in filter(None, (os.environ.get("RIG_CJK_FONT"), *CANDIDATES)):
-        if Path(candidate).is_file():
-            return Path(candidate)
-    return None
 
 
 def _simplified_index(path: Path) -> int:
@@ -90,17 +83,18 @@ def _truetype_subset(path: Path, text: str) -> bytes:
     return buffer.getvalue()
 
 
-def cjk_font(text: str) -> str:
+def cjk_font(text: str, font_file: Path | None) -> str:
     """The name of a reportlab font that draws every character of ``text`` (registered on first use).
 
-    The embedded Noto subset when the font is installed, else the CID font STSong-Light.
+    The embedded subset of ``font_file`` (a Noto CJK collection, or another OpenType/TrueType font) when
+    one is given, else the CID font STSong-Light.
     """
     from reportlab.pdfbase import pdfmetrics
     from reportlab.pdfbase.cidfonts import UnicodeCIDFont
     from reportlab.pdfbase.ttfonts import TTFont
 
     characters = "".join(sorted(set(text) | {chr(c) for c in range(32, 127)}))
-    path = font_path()
+    path = Path(font_file) if font_file is not None else None
     with _lock:
         if path is None:
             if FALLBACK not in _registered:

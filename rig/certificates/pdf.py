@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 from pathlib import Path
 from xml.sax.saxutils import escape
 
@@ -96,7 +95,7 @@ ZH = {
 class _Language:
     """Labels and fonts of one rendering: English with Helvetica, or Chinese with the embedded CJK font."""
 
-    def __init__(self, lang: str, certificate: dict, stamp: dict | None):
+    def __init__(self, lang: str, certificate: dict, stamp: dict | None, cjk_font_file: Path | None):
         if lang not in ("en", "zh"):
             raise ValueError(f"language {lang!r} is not one of en, zh")
         self.lang = lang
@@ -104,7 +103,7 @@ class _Language:
         needs_cjk = lang == "zh" or any(ord(ch) > 255 and ch not in "\u2212\u2026" for ch in text)
         if needs_cjk:
             used = text + ("".join(ZH.values()) if lang == "zh" else "")
-            self.font = self.bold = cjk_font(used)
+            self.font = self.bold = cjk_font(used, cjk_font_file)
         else:
             self.font, self.bold = "Helvetica", "Helvetica-Bold"
         self.body = ParagraphStyle("body-" + lang, parent=BODY, fontName=self.font)
@@ -384,13 +383,15 @@ def _signature(cert: dict, lang: _Language) -> list:
     return [KeepTogether(story)]
 
 
-def render_pdf(certificate: dict, path: str | os.PathLike | None = None, *, lang: str = "en",
-               stamp: dict | None = None) -> bytes:
-    """The A4 PDF of a certificate as bytes (and written to ``path`` when given).
+def render_pdf(certificate: dict, *, lang: str = "en", stamp: dict | None = None,
+               cjk_font_file: Path | None = None) -> bytes:
+    """The A4 PDF of a certificate as bytes.
 
-    lang: "en" or "zh". stamp: pdf_stamp() of its status now (None: valid, no stamp).
+    lang: "en" or "zh". stamp: pdf_stamp() of its status now (None: valid, no stamp). cjk_font_file: the
+    font whose subset a Chinese PDF embeds (rig.runner.certificate_files finds it; None: the CID font
+    reportlab names but does not embed).
     """
-    language = _Language(lang, certificate, stamp)
+    language = _Language(lang, certificate, stamp, cjk_font_file)
     t = language.t
     title = t(certificate.get("title") or "Calibration certificate")
     if lang == "zh":
@@ -410,7 +411,4 @@ def render_pdf(certificate: dict, path: str | os.PathLike | None = None, *, lang
     story += _readings(certificate, language) + _verification_points(certificate, language)
     story += _signature(certificate, language)
     document.build(story, canvasmaker=_numbered_canvas(header, language, stamp))
-    data = buffer.getvalue()
-    if path is not None:
-        Path(path).write_bytes(data)
-    return data
+    return buffer.getvalue()

@@ -7,16 +7,9 @@ order in the file do not matter, only the values.
 from __future__ import annotations
 
 import json
-import os
-from pathlib import Path
 
 
 def to_json(certificate: dict) -> str:
+    """The file's text (rig.runner.certificate_files.write_json writes it)."""
     return json.dumps(certificate, indent=2, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n"
-
-
-def write_json(certificate: dict, path: str | os.PathLike) -> Path:
-    target = Path(path)
-    target.write_text(to_json(certificate), encoding="utf-8")
-    return target
 

@@ -23,8 +23,9 @@ This module imports nothing from rig on purpose: copy it next to a certificate a
 `python signing.py CERT.json --trust LAB.pub.pem` checks it without the database or the project
 (--trust is required: without a trusted key nothing can be valid).
 
-The private key is made at first use and kept outside the database, in a key folder: $RIG_KEY_DIR,
-else `.rig/` beside the database. signing_key.pem (PKCS#8, mode 0600) and signing_key.pub.pem.
+Signing takes a key object; where the key is kept (the key folder: $RIG_KEY_DIR, else `.rig/` beside the
+database) is rig.runner.keyring's business, so this module reads and writes no file but in its role as
+the standalone verifier (main(), read_certificate_file, verify_file, and a trusted key given as a path).
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -57,9 +57,6 @@ SIGNED_PREFIX = b"rig-certificate-signature-2"
 SIGNATURE_MEMBERS = frozenset({"algorithm", "key_id", "public_key", "canonicalisation", "signed_at", "value"})
 #: Larger files are refused unread (the API's limit too): a certificate with raw samples is about 200 kB.
 MAX_CERTIFICATE_BYTES = 8 * 1024 * 1024
-KEY_DIR_ENV = "RIG_KEY_DIR"
-PRIVATE_KEY_FILE = "signing_key.pem"
-PUBLIC_KEY_FILE = "signing_key.pub.pem"
 
 
 def canonical_json(value) -> bytes:
@@ -92,58 +89,6 @@ def public_key_pem(key: Ed25519PublicKey | Ed25519PrivateKey) -> str:
     if isinstance(key, Ed25519PrivateKey):
         key = key.public_key()
     return key.public_bytes(serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo).decode()
-
-
-def default_key_dir(db_path: str | os.PathLike | None = None) -> Path:
-    """$RIG_KEY_DIR, else .rig/ beside the database (db_path), else .rig/ in the working directory."""
-    from_env = os.environ.get(KEY_DIR_ENV)
-    if from_env:
-        return Path(from_env)
-    if db_path is not None:
-        return Path(db_path).resolve().parent / ".rig"
-    return Path.cwd() / ".rig"
-
-
-def write_private_key(path: Path, key: Ed25519PrivateKey, *, overwrite: bool) -> None:
-    """Write key to path (PKCS#8 PEM, 0600) whole or not at all: a temporary file, fsync, then a link that
-    never overwrites (the first of two racing processes wins) or, with overwrite, a rename over path."""
-    pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-                            serialization.NoEncryption())
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=".signing_key-")  # mkstemp makes it 0600
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(pem)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(temporary, 0o600)
-        if overwrite:
-            os.replace(temporary, path)
-        else:
-            try:
-                os.link(temporary, path)
-            except FileExistsError:
-                pass
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-
-
-def load_or_create_key(key_dir: str | os.PathLike | None = None, *, db_path=None) -> Ed25519PrivateKey:
-    """The signing key in key_dir, made on first use (safe when two processes start at once)."""
-    folder = Path(key_dir) if key_dir is not None else default_key_dir(db_path)
-    path = folder / PRIVATE_KEY_FILE
-    if not path.exists():
-        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        write_private_key(path, Ed25519PrivateKey.generate(), overwrite=False)
-    if path.stat().st_mode & 0o077:
-        raise PermissionError(f"{path} is readable by others; run `chmod 600 {path}` (it is the signing key)")
-    key = serialization.load_pem_private_key(path.read_bytes(), password=None)
-    if not isinstance(key, Ed25519PrivateKey):
-        raise ValueError(f"{path} is not an Ed25519 private key; move it away to have a new one made")
-    public_path = folder / PUBLIC_KEY_FILE
-    if not public_path.exists():
-        public_path.write_text(public_key_pem(key))
-    return key
 
 
 def _utc_now() -> str:

@@ -20,8 +20,8 @@ import time
 from contextlib import closing
 from pathlib import Path
 
-from rig.certificates.signing import default_key_dir
 from rig.cli.errors import CommandError
+from rig.runner.keyring import default_key_dir
 from rig.store import backup
 from rig.store.backup import KEYS_SUFFIX, copy_key_folder, dated_backup_name, prune_backups
 from rig.store.connection import BUSY_TIMEOUT_MS, file_permission_warnings, resolve_db_path
@@ -153,8 +153,6 @@ def check_database(path: str | Path) -> dict:
 
 def permission_warnings(path: Path) -> list[str]:
     """file_permission_warnings for this database and its key folder ($RIG_KEY_DIR or .rig/ beside it)."""
-    from rig.certificates.signing import default_key_dir
-
     return file_permission_warnings(path, default_key_dir(path))
 
 

@@ -424,15 +424,16 @@ def run_certificates_show(args) -> int:
 
 
 def run_certificates_export(args) -> int:
-    from rig.certificates import firmware, pdf, render
+    from rig.certificates import firmware
+    from rig.runner import certificate_files
 
     with closing(store.open_db(args.db)) as db:
         cert = store.get_certificate(db, args.id)["certificate"]
     output = Path(args.output)
     if args.format == "json":
-        output.write_text(render.to_json(cert), encoding="utf-8")
+        certificate_files.write_json(cert, output)
     elif args.format == "pdf":
-        pdf.render_pdf(cert, output)
+        certificate_files.render_pdf(cert, output)
     else:
         output.write_text(firmware.certificate_coefficient_file(cert), encoding="utf-8")
     print(f"wrote {args.format} of certificate {escape(cert['number'])} to {escape(output)}")

@@ -2,7 +2,7 @@
 
 The number is taken, the body built and signed, and the row inserted inside one write transaction,
 so two runs finishing at once cannot get the same number, and a certificate exists only if it was
-committed whole. The signing key lives in the key folder (signing.default_key_dir), never in the
+committed whole. The signing key lives in the key folder (rig.runner.keyring.default_key_dir), never in the
 database; rig.runner.keyring records it (and every retired key) in table signing_keys. The
 number is CODE-YYYY-NNNNNN with the laboratory's code (rig.runner.laboratory), which the body's
 laboratory block carries too.

@@ -2,7 +2,8 @@
 
 Where keys live (docs/security.md):
 - the key folder ($RIG_KEY_DIR, else .rig/ beside the database): signing_key.pem, the one private key
-  that signs (0600), and signing_key.pub.pem, its public half;
+  that signs (PKCS#8, 0600, made at first use), and signing_key.pub.pem, its public half; this module is
+  the only one that reads or writes them (rig.certificates.signing signs with a key object, no file);
 - table signing_keys: the public key, state (current, retired, trusted, untrusted) and retirement time
   of every key this installation signed with or trusts. Verification reads only the table (plus the
   key folder's key before its first use), so a retired key's private half is not needed and is not
@@ -36,15 +37,72 @@ class SigningKeyRefused(StoreError):
     """The key folder's key is not the database's current key (retired, untrusted, or another's): no signing."""
 
 
+KEY_DIR_ENV = "RIG_KEY_DIR"
+PRIVATE_KEY_FILE = "signing_key.pem"
+PUBLIC_KEY_FILE = "signing_key.pub.pem"
 #: Where rotate() puts the new private key until the database has recorded it.
 NEXT_KEY_FILE = "signing_key.next.pem"
 
 
+# ----- the key folder's files --------------------------------------------------------------------------------
+def default_key_dir(db_path: str | os.PathLike | None = None) -> Path:
+    """$RIG_KEY_DIR, else .rig/ beside the database (db_path), else .rig/ in the working directory."""
+    from_env = os.environ.get(KEY_DIR_ENV)
+    if from_env:
+        return Path(from_env)
+    if db_path is not None:
+        return Path(db_path).resolve().parent / ".rig"
+    return Path.cwd() / ".rig"
+
+
+def write_private_key(path: Path, key: Ed25519PrivateKey, *, overwrite: bool) -> None:
+    """Write key to path (PKCS#8 PEM, 0600) whole or not at all: a temporary file, fsync, then a link that
+    never overwrites (the first of two racing processes wins) or, with overwrite, a rename over path."""
+    pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                            serialization.NoEncryption())
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=".signing_key-")  # mkstemp makes it 0600
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(pem)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(temporary, 0o600)
+        if overwrite:
+            os.replace(temporary, path)
+        else:
+            try:
+                os.link(temporary, path)
+            except FileExistsError:
+                pass
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+
+
+def load_or_create_key(key_dir: str | os.PathLike | None = None, *, db_path=None) -> Ed25519PrivateKey:
+    """The signing key in key_dir, made on first use (safe when two processes start at once)."""
+    folder = Path(key_dir) if key_dir is not None else default_key_dir(db_path)
+    path = folder / PRIVATE_KEY_FILE
+    if not path.exists():
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        write_private_key(path, Ed25519PrivateKey.generate(), overwrite=False)
+    if path.stat().st_mode & 0o077:
+        raise PermissionError(f"{path} is readable by others; run `chmod 600 {path}` (it is the signing key)")
+    key = serialization.load_pem_private_key(path.read_bytes(), password=None)
+    if not isinstance(key, Ed25519PrivateKey):
+        raise ValueError(f"{path} is not an Ed25519 private key; move it away to have a new one made")
+    public_path = folder / PUBLIC_KEY_FILE
+    if not public_path.exists():
+        public_path.write_text(signing.public_key_pem(key))
+    return key
+
+
+# ----- the folder's key and the table's record ------------------------------------------------------------
 def key_folder(db=None, key_dir=None) -> Path:
     """key_dir, else $RIG_KEY_DIR, else .rig/ beside the database."""
     if key_dir is not None:
         return Path(key_dir)
-    return signing.default_key_dir(db_path_of(db) if db is not None else None)
+    return default_key_dir(db_path_of(db) if db is not None else None)
 
 
 def _check_registered(db, key: Ed25519PrivateKey, folder: Path) -> Ed25519PrivateKey:
@@ -86,17 +144,17 @@ def _finish_rotation(folder: Path, current: dict | None) -> Ed25519PrivateKey | 
     if not isinstance(key, Ed25519PrivateKey) or signing.key_id(key.public_key()) != current["key_id"]:
         return None
     try:
-        os.replace(waiting, folder / signing.PRIVATE_KEY_FILE)
+        os.replace(waiting, folder / PRIVATE_KEY_FILE)
     except FileNotFoundError:  # another process finished the same move a moment ago
         pass
-    _write_public(folder / signing.PUBLIC_KEY_FILE, signing.public_key_pem(key))
+    _write_public(folder / PUBLIC_KEY_FILE, signing.public_key_pem(key))
     return key
 
 
 def current_signing_key(db, key_dir=None) -> Ed25519PrivateKey:
     """The key that signs now: the key folder's (made at first use), recorded as current in the database."""
     folder = key_folder(db, key_dir)
-    return _check_registered(db, signing.load_or_create_key(folder), folder)
+    return _check_registered(db, load_or_create_key(folder), folder)
 
 
 def still_current(db, key: Ed25519PrivateKey, key_dir=None) -> Ed25519PrivateKey:
@@ -122,11 +180,11 @@ def rotate(db, key_dir=None) -> tuple[dict | None, dict]:
         current_signing_key(db, folder)  # the folder has a key, and it is the recorded current one
         old = key_table.current_key(db)
         key = Ed25519PrivateKey.generate()
-        signing.write_private_key(folder / NEXT_KEY_FILE, key, overwrite=True)
+        write_private_key(folder / NEXT_KEY_FILE, key, overwrite=True)
         new = key_table.register_own_key(db, signing.key_id(key.public_key()), signing.public_key_pem(key),
                                          utc_now())
-    os.replace(folder / NEXT_KEY_FILE, folder / signing.PRIVATE_KEY_FILE)
-    _write_public(folder / signing.PUBLIC_KEY_FILE, signing.public_key_pem(key))
+    os.replace(folder / NEXT_KEY_FILE, folder / PRIVATE_KEY_FILE)
+    _write_public(folder / PUBLIC_KEY_FILE, signing.public_key_pem(key))
     return old, new
 
 
@@ -156,7 +214,7 @@ def trusted_keys(db, key_dir=None) -> list[signing.TrustedKey]:
 
 
 def _folder_public_key(folder: Path):
-    path = folder / signing.PRIVATE_KEY_FILE
+    path = folder / PRIVATE_KEY_FILE
     try:
         data = path.read_bytes()
     except OSError:  # none yet, or not readable by this user: the recorded keys are what is trusted
@@ -170,12 +228,12 @@ def _folder_public_key(folder: Path):
 def installation_exists(db_path=None, key_dir=None) -> bool:
     """Is there an installation here to take trusted keys from: its database file, or its key folder's key?"""
     path = resolve_db_path(db_path)
-    folder = Path(key_dir) if key_dir is not None else signing.default_key_dir(path)
-    return path.exists() or (folder / signing.PRIVATE_KEY_FILE).exists()
+    folder = Path(key_dir) if key_dir is not None else default_key_dir(path)
+    return path.exists() or (folder / PRIVATE_KEY_FILE).exists()
 
 
 def folder_trusted_keys(db_path=None, key_dir=None) -> list[signing.TrustedKey]:
     """The key folder's key alone, for an installation whose database file is missing."""
-    folder = Path(key_dir) if key_dir is not None else signing.default_key_dir(resolve_db_path(db_path))
+    folder = Path(key_dir) if key_dir is not None else default_key_dir(resolve_db_path(db_path))
     key = _folder_public_key(folder)
     return [] if key is None else [signing.TrustedKey(signing.key_id(key), key, None, "this installation")]

@@ -17,9 +17,10 @@ from starlette.concurrency import run_in_threadpool
 
 from rig.certificates import signing
 from rig.certificates.firmware import certificate_coefficient_file
-from rig.runner.certify import reissue_certificate, trusted_keys_for
-from rig.certificates.pdf import pdf_stamp, render_pdf
+from rig.certificates.pdf import pdf_stamp
 from rig.certificates.render import to_json
+from rig.runner.certificate_files import render_pdf
+from rig.runner.certify import reissue_certificate, trusted_keys_for
 from rig.store import (chain_numbers, find_certificates, get_certificate, list_stands, revoke_certificate,
                        stored_certificate)
 from server.auth import Principal, record, require
