@@ -27,7 +27,7 @@ FLOORS = {
     2: {"rig.stand": set(), "rig.probe": set(), "rig.sim": {"rig.stand", "rig.probe"}},
     1: {"rig.calibration": set(), "rig.transport": set()},
     0: {"rig": {"rig.json_values", "rig.resources", "rig.errors"},
-        "rig.json_values": {"rig"}, "rig.resources": {"rig"}, "rig.errors": {"rig"}},
+        "rig.json_values": {"rig", "rig.errors"}, "rig.resources": {"rig", "rig.errors"}, "rig.errors": {"rig"}},
 }
 FLOOR_OF = {unit: floor for floor, units in FLOORS.items() for unit in units}
 SIBLINGS = {unit: allowed for units in FLOORS.values() for unit, allowed in units.items()}
