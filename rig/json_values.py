@@ -6,6 +6,8 @@ import json
 import math
 from typing import Any
 
+from rig.errors import InvalidInput
+
 
 def plain(value: Any, non_finite: str = "refuse") -> Any:
     """numpy scalars/arrays and tuples into JSON-ready Python.
@@ -40,7 +42,7 @@ def plain(value: Any, non_finite: str = "refuse") -> Any:
 def _non_finite(non_finite: str) -> None:
     if non_finite == "null":
         return None
-    raise ValueError("a value is NaN or infinite; store null (None) for a missing number instead")
+    raise InvalidInput("a value is NaN or infinite; store null (None) for a missing number instead")
 
 
 def dumps(value: Any) -> str:

@@ -21,7 +21,7 @@ import importlib.util
 from pathlib import Path
 
 import rig
-from rig.errors import ErrorKind, RigError
+from rig.errors import ErrorKind, InvalidInput, RigError
 
 #: The folders shipped as rig_data.<name>; setup.py maps each from the repository's top level.
 DATA_FOLDERS = ("sequences", "procedures")
@@ -49,7 +49,7 @@ def data_dir(name: str) -> Path:
     that silently lists nothing, which is how an installation without its data first showed itself.
     """
     if name not in DATA_FOLDERS:
-        raise ValueError(f"unknown data folder {name!r}; shipped ones are {', '.join(DATA_FOLDERS)}")
+        raise InvalidInput(f"unknown data folder {name!r}; shipped ones are {', '.join(DATA_FOLDERS)}")
     root = checkout_root()
     if root is not None:
         folder = root / name

@@ -12,6 +12,8 @@ from __future__ import annotations
 import re
 from urllib.parse import quote
 
+from rig.errors import InvalidInput
+
 #: RFC 5987 attr-char: what may stand unencoded in filename*.
 _ATTR_SAFE = "!#$&+-.^_`|~"
 _FALLBACK_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]")
@@ -20,7 +22,7 @@ _FALLBACK_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]")
 def content_disposition(filename: str, disposition: str = "attachment") -> str:
     """`attachment; filename="ascii"; filename*=UTF-8''percent-encoded` for any ``filename``."""
     if disposition not in ("attachment", "inline"):
-        raise ValueError(f"disposition {disposition!r} is not attachment or inline")
+        raise InvalidInput(f"disposition {disposition!r} is not attachment or inline")
     name = "".join(ch if ch.isprintable() and ch not in "/\\" else "_" for ch in str(filename)) or "download"
     fallback = _FALLBACK_UNSAFE.sub("_", name)
     return f"{disposition}; filename=\"{fallback}\"; filename*=UTF-8''{quote(name, safe=_ATTR_SAFE)}"

@@ -3,10 +3,12 @@ status and the engine wire derive from the kind; an unexpected exception is a bu
 
 from __future__ import annotations
 
+
 import importlib
 import inspect
 import logging
 import pkgutil
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -52,7 +54,9 @@ def test_builtin_bases_stay_where_code_catches_them():
 
 def test_the_kind_decides_exit_code_and_status():
     assert exit_code_of(StandBusy("sim-1", 3)) == 1 and exit_code_of(InvalidInput("bad serial")) == 1
-    assert exit_code_of(ValueError("a value the user gave")) == 1  # builtin checks of the offline commands
+    assert exit_code_of(FileNotFoundError("readings.csv")) == 1  # a file the user named
+    assert exit_code_of(tomllib.TOMLDecodeError("not TOML")) == 1
+    assert exit_code_of(ValueError("a bare ValueError")) == INTERNAL_EXIT_CODE  # the project's checks raise InvalidInput
     assert exit_code_of(KeyError("a bug")) == INTERNAL_EXIT_CODE and exit_code_of(EngineError("x")) == INTERNAL_EXIT_CODE
     assert kind_of(ZeroDivisionError()) is ErrorKind.INTERNAL
     assert [kind_of(e).http_status for e in (NotFound("no run 3"), StandBusy("s", 1), InvalidInput("x"))] == [

@@ -21,7 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
-from rig.errors import RigError
+from rig.errors import InvalidInput, RigError
 
 AXES = ("x", "y", "z")
 
@@ -78,7 +78,7 @@ class ErrorModel:
         """
         missing = [name for name in self.coefficient_names if name not in coefficients]
         if missing:
-            raise ValueError(f"model {self.name} needs coefficients {', '.join(missing)}; they are missing")
+            raise InvalidInput(f"model {self.name} needs coefficients {', '.join(missing)}; they are missing")
         matrix = np.zeros((3, 3))
         bias = np.zeros(3)
         powers = np.zeros((3, self.max_power - 1))
@@ -246,4 +246,4 @@ def get_model(name: str, sensor: str = "accelerometer") -> ErrorModel:
     try:
         return registry[name]
     except KeyError:
-        raise ValueError(f"unknown {sensor} error model {name!r}; choose one of {', '.join(registry)}") from None
+        raise InvalidInput(f"unknown {sensor} error model {name!r}; choose one of {', '.join(registry)}") from None

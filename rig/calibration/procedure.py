@@ -28,6 +28,7 @@ from rig.calibration.solver import (
     fit_at_angles,
 )
 from rig.calibration.temperature import REFERENCE_TEMPERATURE_C
+from rig.errors import InvalidInput
 
 
 @dataclass(frozen=True)
@@ -47,9 +48,9 @@ class CalibrationOptions:
         get_model(self.model)
         for name in ("g0", "max_inclination_error_deg", "max_toolface_error_deg"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"option {name} must be positive, not {getattr(self, name)!r}")
+                raise InvalidInput(f"option {name} must be positive, not {getattr(self, name)!r}")
         if (self.field_nT is None) != (self.dip_deg is None):
-            raise ValueError("give both field_nT and dip_deg (the site's field reference), or neither")
+            raise InvalidInput("give both field_nT and dip_deg (the site's field reference), or neither")
 
     @classmethod
     def names(cls) -> list[str]:

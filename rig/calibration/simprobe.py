@@ -24,6 +24,7 @@ from rig.calibration.frames import field_vector, gravity_vector
 from rig.calibration.models import MAG12, YAN2017, ErrorModel
 from rig.calibration.solver import Solution
 from rig.calibration.temperature import REFERENCE_TEMPERATURE_C, TemperatureTerms
+from rig.errors import InvalidInput
 
 #: One sigma of the stand's pose error per axis, degrees: ±0.05° (TX-3S) read as 2σ.
 STAND_POSE_SIGMA_DEG = 0.025
@@ -139,7 +140,7 @@ class SimulatedProbe:
     def field_samples_at(self, field_true, rng: np.random.Generator, temperature_c=REFERENCE_TEMPERATURE_C) -> np.ndarray:
         """One raw magnetometer reading (n, 3), nT, in each of n true fields (n, 3)."""
         if self.magnetometer is None:
-            raise ValueError(f"simulated probe {self.serial} has no magnetometer")
+            raise InvalidInput(f"simulated probe {self.serial} has no magnetometer")
         clean = self.magnetometer.forward(np.atleast_2d(field_true), temperature_c)
         return clean + rng.normal(0.0, self.field_noise_nT, size=clean.shape)
 
@@ -147,7 +148,7 @@ class SimulatedProbe:
                       temperature_c: float = REFERENCE_TEMPERATURE_C) -> np.ndarray:
         """``count`` raw magnetometer readings (count, 3), nT, in the true field ``field_true`` (3,)."""
         if self.magnetometer is None:
-            raise ValueError(f"simulated probe {self.serial} has no magnetometer")
+            raise InvalidInput(f"simulated probe {self.serial} has no magnetometer")
         clean = self.magnetometer.forward(np.atleast_2d(field_true), temperature_c)[0]
         return clean + rng.normal(0.0, self.field_noise_nT, size=(count, 3))
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.errors import RigError
+from rig.errors import InvalidInput, RigError
 
 #: T0: the temperature the base coefficients hold at, °C. Fixed (not the mean of a run) so that the
 #: coefficients of two probes, or of two calibrations of one probe, mean the same.
@@ -99,7 +99,7 @@ class TemperatureTerms:
     def check(self, temperature_c, policy: str = "refuse") -> np.ndarray:
         """Refuse (TemperatureRangeError) or just report readings outside the range; returns the outside mask."""
         if policy not in OUTSIDE_RANGE_POLICIES:
-            raise ValueError(f"outside-range policy must be one of {', '.join(OUTSIDE_RANGE_POLICIES)}, not {policy!r}")
+            raise InvalidInput(f"outside-range policy must be one of {', '.join(OUTSIDE_RANGE_POLICIES)}, not {policy!r}")
         t = np.atleast_1d(np.asarray(temperature_c, dtype=float))
         if not np.all(np.isfinite(t)):
             raise TemperatureRangeError("a reading's temperature is not a finite number; the temperature model needs it")
@@ -129,22 +129,22 @@ class TemperatureTerms:
     def from_dict(cls, data: dict) -> "TemperatureTerms":
         """Raises ValueError with what is wrong; solver.Solution.from_dict turns it into a CalibrationError."""
         if not isinstance(data, dict):
-            raise ValueError("'temperature' must be an object")
+            raise InvalidInput("'temperature' must be an object")
         degree = data.get("degree")
         if degree not in DEGREES:
-            raise ValueError(f"temperature degree must be one of {DEGREES}, not {degree!r}")
+            raise InvalidInput(f"temperature degree must be one of {DEGREES}, not {degree!r}")
         names = [name for axis in range(3) for name in term_names(axis, degree)]
         entries = data.get("coefficients") or {}
         missing = [name for name in names if name not in entries]
         if missing:
-            raise ValueError(f"temperature terms lack {', '.join(missing)}")
+            raise InvalidInput(f"temperature terms lack {', '.join(missing)}")
         try:
             values = {name: float(entries[name]["value"]) for name in names}
             low, high = (float(v) for v in data["valid_range_c"])
             reference = float(data.get("reference_temperature_c", REFERENCE_TEMPERATURE_C))
         except (TypeError, ValueError, KeyError) as error:
-            raise ValueError(f"temperature terms have a value that is not a number: {error}") from None
+            raise InvalidInput(f"temperature terms have a value that is not a number: {error}") from None
         if not all(np.isfinite(list(values.values()))) or not (low <= high):
-            raise ValueError("temperature terms have a non-finite coefficient or an empty valid_range_c")
+            raise InvalidInput("temperature terms have a non-finite coefficient or an empty valid_range_c")
         errors = {name: entries[name].get("standard_error") for name in names}
         return cls(degree, values, (low, high), reference, errors)

@@ -27,6 +27,7 @@ from reportlab.platypus import Image, KeepTogether, Paragraph, SimpleDocTemplate
 from rig.certificates import content
 from rig.certificates.cjk_font import cjk_font
 from rig.certificates.plots import error_plots_png
+from rig.errors import InvalidInput
 
 MARGIN = 18 * mm
 _styles = getSampleStyleSheet()
@@ -97,7 +98,7 @@ class _Language:
 
     def __init__(self, lang: str, certificate: dict, stamp: dict | None, cjk_font_file: Path | None):
         if lang not in ("en", "zh"):
-            raise ValueError(f"language {lang!r} is not one of en, zh")
+            raise InvalidInput(f"language {lang!r} is not one of en, zh")
         self.lang = lang
         text = json.dumps(certificate, ensure_ascii=False) + json.dumps(stamp or {}, ensure_ascii=False)
         needs_cjk = lang == "zh" or any(ord(ch) > 255 and ch not in "\u2212\u2026" for ch in text)

@@ -13,7 +13,10 @@ installed wheel finds it the same way (its metadata carries the entry point).
 from __future__ import annotations
 
 import argparse
+import csv
+import json
 import sys
+import tomllib
 import traceback
 
 from rig import __version__
@@ -32,9 +35,10 @@ COMMAND_GROUP = "rig.commands"
 __all__ = ["CommandError", "main", "build_parser"]
 
 
-#: Builtin errors still taken as the user's to fix (a value or a file the user named): many checks of the
-#: offline commands raise these rather than a project error (transitional: rig.errors.InvalidInput replaces them).
-USER_BUILTIN_ERRORS = (ValueError, OSError)
+#: Builtin errors that are the user's to fix without being a project error: a file the user named that
+#: cannot be read or written (OSError), or that is not TOML / JSON / text at all. Every check of the
+#: project's own raises a project error (rig.errors); any other ValueError, KeyError, TypeError... is a bug.
+USER_BUILTIN_ERRORS = (OSError, tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError, csv.Error)
 
 
 def exit_code_of(error: BaseException) -> int:

@@ -18,6 +18,7 @@ import numpy as np
 
 from rig.calibration.design import d_optimal
 from rig.calibration.models import get_model
+from rig.errors import InvalidInput
 from rig.plans.sequences import Pose, Sequence, parse
 from rig.stand.motion import HOME_POSE, MotionProfile
 
@@ -147,5 +148,5 @@ def name_for(output: str | Path) -> str:
     """A sequence written to FILE.toml is named FILE (so `rig sequences` and the runner find it by that name)."""
     path = Path(output)
     if path.suffix != ".toml":
-        raise ValueError(f"{output}: a sequence file's name ends in .toml")
+        raise InvalidInput(f"{output}: a sequence file's name ends in .toml")
     return path.stem

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 from rig.calibration.procedure import CalibrationOptions
+from rig.errors import InvalidInput
 
 RELEASES = ("automatic", "qa")
 
@@ -48,15 +49,15 @@ class SequencerOptions:
         if not isinstance(self.verification, (str, tuple)) or \
                 not all(isinstance(name, str) for name in (self.verification if isinstance(self.verification, tuple)
                                                            else [self.verification])):
-            raise ValueError("verification must be a verification sequence name or a list of them")
+            raise InvalidInput("verification must be a verification sequence name or a list of them")
         if self.release not in RELEASES:
-            raise ValueError(f"release must be 'automatic' or 'qa', not {self.release!r}")
+            raise InvalidInput(f"release must be 'automatic' or 'qa', not {self.release!r}")
         if self.samples_per_pose < 2:
-            raise ValueError("samples_per_pose must be at least 2 (the spread needs two samples)")
+            raise InvalidInput("samples_per_pose must be at least 2 (the spread needs two samples)")
         if not self.move_timeout_s > 0:
-            raise ValueError(f"option move_timeout_s must be positive, not {self.move_timeout_s!r}")
+            raise InvalidInput(f"option move_timeout_s must be positive, not {self.move_timeout_s!r}")
         if self.settle_attempts < 1:
-            raise ValueError("settle_attempts must be at least 1")
+            raise InvalidInput("settle_attempts must be at least 1")
 
     @classmethod
     def names(cls) -> list[str]:
@@ -92,7 +93,7 @@ def calibration_and_sequencer(data: dict) -> tuple[CalibrationOptions, Sequencer
 def _check_adaptive_sampling(options: SequencerOptions) -> None:
     """The adaptive-sampling options make sense together (a floor of at least 6: spread and drift need thirds)."""
     if not options.sampling_target_g > 0:
-        raise ValueError(f"option sampling_target_g must be a positive number of g, not {options.sampling_target_g!r}")
+        raise InvalidInput(f"option sampling_target_g must be a positive number of g, not {options.sampling_target_g!r}")
     if not 6 <= options.samples_min <= options.samples_max:
-        raise ValueError(f"options samples_min ({options.samples_min!r}) and samples_max ({options.samples_max!r}) "
+        raise InvalidInput(f"options samples_min ({options.samples_min!r}) and samples_max ({options.samples_max!r}) "
                          "need 6 <= samples_min <= samples_max")

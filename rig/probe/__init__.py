@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from urllib.parse import parse_qsl, urlsplit
 
+from rig.errors import InvalidInput
 from rig.probe.base import ChannelStats, Probe, ProbeIdentity, ProbeNotSettled, ProbeSample, summarise
 from rig.probe.probe_format import DEFAULT_FORMAT, ProbeFormat, ProbeFormatError, load_probe_format
 from rig.probe.serial_probe import SerialProbe
@@ -39,7 +40,7 @@ def open_probe(url_or_name: str, config: dict | None = None, *, name: str | None
                                  options=query)
         if probe is None:
             plugins = ", ".join(f"{s}://" for s in schemes(PLUGIN_GROUP)) or "none installed"
-            raise ValueError(f"{url}: unknown probe URL scheme {parts.scheme!r}; use serial:///dev/... or "
+            raise InvalidInput(f"{url}: unknown probe URL scheme {parts.scheme!r}; use serial:///dev/... or "
                              f"socket://HOST:PORT (driver plugins: {plugins})")
         return probe
     timeout_s = float(timeout_s if timeout_s is not None else query.get("timeout", 0.5))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 
+from rig.errors import InvalidInput
 from rig.probe.base import DRIFT_LIMIT_G, SPREAD_LIMIT_G, Probe, ProbeIdentity, ProbeSample, summarise
 from rig.probe.probe_format import ACCEL, RATE_RANGE_HZ, Parsed, ProbeFormat, load_probe_format
 from rig.transport.errors import DeviceError, DeviceTimeout, LinkLost
@@ -125,7 +126,7 @@ class SerialProbe(Probe):
     # ---- sample -----------------------------------------------------------------------------------------
     def sample(self, count: int) -> ProbeSample:
         if count < 1:
-            raise ValueError(f"sample count must be at least 1, not {count}")
+            raise InvalidInput(f"sample count must be at least 1, not {count}")
         identity = self._identity or self.identify()
         channel_names = identity.channels
         rate_hz = identity.sample_rate_hz or self.format.rate_hz or NOMINAL_RATE_HZ

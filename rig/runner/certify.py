@@ -17,6 +17,7 @@ from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig import store
 from rig.certificates import content, signing
+from rig.errors import InvalidInput
 from rig.runner import keyring
 from rig.runner import laboratory as lab
 from rig.store.connection import write_transaction
@@ -106,10 +107,10 @@ def reissue_certificate(db, id_or_number, reason: str, authorised_by: str | dict
     an update of "laboratory" may change its name and address, not its code.
     """
     if not reason or not reason.strip():
-        raise ValueError("a reissue needs a reason; say what was wrong with the certificate it replaces")
+        raise InvalidInput("a reissue needs a reason; say what was wrong with the certificate it replaces")
     forbidden = {"number", "issued_at", "supersedes", "signature", "format", "format_version"} & set(updates or {})
     if forbidden:
-        raise ValueError(f"a reissue sets {', '.join(sorted(forbidden))} itself; leave them out of updates")
+        raise InvalidInput(f"a reissue sets {', '.join(sorted(forbidden))} itself; leave them out of updates")
     signing_key_for(db, key_dir)  # made and recorded before the transaction, like prepare_certificate
     issued_at = issued_at or _now()
     with write_transaction(db):

@@ -15,6 +15,7 @@ from rig.calibration.magnetic import ProbeCalibration
 from rig.calibration.procedure import Measurements, calibrate, decide, outliers, verify
 from rig.calibration.readings import ACCELEROMETER, MAGNETOMETER, PoseReadings
 from rig.calibration.solver import DEFAULT_STAND_ACCURACY_DEG
+from rig.errors import InvalidInput
 from rig.runner.certify import commit_certificate, prepare_certificate
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan
@@ -133,7 +134,7 @@ def release_run(db, run_id: int, authorised_by: dict) -> dict:
 def reject_run(db, run_id: int, by: str, reason: str) -> str:
     """QA's rejection of a run awaiting release: no certificate; the run ends rejected with the reason."""
     if not reason or not reason.strip():
-        raise ValueError("a rejection needs a reason; say what is wrong with the run")
+        raise InvalidInput("a rejection needs a reason; say what is wrong with the run")
     with write_transaction(db):
         _awaiting(db, run_id)
         append_event(db, run_id, "state", "rejected", reason=f"rejected by {by}: {reason.strip()}",

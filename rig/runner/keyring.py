@@ -28,7 +28,7 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig.certificates import signing
-from rig.errors import ErrorKind
+from rig.errors import ErrorKind, InvalidInput
 from rig.store import keys as key_table
 from rig.store.connection import db_path_of, resolve_db_path, utc_now, write_transaction
 from rig.store.errors import StoreError
@@ -92,7 +92,7 @@ def load_or_create_key(key_dir: str | os.PathLike | None = None, *, db_path=None
         raise PermissionError(f"{path} is readable by others; run `chmod 600 {path}` (it is the signing key)")
     key = serialization.load_pem_private_key(path.read_bytes(), password=None)
     if not isinstance(key, Ed25519PrivateKey):
-        raise ValueError(f"{path} is not an Ed25519 private key; move it away to have a new one made")
+        raise InvalidInput(f"{path} is not an Ed25519 private key; move it away to have a new one made")
     public_path = folder / PUBLIC_KEY_FILE
     if not public_path.exists():
         public_path.write_text(signing.public_key_pem(key))
@@ -223,7 +223,7 @@ def _folder_public_key(folder: Path):
         return None
     key = serialization.load_pem_private_key(data, password=None)
     if not isinstance(key, Ed25519PrivateKey):
-        raise ValueError(f"{path} is not an Ed25519 private key")
+        raise InvalidInput(f"{path} is not an Ed25519 private key")
     return key.public_key()
 
 

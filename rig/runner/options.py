@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 
 from rig.calibration.procedure import CalibrationOptions
+from rig.errors import InvalidInput
 from rig.plans.sequencer_options import SequencerOptions, calibration_and_sequencer, fixable_names
 
 
@@ -28,7 +29,7 @@ class LineOptions:
 
     def __post_init__(self):
         if not self.time_scale > 0:
-            raise ValueError(f"option time_scale must be positive, not {self.time_scale!r}")
+            raise InvalidInput(f"option time_scale must be positive, not {self.time_scale!r}")
 
     @classmethod
     def names(cls) -> list[str]:
@@ -52,7 +53,7 @@ class RunOptions:
         known = set(cls.option_names())
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ValueError(f"unknown run option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+            raise InvalidInput(f"unknown run option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         line = {name: data.pop(name) for name in LineOptions.names() if name in data}
         calibration, sequencer = calibration_and_sequencer(data)
         return cls(calibration=calibration, sequencer=sequencer, line=LineOptions(**line))

@@ -31,7 +31,7 @@ from datetime import date, timedelta
 from pathlib import Path
 from urllib.parse import parse_qsl, quote, urlencode
 
-from rig.errors import RigError
+from rig.errors import InvalidInput, RigError
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
 from rig.runner.idle_stands import IDLE_POLL_TIMEOUT_S
@@ -235,7 +235,7 @@ def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tc
         elif protocol == "ascii":
             url = f"ascii://{stand['ascii']}"
         else:
-            raise ValueError(f"unknown simulated protocol {protocol!r}; use modbus_tcp, modbus_rtu or ascii")
+            raise InvalidInput(f"unknown simulated protocol {protocol!r}; use modbus_tcp, modbus_rtu or ascii")
         probe = f"socket://{stand['probe_tcp']}" if probe_link == "probe_tcp" else f"serial://{stand['probe']}"
         record = {"name": f"Simulated stand {k + 1} ({protocol.replace('_', ' ')})", "model": "TX-3S (simulated)",
                   "reference_certificate": f"SIM-REF-{stand['id']}", "reference_due_date": due,

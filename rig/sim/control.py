@@ -13,6 +13,8 @@ import asyncio
 import json
 import socket
 
+from rig.errors import InvalidInput
+
 
 class ControlServer:
     def __init__(self, line, host: str = "127.0.0.1", port: int = 0):
@@ -35,7 +37,7 @@ class ControlServer:
                 try:
                     request = json.loads(raw)
                     if not isinstance(request, dict):
-                        raise ValueError("a request is a JSON object")
+                        raise InvalidInput("a request is a JSON object")
                     reply = {"ok": True, **self.line.control(request)}
                 except (ValueError, KeyError, TypeError, IndexError) as error:
                     reply = {"ok": False, "error": str(error)}

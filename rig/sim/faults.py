@@ -10,6 +10,8 @@ from __future__ import annotations
 import random
 from dataclasses import asdict, dataclass, fields
 
+from rig.errors import InvalidInput
+
 AXES = ("inclination", "toolface", "azimuth")
 
 #: name -> what it does (the control socket's and the CLI's vocabulary)
@@ -67,7 +69,7 @@ class Faults:
         """Switch a fault by name; the value is converted to the fault's type (axis names are checked)."""
         kinds = {f.name: f.type for f in fields(self)}
         if name not in kinds:
-            raise ValueError(f"unknown fault {name!r}; faults: {', '.join(FAULTS)}")
+            raise InvalidInput(f"unknown fault {name!r}; faults: {', '.join(FAULTS)}")
         kind = getattr(type(self), name).__class__
         if kind is bool:
             value = value if isinstance(value, bool) else str(value).lower() in ("1", "true", "on", "yes")
@@ -76,11 +78,11 @@ class Faults:
         elif kind is float:
             value = float(value)
             if name == "pose_error_deg" and not 0.0 <= value <= 5.0:
-                raise ValueError(f"fault pose_error_deg takes a standard deviation from 0 to 5 degrees, not {value}")
+                raise InvalidInput(f"fault pose_error_deg takes a standard deviation from 0 to 5 degrees, not {value}")
         else:
             value = "" if value in (None, False, "", "none", "off") else str(value)
             if value and value not in AXES:
-                raise ValueError(f"fault {name} takes an axis ({', '.join(AXES)}), not {value!r}")
+                raise InvalidInput(f"fault {name} takes an axis ({', '.join(AXES)}), not {value!r}")
         setattr(self, name, value)
 
     def clear(self) -> None:
@@ -123,5 +125,5 @@ def parse_fault_option(text: str) -> tuple[str | None, str, str]:
     stand, _, rest = text.rpartition(":") if ":" in text else (None, "", text)
     name, _, value = rest.partition("=")
     if name not in FAULTS:
-        raise ValueError(f"unknown fault {name!r} in {text!r}; faults: {', '.join(FAULTS)}")
+        raise InvalidInput(f"unknown fault {name!r} in {text!r}; faults: {', '.join(FAULTS)}")
     return (stand or None), name, (value if value != "" else "1")

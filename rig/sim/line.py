@@ -15,6 +15,7 @@ import math
 import threading
 
 from rig.calibration.simprobe import SimulatedProbe
+from rig.errors import InvalidInput
 from rig.probe.probe_format import DEFAULT_FORMAT, load_probe_format
 from rig.sim.control import ControlServer
 from rig.sim.line_servers import AsciiStandProtocol, ProbeProtocol, PtyLineServer, TcpLineServer
@@ -41,7 +42,7 @@ class SimulatedLine:
                  command_set: str = "tx3s-ascii", host: str = "127.0.0.1", magnetometer: bool = False,
                  field_nT: float | None = None, dip_deg: float | None = None, probe_format: str | None = None):
         if not 1 <= stands <= 64:
-            raise ValueError(f"a simulated line has 1 to 64 stands, not {stands}")
+            raise InvalidInput(f"a simulated line has 1 to 64 stands, not {stands}")
         self.host = host
         self.clock = SimClock(time_scale)
         self.time_scale = time_scale
@@ -171,13 +172,13 @@ class SimulatedLine:
         if key is None:
             if len(self.stands) == 1:
                 return self.stands[0]
-            raise ValueError("name a stand: this line has several")
+            raise InvalidInput("name a stand: this line has several")
         for stand in self.stands:
             if stand.id == str(key):
                 return stand
         if str(key).isdigit() and 1 <= int(key) <= len(self.stands):
             return self.stands[int(key) - 1]
-        raise ValueError(f"no stand {key!r}; stands: {', '.join(s.id for s in self.stands)}")
+        raise InvalidInput(f"no stand {key!r}; stands: {', '.join(s.id for s in self.stands)}")
 
     def set_fault(self, stand, name: str, value=True) -> None:
         """Switch a fault on one stand, or on all when stand is None."""
@@ -216,7 +217,7 @@ class SimulatedLine:
                     "field": {"field_nT": stand.field_nT, "dip_deg": stand.dip_deg}}
         if command == "chamber":
             return self._chamber(request)
-        raise ValueError(f"unknown command {command!r}; commands: ping, endpoints, fault, clear, faults, state, truth, "
+        raise InvalidInput(f"unknown command {command!r}; commands: ping, endpoints, fault, clear, faults, state, truth, "
                          "chamber")
 
     def _chamber(self, request: dict) -> dict:
@@ -227,9 +228,9 @@ class SimulatedLine:
         if "celsius" in request:
             celsius, tau_s = request["celsius"], request.get("tau_s")
             if isinstance(celsius, bool) or not isinstance(celsius, (int, float)):
-                raise ValueError(f"chamber: celsius must be a number, not {celsius!r}")
+                raise InvalidInput(f"chamber: celsius must be a number, not {celsius!r}")
             if tau_s is not None and (isinstance(tau_s, bool) or not isinstance(tau_s, (int, float))):
-                raise ValueError(f"chamber: tau_s must be a number of sim seconds, not {tau_s!r}")
+                raise InvalidInput(f"chamber: tau_s must be a number of sim seconds, not {tau_s!r}")
             for stand in targets:
                 stand.set_chamber(celsius, tau_s)
         return {"chamber": {s.id: {"chamber_c": s.chamber_c, "probe_temperature_c": s.probe_temperature_c(),

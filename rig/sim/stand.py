@@ -23,6 +23,7 @@ from rig.calibration.frames import field_vector, gravity_vector
 from rig.calibration.magnetic import DEFAULT_DIP_DEG, DEFAULT_FIELD_NT
 from rig.calibration.simprobe import STAND_POSE_SIGMA_DEG, SimulatedProbe, perturb_pose
 from rig.calibration.temperature import REFERENCE_TEMPERATURE_C
+from rig.errors import InvalidInput
 from rig.sim.faults import AXES, SLIP_DEG, Faults
 from rig.sim.physics import AxisMotion
 from rig.stand.commandset import CommandSet, load_command_set
@@ -49,7 +50,7 @@ class SimClock:
 
     def __init__(self, time_scale: float):
         if time_scale <= 0:
-            raise ValueError(f"time_scale must be positive, not {time_scale}")
+            raise InvalidInput(f"time_scale must be positive, not {time_scale}")
         self.time_scale = time_scale
         self._t0 = time.monotonic()
 
@@ -307,11 +308,11 @@ class SimulatedStand:
         """Set the chamber (and optionally the probe's thermal time constant, sim seconds)."""
         celsius = float(celsius)
         if not (np.isfinite(celsius) and CHAMBER_RANGE_C[0] <= celsius <= CHAMBER_RANGE_C[1]):
-            raise ValueError(f"chamber temperature must lie in {CHAMBER_RANGE_C[0]:g}..{CHAMBER_RANGE_C[1]:g} °C, "
+            raise InvalidInput(f"chamber temperature must lie in {CHAMBER_RANGE_C[0]:g}..{CHAMBER_RANGE_C[1]:g} °C, "
                              f"not {celsius!r}")
         if tau_s is not None:
             if not (np.isfinite(tau_s) and tau_s >= 0):
-                raise ValueError(f"thermal time constant must be a non-negative number of seconds, not {tau_s!r}")
+                raise InvalidInput(f"thermal time constant must be a non-negative number of seconds, not {tau_s!r}")
             self.thermal_tau_s = float(tau_s)
         now = self.clock.now_s()
         self._chamber = (self.probe_temperature_c(now), celsius, now)

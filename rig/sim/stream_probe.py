@@ -19,6 +19,7 @@ import asyncio
 import re
 import string
 
+from rig.errors import InvalidInput
 from rig.probe.probe_format import ProbeFormat
 
 #: Frames are written in batches this often (a 2 kHz probe would otherwise wake the loop 2000 times a second).
@@ -38,12 +39,12 @@ class FormatProbeProtocol:
         required = ("frame", "identify") + (("end",) if probe_format.mode == "request" else ())
         missing = [key for key in required if not templates.get(key)]
         if missing:
-            raise ValueError(f"{probe_format.source}: the simulator cannot serve this format: its [simulator] table "
+            raise InvalidInput(f"{probe_format.source}: the simulator cannot serve this format: its [simulator] table "
                              f"needs {', '.join(f'simulator.{k}' for k in missing)} (docs/probe-formats.md)")
         fields = {name for _, name, _, _ in string.Formatter().parse(templates["frame"]) if name}
         lacking = sorted(fields - set(stand.channels) - {"sequence"})
         if lacking:
-            raise ValueError(f"{probe_format.source}: simulator.frame uses {', '.join(lacking)}, which the simulated "
+            raise InvalidInput(f"{probe_format.source}: simulator.frame uses {', '.join(lacking)}, which the simulated "
                              f"probe does not have (it has {', '.join(stand.channels)}; --magnetometer adds bx, by, "
                              "bz)")
         self._request = None

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from urllib.parse import parse_qsl, urlsplit
 
+from rig.errors import InvalidInput
 from rig.stand.ascii_stand import AsciiStand
 from rig.stand.base import Stand, StandAlarm, StandState
 from rig.stand.commandset import load_command_set
@@ -45,13 +46,13 @@ def open_stand(url_or_name: str, config: dict | None = None, *, name: str | None
     scheme = parts.scheme
     if scheme == "modbus-tcp":
         if not parts.hostname or not parts.port:
-            raise ValueError(f"{url}: modbus-tcp needs HOST:PORT")
+            raise InvalidInput(f"{url}: modbus-tcp needs HOST:PORT")
         register_map = load_register_map(query.get("map", "tx3s"))
         link = modbus_link(ModbusEndpoint("tcp", parts.hostname, parts.port), timeout_s, retries)
         return ModbusStand(stand_name, link, register_map, _unit(query, register_map.unit_id))
     if scheme == "modbus-rtu":
         if not parts.path:
-            raise ValueError(f"{url}: modbus-rtu needs a device path, e.g. modbus-rtu:///dev/ttyUSB0")
+            raise InvalidInput(f"{url}: modbus-rtu needs a device path, e.g. modbus-rtu:///dev/ttyUSB0")
         register_map = load_register_map(query.get("map", "tx3s"))
         endpoint = ModbusEndpoint("rtu", parts.path, baud=int(query.get("baud", 19200)))
         link = modbus_link(endpoint, timeout_s, retries)
@@ -60,14 +61,14 @@ def open_stand(url_or_name: str, config: dict | None = None, *, name: str | None
         command_set = load_command_set(query.get("commands", "tx3s-ascii"))
         port_url = parts.path if scheme == "ascii" else f"socket://{parts.netloc}"
         if not port_url:
-            raise ValueError(f"{url}: ascii needs a device path, e.g. ascii:///dev/ttyS0")
+            raise InvalidInput(f"{url}: ascii needs a device path, e.g. ascii:///dev/ttyS0")
         line = SerialLine(port_url, stand_name, int(query.get("baud", command_set.baud)),
                           DEFAULT_TIMEOUT_S if timeout_s is None else timeout_s, command_set.terminator)
         return AsciiStand(stand_name, line, command_set, DEFAULT_RETRIES if retries is None else retries)
     stand = open_with_plugin("rig.stands", scheme, url, Stand, name=stand_name, timeout_s=timeout_s,
                              options={**query, **({"retries": retries} if retries is not None else {})})
     if stand is None:  # no driver plugin (entry-point group rig.stands) serves this scheme either
-        raise ValueError(f"{url}: unknown stand URL scheme {scheme!r}; use one of {', '.join(SCHEMES)}"
+        raise InvalidInput(f"{url}: unknown stand URL scheme {scheme!r}; use one of {', '.join(SCHEMES)}"
                          f"{''.join(f', {s}' for s in plugin_schemes('rig.stands'))}")
     return stand
 

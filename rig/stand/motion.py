@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from rig.errors import InvalidInput
+
 AXES = ("inclination", "toolface", "azimuth")
 #: The in-position window of the stand's controller, degrees (the simulated TX-3S's).
 IN_POSITION_WINDOW_DEG = 0.002
@@ -43,10 +45,10 @@ class AxisProfile:
 
     def __post_init__(self):
         if not (self.speed_deg_s > 0 and self.accel_deg_s2 > 0):
-            raise ValueError(f"an axis needs a positive speed and acceleration, not {self.speed_deg_s!r} deg/s "
+            raise InvalidInput(f"an axis needs a positive speed and acceleration, not {self.speed_deg_s!r} deg/s "
                              f"and {self.accel_deg_s2!r} deg/s²")
         if not self.lower_deg < self.upper_deg:
-            raise ValueError(f"an axis' lower limit {self.lower_deg!r} must lie below its upper {self.upper_deg!r}")
+            raise InvalidInput(f"an axis' lower limit {self.lower_deg!r} must lie below its upper {self.upper_deg!r}")
 
     def distance_deg(self, start_deg: float, target_deg: float) -> float:
         """How far the axis turns from start to target: straight on a cable, the shorter way if it wraps."""
@@ -166,26 +168,26 @@ def profile_from_config(config: dict | None, origin: str = "motion") -> MotionPr
     if not config:
         return DEFAULT_PROFILE
     if not isinstance(config, dict):
-        raise ValueError(f"{origin}: must be a table of axes ({', '.join(AXES)}), not {config!r:.40}")
+        raise InvalidInput(f"{origin}: must be a table of axes ({', '.join(AXES)}), not {config!r:.40}")
     unknown = sorted(set(config) - set(AXES))
     if unknown:
-        raise ValueError(f"{origin}: unknown axis {', '.join(unknown)}; the axes are {', '.join(AXES)}")
+        raise InvalidInput(f"{origin}: unknown axis {', '.join(unknown)}; the axes are {', '.join(AXES)}")
     axes = {}
     for name in AXES:
         values = config.get(name, {})
         if not isinstance(values, dict):
-            raise ValueError(f"{origin}.{name}: must be a table such as {{speed_deg_s = 20, accel_deg_s2 = 40}}")
+            raise InvalidInput(f"{origin}.{name}: must be a table such as {{speed_deg_s = 20, accel_deg_s2 = 40}}")
         bad = sorted(set(values) - AXIS_KEYS)
         if bad:
-            raise ValueError(f"{origin}.{name}: unknown key {', '.join(bad)}; known: {', '.join(sorted(AXIS_KEYS))}")
+            raise InvalidInput(f"{origin}.{name}: unknown key {', '.join(bad)}; known: {', '.join(sorted(AXIS_KEYS))}")
         for key, value in values.items():
             wanted_bool = key == "wraps"
             if isinstance(value, bool) != wanted_bool or not isinstance(value, (int, float)) or (
                     not wanted_bool and not math.isfinite(value)):
-                raise ValueError(f"{origin}.{name}.{key}: must be {'true or false' if wanted_bool else 'a number'}, "
+                raise InvalidInput(f"{origin}.{name}.{key}: must be {'true or false' if wanted_bool else 'a number'}, "
                                  f"not {value!r:.40}")
         try:
             axes[name] = replace(DEFAULT_PROFILE.axis(name), **values)
         except ValueError as error:
-            raise ValueError(f"{origin}.{name}: {error}") from None
+            raise InvalidInput(f"{origin}.{name}: {error}") from None
     return MotionProfile(**axes)

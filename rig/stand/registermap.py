@@ -20,7 +20,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rig.errors import RigError
+from rig.errors import InvalidInput, RigError
 
 MAPS_DIR = Path(__file__).parent / "maps"
 DEFAULT_MAP = "tx3s"
@@ -124,7 +124,7 @@ class RegisterMap:
             raw = value if f.type == "float32" else int(round(value * f.scale))
             data = struct.pack(">" + code, raw)
         except (struct.error, ValueError, OverflowError, TypeError):  # too big, inf or NaN for an integer
-            raise ValueError(f"{value} does not fit {f.type} register {name} (scale {f.scale:g})") from None
+            raise InvalidInput(f"{value} does not fit {f.type} register {name} (scale {f.scale:g})") from None
         words = [int.from_bytes(data[i: i + 2], "big") for i in range(0, 2 * count, 2)]
         if self.word_order == "little":
             words.reverse()

@@ -19,6 +19,7 @@ import sqlite3
 import time
 from pathlib import Path
 
+from rig.errors import InvalidInput
 from rig.store.connection import BUSY_TIMEOUT_MS, create_private_file, resolve_db_path
 
 
@@ -32,7 +33,7 @@ def backup(db_path: str | os.PathLike | None, dest_path: str | os.PathLike) -> P
         raise FileNotFoundError(f"no database at {source_path} to back up")
     dest = Path(dest_path)
     if dest.resolve() == source_path.resolve():
-        raise ValueError("the backup destination is the database itself; choose another file")
+        raise InvalidInput("the backup destination is the database itself; choose another file")
     partial = dest.with_name(dest.name + ".partial")
     partial.unlink(missing_ok=True)
     create_private_file(partial)  # a copy of the database is as private as the database (0600)
@@ -106,7 +107,7 @@ def prune_backups(folder: str | os.PathLike, db_path: str | os.PathLike, keep: i
     ever deleted. Returns the backups deleted.
     """
     if keep < 1:
-        raise ValueError("keep at least 1 backup")
+        raise InvalidInput("keep at least 1 backup")
     found = dated_backups(folder, db_path)
     doomed = found[:-keep]
     for path in doomed:

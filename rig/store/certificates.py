@@ -28,7 +28,7 @@ _CODE_PATTERN = re.compile(r"^[A-Z0-9]{2,10}$")
 def store_solution(db: sqlite_utils.Database, run_id, solution: dict) -> int:
     """Keep a fit (Solution.to_dict(), the coefficient file) for a run; returns its id."""
     if not isinstance(solution, dict) or "coefficients" not in solution:
-        raise ValueError("store_solution wants Solution.to_dict() (a dict with 'model' and 'coefficients')")
+        raise InvalidInput("store_solution wants Solution.to_dict() (a dict with 'model' and 'coefficients')")
     with write_transaction(db):
         return db.execute(
             "INSERT INTO solutions (run_id, model, coefficients, created_at) VALUES (?, ?, ?, ?)",
@@ -53,7 +53,7 @@ def next_certificate_number(db: sqlite_utils.Database, year: int | None, prefix:
     take the same number between the two (the UNIQUE constraint is the backstop).
     """
     if not isinstance(prefix, str) or not _CODE_PATTERN.match(prefix):
-        raise ValueError(f"the laboratory code {prefix!r:.40} must be 2 to 10 capital letters and digits")
+        raise InvalidInput(f"the laboratory code {prefix!r:.40} must be 2 to 10 capital letters and digits")
     year = year or date.today().year
     like = f"{prefix}-{year:04d}-%"
     highest = 0
@@ -72,7 +72,7 @@ def store_certificate(db: sqlite_utils.Database, certificate: dict) -> int:
     number is taken or the predecessor is already superseded or does not exist.
     """
     if "signature" not in certificate:
-        raise ValueError("the certificate is not signed; sign it (rig.certificates.signing.sign) before storing")
+        raise InvalidInput("the certificate is not signed; sign it (rig.certificates.signing.sign) before storing")
     body = {k: v for k, v in certificate.items() if k != "signature"}
     supersedes = body.get("supersedes") or None
     supersedes_id = supersedes.get("id") if isinstance(supersedes, dict) else supersedes

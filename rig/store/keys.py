@@ -14,6 +14,7 @@ import re
 
 import sqlite_utils
 
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import NotFound, StoreError
 
@@ -74,7 +75,7 @@ def register_own_key(db: sqlite_utils.Database, key_id: str, public_key_pem: str
     retired key in the key folder means). Safe when two processes race (one write transaction).
     """
     if not _KEY_ID.match(key_id):
-        raise ValueError(f"{key_id!r:.80} is not a key id (sha256 hex of the raw public key)")
+        raise InvalidInput(f"{key_id!r:.80} is not a key id (sha256 hex of the raw public key)")
     with write_transaction(db):
         row = get_key(db, key_id)
         if row is not None:
@@ -93,7 +94,7 @@ def trust_key(db: sqlite_utils.Database, key_id: str, public_key_pem: str, label
     Returns (row, what happened): "added", "trusted again", "already trusted".
     """
     if not _KEY_ID.match(key_id):
-        raise ValueError(f"{key_id!r:.80} is not a key id (sha256 hex of the raw public key)")
+        raise InvalidInput(f"{key_id!r:.80} is not a key id (sha256 hex of the raw public key)")
     now = utc_now()
     with write_transaction(db):
         row = get_key(db, key_id)

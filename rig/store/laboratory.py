@@ -11,6 +11,7 @@ import re
 
 import sqlite_utils
 
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
 
 CODE_PATTERN = re.compile(r"^[A-Z0-9]{2,10}$")
@@ -25,14 +26,14 @@ def check_identity(name: str | None, address: str | None, code: str | None) -> d
         if value is not None:
             value = " ".join(str(value).split()) if field == "name" else str(value).strip()
             if any(not ch.isprintable() and ch != "\n" for ch in value) or (field == "name" and "\n" in value):
-                raise ValueError(f"the laboratory {field} holds control characters; write it as plain text")
+                raise InvalidInput(f"the laboratory {field} holds control characters; write it as plain text")
             if not value or len(value) > MAX_TEXT:
-                raise ValueError(f"the laboratory {field} must be 1 to {MAX_TEXT} characters")
+                raise InvalidInput(f"the laboratory {field} must be 1 to {MAX_TEXT} characters")
         checked[field] = value
     if code is not None:
         code = str(code).strip().upper()
         if not CODE_PATTERN.match(code):
-            raise ValueError(f"the laboratory code {code!r:.40} must be 2 to 10 letters A-Z and digits "
+            raise InvalidInput(f"the laboratory code {code!r:.40} must be 2 to 10 letters A-Z and digits "
                              "(it starts every certificate number, e.g. NIM-2026-000001)")
     checked["code"] = code
     return checked

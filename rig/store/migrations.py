@@ -21,7 +21,7 @@ from pathlib import Path
 
 import sqlite_utils
 
-from rig.errors import ErrorKind
+from rig.errors import ErrorKind, InvalidInput
 from rig.store.backup import backup_before_upgrade
 from rig.store.connection import db_path_of, utc_now
 from rig.store.errors import SchemaTooNew, StoreError
@@ -184,4 +184,4 @@ def _statements(sql: str):
             yield buffer.strip()
             buffer = ""
     if buffer.strip():
-        raise ValueError(f"incomplete SQL statement in migration: {buffer[:80]!r}")
+        raise InvalidInput(f"incomplete SQL statement in migration: {buffer[:80]!r}")

@@ -102,9 +102,9 @@ def append_event(db: sqlite_utils.Database, run_id, kind: str, state: str | None
     run_id = _run_id(run_id)
     if kind == "state":
         if state not in RUN_STATES:
-            raise ValueError(f"state {state!r} is not one of {', '.join(RUN_STATES)}")
+            raise InvalidInput(f"state {state!r} is not one of {', '.join(RUN_STATES)}")
     elif state is not None:
-        raise ValueError(f"only kind 'state' events carry a state; this is a {kind!r} event")
+        raise InvalidInput(f"only kind 'state' events carry a state; this is a {kind!r} event")
     if reason is None and detail and isinstance(detail.get("reason"), str):
         reason = detail["reason"]
     with write_transaction(db):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from rig.errors import InvalidInput
+
 
 def resolve_device(url_or_name: str, config: dict | None, section: str) -> tuple[str, str, dict]:
     """(name, url, options) for a URL or a name from ``config[section]``."""
@@ -10,7 +12,7 @@ def resolve_device(url_or_name: str, config: dict | None, section: str) -> tuple
     entries = (config or {}).get(section, {})
     if url_or_name not in entries:
         known = ", ".join(sorted(entries)) or "none configured"
-        raise ValueError(f"{url_or_name!r} is neither a URL nor a {section[:-1]} name in the config ({known})")
+        raise InvalidInput(f"{url_or_name!r} is neither a URL nor a {section[:-1]} name in the config ({known})")
     entry = entries[url_or_name]
     if isinstance(entry, str):
         return url_or_name, entry, {}

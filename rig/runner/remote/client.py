@@ -31,7 +31,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from rig.errors import ErrorKind, RigError
+from rig.errors import ErrorKind, InvalidInput, RigError
 from rig.runner import EventBus, Subscription
 from rig.runner.stations import Station
 from rig.runner.remote.wire import EngineUnavailable, decode, encode, error_from_payload
@@ -293,5 +293,5 @@ def _watchdog_s() -> float:
     except ValueError:
         value = 0.0
     if not value > 0:
-        raise ValueError(f"{WATCHDOG_ENV}={text!r}: give the engine watchdog's timeout as a positive number of seconds")
+        raise InvalidInput(f"{WATCHDOG_ENV}={text!r}: give the engine watchdog's timeout as a positive number of seconds")
     return value

@@ -27,7 +27,7 @@ import threading
 from contextlib import closing
 from typing import Callable
 
-from rig.errors import ErrorKind, kind_of
+from rig.errors import ErrorKind, InvalidInput, kind_of
 from rig.runner import RunEngine
 from rig.runner.gc_pauses import freeze_startup_objects
 from rig.runner.run_control import REQUESTS
@@ -137,7 +137,7 @@ class EngineHost:
     def _call(self, op: str, args: dict):
         handler = self.operations.get(op)
         if handler is None:
-            raise ValueError(f"unknown engine request {op!r}")
+            raise InvalidInput(f"unknown engine request {op!r}")
         return handler(**args)
 
     def _ping(self) -> dict:

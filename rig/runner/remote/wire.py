@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 
-from rig.errors import ErrorKind, RigError
+from rig.errors import ErrorKind, InvalidInput, RigError
 from rig.json_values import plain
 
 
@@ -47,7 +47,7 @@ def encode(message: dict) -> bytes:
 def decode(line: bytes) -> dict:
     message = json.loads(line)
     if not isinstance(message, dict):
-        raise ValueError(f"engine message is not an object: {line[:80]!r}")
+        raise InvalidInput(f"engine message is not an object: {line[:80]!r}")
     return message
 
 
