@@ -3,7 +3,6 @@ status and the engine wire derive from the kind; an unexpected exception is a bu
 
 from __future__ import annotations
 
-
 import importlib
 import inspect
 import logging
