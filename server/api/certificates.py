@@ -16,9 +16,11 @@ from fastapi.responses import JSONResponse, PlainTextResponse, Response
 from starlette.concurrency import run_in_threadpool
 
 from rig.certificates import signing
+from rig.certificates.content import CertificateContentError
 from rig.certificates.firmware import certificate_coefficient_file
 from rig.certificates.pdf import pdf_stamp
 from rig.certificates.render import to_json
+from rig.errors import InvalidInput
 from rig.runner.certificate_files import render_pdf
 from rig.runner.certify import reissue_certificate, trusted_keys_for
 from rig.store import (chain_numbers, find_certificates, get_certificate, list_stands, revoke_certificate,
@@ -199,7 +201,7 @@ def reissue(certificate_id: str, body: Reason, request: Request,
                                      "can be reissued (reissue the newest of its chain)")
         try:
             issued = reissue_certificate(db, old["id"], body.reason, principal.name)
-        except ValueError as error:
+        except (CertificateContentError, InvalidInput) as error:  # the facts cannot make a certificate (not a bug)
             raise HTTPException(422, str(error)) from None
         record(db, principal, "certificate.reissue", old["number"], new_number=issued["number"],
                new_id=issued["id"], reason=body.reason)
