@@ -1,4 +1,4 @@
-"""The messages between rig serve's API process and its engine process (server.engine_wire), and its start."""
+"""The messages between rig serve's API process and its engine process (rig.runner.remote.wire), and its start."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from rig.runner import InvalidTransition
 from rig.store import NotFound, StandBusy
-from server.engine_wire import EngineError, EngineUnavailable, decode, encode, error_from_payload, error_payload
+from rig.runner.remote.wire import EngineError, EngineUnavailable, decode, encode, error_from_payload, error_payload
 from server.errors import _STATUS_OF
 
 
@@ -50,7 +50,7 @@ def test_a_line_that_is_not_an_object_is_refused():
 
 def test_an_engine_process_that_cannot_start_says_why(tmp_path):
     """A real child process whose database path is a folder: it reports the failure, and start() raises it."""
-    from server.engine_process import EngineProcess, EngineStartError
+    from rig.runner.remote.client import EngineStartError, RemoteEngine as EngineProcess
 
     engine = EngineProcess(tmp_path, stations=[])
     with pytest.raises(EngineStartError, match="the run engine process did not start: OperationalError"):

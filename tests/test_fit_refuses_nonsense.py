@@ -123,7 +123,7 @@ def test_poses_out_of_order_are_refused(readings, tmp_path):
 
 def test_the_rms_threshold_counts_the_readings_own_spread():
     """A noisy probe's fit is explained by its own spread: the same residual passes with it, fails without."""
-    from rig.sequences import load
+    from rig.plans.sequences import load
 
     sequence = load("yan2017-36")
     inclination = np.array([p.inclination_deg for p in sequence.poses])
@@ -148,6 +148,6 @@ def test_in_a_run_a_reversed_axis_fails_the_run_and_no_certificate_is_issued(tmp
                                   options={"time_scale": 50.0, "verification": "verify-smoke", "samples_per_pose": 16})
         assert engine.wait(run_id, 90) == "failed"
     with closing(store.open_db(tmp_path / "runs.db")) as db:
-        run = store.run_state(db, run_id)
+        run = store.get_run(db, run_id)
         assert "axis x reads reversed" in run["reason"], run["reason"]
         assert store.find_certificates(db, run_id=run_id) == []

@@ -1,4 +1,4 @@
-"""Accelerometer error models: the paper's eq. 5 and the two linear baselines it beats.
+"""Error models as data: the paper's eq. 5, the two linear baselines it beats, and the magnetometer's.
 
 Every model maps true (theoretical) readings to measured ones, axis by axis, as a linear combination
 of terms of the true reading, so that one least-squares solver fits them all:
@@ -6,10 +6,12 @@ of terms of the true reading, so that one least-squares solver fits them all:
     yan2017  (eq. 5)  a_j = k_j1·a_xi + k_j2·a_yi + k_j3·a_zi + b_j + k_j4·a_ji² + … + k_j7·a_ji⁵
     linear12          a_j = k_j1·a_xi + k_j2·a_yi + k_j3·a_zi + b_j
     linear6           a_j = k_jj·a_ji + b_j
+    mag12    (eq. M6) the magnetometer: linear12's shape, b = M·b_true + h (MAG12 below)
 
-The models work on readings normalised by G0 (local gravity in the readings' unit), so a coefficient
-means the same whatever unit the probe reports in: k are dimensionless, b is in units of G0, and the
-nonlinear terms are powers of the normalised true value. `Solution` (solver.py) does the scaling.
+The models work on readings normalised by the sensor's reference magnitude (local gravity G0 for the
+accelerometer, the site's total field F for the magnetometer), so a coefficient means the same whatever
+unit the probe reports in: k are dimensionless, b is in units of the reference, and the nonlinear terms
+are powers of the normalised true value. `Solution` (solver.py) does the scaling (Solution.reference).
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from functools import cached_property
 
 import numpy as np
 
+from rig.errors import InvalidInput, RigError
+
 AXES = ("x", "y", "z")
 
 #: Correction stops when the forward map reproduces the measurement to this, in units of G0.
@@ -26,7 +30,7 @@ CORRECTION_TOLERANCE = 1e-13
 CORRECTION_MAX_ITERATIONS = 30
 
 
-class CorrectionError(ValueError):
+class CorrectionError(RigError, ValueError):
     """The correction could not invert the forward map for some readings."""
 
 
@@ -74,7 +78,7 @@ class ErrorModel:
         """
         missing = [name for name in self.coefficient_names if name not in coefficients]
         if missing:
-            raise ValueError(f"model {self.name} needs coefficients {', '.join(missing)}; they are missing")
+            raise InvalidInput(f"model {self.name} needs coefficients {', '.join(missing)}; they are missing")
         matrix = np.zeros((3, 3))
         bias = np.zeros(3)
         powers = np.zeros((3, self.max_power - 1))
@@ -242,4 +246,4 @@ def get_model(name: str, sensor: str = "accelerometer") -> ErrorModel:
     try:
         return registry[name]
     except KeyError:
-        raise ValueError(f"unknown {sensor} error model {name!r}; choose one of {', '.join(registry)}") from None
+        raise InvalidInput(f"unknown {sensor} error model {name!r}; choose one of {', '.join(registry)}") from None

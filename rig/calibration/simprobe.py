@@ -24,6 +24,7 @@ from rig.calibration.frames import field_vector, gravity_vector
 from rig.calibration.models import MAG12, YAN2017, ErrorModel
 from rig.calibration.solver import Solution
 from rig.calibration.temperature import REFERENCE_TEMPERATURE_C, TemperatureTerms
+from rig.errors import InvalidInput
 
 #: One sigma of the stand's pose error per axis, degrees: ±0.05° (TX-3S) read as 2σ.
 STAND_POSE_SIGMA_DEG = 0.025
@@ -50,7 +51,7 @@ def random_truth(rng: np.random.Generator, model: ErrorModel = YAN2017, g0: floa
         power_bounds = {2: 0.002, 3: 0.0015, 4: 0.001, 5: 0.0005}
         for power in range(2, model.max_power + 1):
             coefficients[f"k{j}{power + 2}"] = rng.uniform(-power_bounds[power], power_bounds[power])
-    return Solution(model, coefficients, g0=g0, unit="g" if g0 == 1.0 else "g0")
+    return Solution(model, coefficients, reference=g0, unit="g" if g0 == 1.0 else "g0")
 
 
 def _signed(rng: np.random.Generator, low: float, high: float) -> float:
@@ -69,7 +70,7 @@ def random_magnetometer_truth(rng: np.random.Generator, field_nT: float) -> Solu
     matrix = rotation @ symmetric
     coefficients = {f"k{j + 1}{m + 1}": float(matrix[j, m]) for j in range(3) for m in range(3)}
     coefficients.update({f"b{j + 1}": float(rng.uniform(-1500.0, 1500.0) / field_nT) for j in range(3)})
-    return Solution(MAG12, coefficients, g0=field_nT, unit="nT", sensor="magnetometer")
+    return Solution(MAG12, coefficients, reference=field_nT, unit="nT", sensor="magnetometer")
 
 
 def random_tempco(rng: np.random.Generator, sensor: str, reference_magnitude: float) -> TemperatureTerms:
@@ -139,7 +140,7 @@ class SimulatedProbe:
     def field_samples_at(self, field_true, rng: np.random.Generator, temperature_c=REFERENCE_TEMPERATURE_C) -> np.ndarray:
         """One raw magnetometer reading (n, 3), nT, in each of n true fields (n, 3)."""
         if self.magnetometer is None:
-            raise ValueError(f"simulated probe {self.serial} has no magnetometer")
+            raise InvalidInput(f"simulated probe {self.serial} has no magnetometer")
         clean = self.magnetometer.forward(np.atleast_2d(field_true), temperature_c)
         return clean + rng.normal(0.0, self.field_noise_nT, size=clean.shape)
 
@@ -147,7 +148,7 @@ class SimulatedProbe:
                       temperature_c: float = REFERENCE_TEMPERATURE_C) -> np.ndarray:
         """``count`` raw magnetometer readings (count, 3), nT, in the true field ``field_true`` (3,)."""
         if self.magnetometer is None:
-            raise ValueError(f"simulated probe {self.serial} has no magnetometer")
+            raise InvalidInput(f"simulated probe {self.serial} has no magnetometer")
         clean = self.magnetometer.forward(np.atleast_2d(field_true), temperature_c)[0]
         return clean + rng.normal(0.0, self.field_noise_nT, size=(count, 3))
 

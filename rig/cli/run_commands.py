@@ -22,15 +22,17 @@ import threading
 from contextlib import closing
 from pathlib import Path
 
-from rig import readings_csv, store
-from rig.cli.main import CommandError
+from rig import store
+from rig.calibration.readings import CSV_FIELDS, PoseReading
+from rig.cli import readings_csv
+from rig.cli.errors import CommandError
 from rig.cli.options import db_parent
 from rig.cli.printing import escape, json_text
 from rig.runner import RunEngine, RunOptions
-from rig.procedures import DEFAULT_PROCEDURE, overrides
+from rig.plans.procedures import DEFAULT_PROCEDURE, overrides
 from rig.runner.events import Subscription
 from rig.store.procedures import get_procedure, sync_shipped
-from rig.stations import Station, bindings, load_stations, register_laboratory, register_stations
+from rig.runner.stations import Station, bindings, load_stations, register_laboratory, register_stations
 
 EXIT_PASS, EXIT_ERROR, EXIT_RESULT_FAIL, EXIT_AWAITING_RELEASE = 0, 1, 3, 4
 
@@ -192,7 +194,7 @@ def run_calibrate(args) -> int:
 
 def run_runs_resume(args) -> int:
     with closing(store.open_db(args.db)) as db:
-        run = store.run_state(db, args.run_id)
+        run = store.get_run(db, args.run_id)
         if run["state"] in store.TERMINAL_STATES:
             raise CommandError(f"run {args.run_id} is already {run['state']}: nothing to resume")
         stand = store.get_stand(db, run["stand_id"])
@@ -234,7 +236,7 @@ def _follow(engine: RunEngine, run_id: int, db_path, quiet: bool) -> int:
         signal.signal(signal.SIGTERM, previous)
     progress.end()
     with closing(store.open_db(db_path)) as db:
-        state = store.run_state(db, run_id)
+        state = store.get_run(db, run_id)
         certificates = store.find_certificates(db, run_id=run_id)
     if state["state"] == "awaiting_release":
         result = (_last_state_detail(db_path, run_id) or {}).get("result", "?")
@@ -304,7 +306,7 @@ class _Progress:
 
 def run_runs_abort(args) -> int:
     with closing(store.open_db(args.db)) as db:
-        run = store.run_state(db, args.run_id)
+        run = store.get_run(db, args.run_id)
         stand = store.get_stand(db, run["stand_id"])
     station = Station(stand["id"], stand.get("url") or "", stand.get("probe_url") or "")
     engine = RunEngine(args.db, bindings([station]) if station.stand_url else {})
@@ -330,7 +332,7 @@ def run_runs_list(args) -> int:
 
 def run_runs_show(args) -> int:
     with closing(store.open_db(args.db)) as db:
-        run = store.run_state(db, args.run_id)
+        run = store.get_run(db, args.run_id)
         events = store.run_events(db, args.run_id)
         readings = store.committed_readings(db, args.run_id)
     if args.json:
@@ -357,8 +359,7 @@ def run_runs_show(args) -> int:
     return 0
 
 
-EXPORT_COLUMNS = ["run_id", "phase", "position", "inclination_deg", "toolface_deg", "azimuth_deg", "ax", "ay", "az",
-                  "bx", "by", "bz", "temperature_c", "samples"]
+EXPORT_COLUMNS = ["run_id", "phase", *CSV_FIELDS, "samples"]
 
 
 def run_runs_export(args) -> int:
@@ -367,12 +368,11 @@ def run_runs_export(args) -> int:
     with closing(store.open_db(args.db)) as db:
         for run_id in args.run_ids:
             store.run_state(db, run_id)  # NotFound names an unknown run
-            for reading in store.committed_readings(db, run_id):
-                phase = reading["extra"].get("phase", "calibration")
-                if args.phase not in ("all", phase):
+            for reading in map(PoseReading.from_row, store.committed_readings(db, run_id)):
+                if args.phase not in ("all", reading.phase_name):
                     continue
-                rows.append({"run_id": run_id, "phase": phase, "samples": reading["count"],
-                             **{name: reading.get(name) for name in EXPORT_COLUMNS[2:-1]}})
+                rows.append({"run_id": run_id, "phase": reading.phase_name, "samples": reading.count,
+                             **reading.values(CSV_FIELDS)})
     if not rows:
         raise CommandError(f"runs {', '.join(map(str, args.run_ids))} have no committed {args.phase} readings")
     columns = [c for c in EXPORT_COLUMNS if any(row.get(c) is not None for row in rows)]
@@ -424,15 +424,16 @@ def run_certificates_show(args) -> int:
 
 
 def run_certificates_export(args) -> int:
-    from rig.certificates import firmware, pdf, render
+    from rig.certificates import firmware
+    from rig.runner import certificate_files
 
     with closing(store.open_db(args.db)) as db:
         cert = store.get_certificate(db, args.id)["certificate"]
     output = Path(args.output)
     if args.format == "json":
-        output.write_text(render.to_json(cert), encoding="utf-8")
+        certificate_files.write_json(cert, output)
     elif args.format == "pdf":
-        pdf.render_pdf(cert, output)
+        certificate_files.render_pdf(cert, output)
     else:
         output.write_text(firmware.certificate_coefficient_file(cert), encoding="utf-8")
     print(f"wrote {args.format} of certificate {escape(cert['number'])} to {escape(output)}")
@@ -442,7 +443,8 @@ def run_certificates_export(args) -> int:
 def run_certificates_verify(args) -> int:
     """VALID only for an intact certificate signed by a trusted key: the installation's own (current, or retired
     after what it signed), its trust store's, or --trust's. No installation and no --trust: nothing is trusted."""
-    from rig.certificates import keyring, signing
+    from rig.certificates import signing
+    from rig.runner import keyring
 
     trusted = []
     for path in args.trust:

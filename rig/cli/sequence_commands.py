@@ -1,4 +1,4 @@
-"""`rig sequences design|order|time`: pose sets for one's own stand (rig.sequence_design, rig.runner.plan).
+"""`rig sequences design|order|time`: pose sets for one's own stand (rig.plans.design, rig.runner.plan).
 
     rig sequences design --model yan2017 --poses N [--seed S] [--inclination-range A B] -o FILE.toml
     rig sequences order NAME|FILE [--after NAME|FILE] [--stations FILE --stand ID] -o FILE.toml
@@ -13,11 +13,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from rig import sequences
+from rig.plans import sequences
 from rig.cli.errors import CommandError
 from rig.runner.options import RunOptions
 from rig.runner.plan import expected_samples, pose_times
-from rig.sequence_design import design_sequence, name_for, order_sequence, pose_tuple
+from rig.plans.design import design_sequence, name_for, order_sequence, pose_tuple
 from rig.stand.motion import DEFAULT_PROFILE, HOME_POSE, MotionProfile
 
 
@@ -45,7 +45,7 @@ def motion_profile(args) -> tuple[MotionProfile, str]:
         return DEFAULT_PROFILE, "TX-3S defaults"
     if not args.stations:
         raise CommandError(f"--stand {args.stand} needs --stations FILE (or $RIG_STATIONS) that describes it")
-    from rig.stations import load_stations  # the drivers are not needed to design or time a sequence
+    from rig.runner.stations import load_stations  # the drivers are not needed to design or time a sequence
 
     stations = {station.id: station for station in load_stations(args.stations)}
     if args.stand not in stations:
@@ -98,10 +98,11 @@ def run_time(args, options: dict) -> int:
     if not args.name:
         raise CommandError("time needs one or more sequences, e.g. rig sequences time yan2017-36 verify-production")
     run_options = RunOptions.from_dict(options)
+    knobs = run_options.sequencer
     profile, label = motion_profile(args)
     loaded = [sequences.load(name) for name in args.name]
-    print(f"modelled stand time ({label}; dwell {run_options.dwell_s:g} s, {expected_samples(run_options)} readings "
-          f"a pose{' (adaptive)' if run_options.adaptive_sampling else ''}); each sequence starts where the one "
+    print(f"modelled stand time ({label}; dwell {knobs.dwell_s:g} s, {expected_samples(run_options)} readings "
+          f"a pose{' (adaptive)' if knobs.adaptive_sampling else ''}); each sequence starts where the one "
           "before it ends, as in one run")
     header = f"{'sequence':<24} {'poses':>5} {'motion_s':>9} {'dwell_s':>8} {'settle_s':>9} {'sampling_s':>11} {'total_s':>8}"
     print(header)

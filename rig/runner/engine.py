@@ -29,24 +29,29 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from rig.calibration.readings import (ACCELEROMETER, ACCELEROMETER_STD, CHANNELS, LIVE_FIELDS, PoseReading,
+                                      stand_readback)
+from rig.errors import ErrorKind, InvalidInput, RigError
 from rig.probe.base import ACCEL_CHANNELS, DRIFT_LIMIT_G, SPREAD_LIMIT_G, Probe, ProbeNotSettled, ProbeSample, summarise
 from rig.runner.events import EventBus, Subscription
 from rig.runner.finish import finish_run, fit_calibration, outliers
+from rig.runner.idle_stands import IdleStandPoller
 from rig.runner.lock import RunLock, RunLocked
 from rig.runner.options import RunOptions
 from rig.runner.plan import PlannedPose, RunPlan, adaptive_count, remaining_s
 from rig.runner.time_left import measured_pose_seconds
-from rig.runner.transitions import InvalidTransition
 from rig.stand.base import Stand, WaitCancelled, alarm_error
 from rig.stand.motion import DEFAULT_PROFILE, MotionProfile
 from rig.store import (
     STANDLESS_STATES,
     append_event,
     attempts_by_pose,
+    check_operation,
     create_run,
     next_pose_index,
     open_db,
     record_reading,
+    get_run,
     run_state,
     unfinished_runs,
     utc_now,
@@ -67,8 +72,9 @@ LIVE_READBACK_S = 0.25
 OPEN_RETRY_S, OPEN_RETRY_MAX_S = 0.2, 5.0
 
 
-class Aborted(Exception):
+class Aborted(RigError):
     """An operator aborted the run."""
+    error_kind = ErrorKind.STOPPED
 
 
 @dataclass
@@ -79,6 +85,8 @@ class StandBinding:
     open_stand: Callable[[], Stand]
     open_probe: Callable[[], Probe]
     motion: MotionProfile = DEFAULT_PROFILE  # the stand's axes, for the time-left estimate
+    #: A quick connection for the stand cards' poll of an idle stand; None: open_stand.
+    open_idle_stand: Callable[[], Stand] | None = None
 
 
 class _Control:
@@ -103,10 +111,13 @@ class _Control:
 
 
 class RunEngine:
+    """The runs' threads in this process: a RunControl (rig.runner.run_control)."""
+
     def __init__(self, db_path: str | Path | None, stands: dict[str, StandBinding], bus: EventBus | None = None):
         self.db_path = db_path
         self.stands = stands
         self.bus = bus or EventBus()
+        self._idle_stands = IdleStandPoller(stands)
         self._lock = threading.Lock()
         self._threads: dict[int, threading.Thread] = {}
         self._controls: dict[int, _Control] = {}
@@ -117,21 +128,24 @@ class RunEngine:
                   operator_user: str | None = None) -> int:
         """Create the run (queued, holding the stand) and start it in its own thread; returns its id.
 
-        Raises StandBusy, StandCalibrationOverdue, NotFound (stand), SequenceError, or ValueError for
-        a bad serial, operator or option, before anything moves. procedure ({"name", "version", "sha256",
+        Raises StandBusy, StandCalibrationOverdue, NotFound (stand), SequenceError, or InvalidInput (a
+        ValueError) for a bad serial, operator or option, before anything moves. procedure ({"name", "version", "sha256",
         "overrides"}) and operator_user are recorded with the run (rig.store.create_run).
         """
         if stand_id not in self.stands:
-            raise ValueError(f"stand {stand_id!r} is not configured here; known stands: {', '.join(self.stands)}")
+            raise InvalidInput(f"stand {stand_id!r} is not configured here; known stands: {', '.join(self.stands)}")
         serial = str(probe_serial or "").strip()
         if not serial or len(serial) > 64 or not serial.isprintable():
-            raise ValueError("the probe serial is empty, too long or has control characters; scan or type it again")
-        run_options = RunOptions.from_dict(options)
+            raise InvalidInput("the probe serial is empty, too long or has control characters; scan or type it again")
+        try:
+            run_options = RunOptions.from_dict(options)
+        except ValueError as error:  # the caller's options break a rule of RunOptions: its message says which
+            raise InvalidInput(str(error)) from error
         plan = RunPlan.make(sequence, run_options)
         with closing(open_db(self.db_path)) as db:
             run_id = create_run(db, stand_id, serial, plan.calibration.name, plan.calibration.sha256,
-                                run_options.model, operator, run_options.to_dict(),
-                                poses_total=len(plan.poses), probe_model=run_options.probe_model or None,
+                                run_options.calibration.model, operator, run_options.to_dict(),
+                                poses_total=len(plan.poses), probe_model=run_options.line.probe_model or None,
                                 procedure=procedure, operator_user=operator_user)
         self.bus.publish({"type": "state", "run_id": run_id, "stand_id": stand_id, "state": "queued"})
         self._spawn(run_id)
@@ -140,8 +154,7 @@ class RunEngine:
     def resume(self, run_id: int) -> str:
         """Resume a paused run, retry a suspended one now, or take up a run a crash left unfinished."""
         state = self._state(run_id)
-        if state in STANDLESS_STATES:
-            raise InvalidTransition(f"run {run_id} is {state}; it cannot be resumed")
+        check_operation(run_id, state, "resume")
         with self._lock:
             control = self._controls.get(run_id)
             alive = run_id in self._threads and self._threads[run_id].is_alive()
@@ -154,8 +167,7 @@ class RunEngine:
 
     def pause(self, run_id: int) -> str:
         state = self._state(run_id)
-        if state not in ("queued", "running", "suspended"):
-            raise InvalidTransition(f"run {run_id} is {state}; only a queued, running or suspended run can be paused")
+        check_operation(run_id, state, "pause")
         control = self._control(run_id)
         control.pause = True
         control.wake.set()
@@ -163,9 +175,7 @@ class RunEngine:
 
     def abort(self, run_id: int, by: str = "") -> str:
         state = self._state(run_id)
-        if state in STANDLESS_STATES:
-            raise InvalidTransition(f"run {run_id} is already {state}"
-                                    + ("; QA releases or rejects it" if state == "awaiting_release" else ""))
+        check_operation(run_id, state, "abort")
         with self._lock:
             alive = run_id in self._threads and self._threads[run_id].is_alive()
         if not alive:  # a crashed run nobody executes: end it here, and stop its stand
@@ -173,8 +183,8 @@ class RunEngine:
             lock.acquire()  # RunLocked if another process executes it: abort it there instead
             try:
                 with closing(open_db(self.db_path)) as db:
-                    run = run_state(db, run_id)
-                    self._stop_stand(db, run_id, run["stand_id"])
+                    run = get_run(db, run_id)
+                    _stop_stand(db, run_id, run["stand_id"], self.stands.get(run["stand_id"]))
                     append_event(db, run_id, "state", "aborted", reason=f"aborted by {by or 'an operator'}")
             finally:
                 lock.release()
@@ -189,7 +199,7 @@ class RunEngine:
     def resume_unfinished(self) -> list[int]:
         """At start-up: take up every run a crash left queued, running, paused or suspended."""
         with closing(open_db(self.db_path)) as db:
-            ids = [run_id for run_id in unfinished_runs(db) if run_state(db, run_id)["stand_id"] in self.stands]
+            ids = [run_id for run_id in unfinished_runs(db) if get_run(db, run_id)["stand_id"] in self.stands]
         resumed = []
         for run_id in ids:
             try:
@@ -214,6 +224,12 @@ class RunEngine:
         with self._lock:
             return [run_id for run_id, thread in self._threads.items() if thread.is_alive()]
 
+    def poll_idle_stand(self, stand_id: str) -> dict:
+        return self._idle_stands.poll(stand_id)
+
+    def identify_probe(self, stand_id: str) -> dict:
+        return self._idle_stands.identify_probe(stand_id)
+
     def shutdown(self, timeout_s: float = 10.0) -> None:
         """Stop the threads without ending their runs: they stay unfinished and resume on restart."""
         with self._lock:
@@ -229,7 +245,7 @@ class RunEngine:
     # ----- internals -----------------------------------------------------------------------------
     def _state(self, run_id: int) -> str:
         with closing(open_db(self.db_path)) as db:
-            return run_state(db, run_id)["state"]
+            return run_state(db, run_id)
 
     def _control(self, run_id: int) -> _Control:
         with self._lock:
@@ -252,17 +268,13 @@ class RunEngine:
             self._threads[run_id] = thread
         thread.start()
 
-    def _publish_state(self, db, run_id: int, state: str, reason: str | None = None, detail: dict | None = None):
-        append_event(db, run_id, "state", state, detail=detail or {}, reason=reason)
-        self.bus.publish({"type": "state", "run_id": run_id, "state": state, "reason": reason, **(detail or {})})
-
     def _execute(self, run_id: int, control: _Control, lock: RunLock) -> None:
         try:
             db = self._open_db_when_possible(run_id, control)
             if db is None:  # the engine stopped while the database could not be opened: resumes on restart
                 return
             with closing(db):
-                _RunExecution(self, db, run_id, control).run()
+                _RunExecution(db, run_id, control, self.stands, self.bus).run()
         except Exception:  # the run's own handler failed to record an outcome: keep a trace
             log.exception("run %s: the executor stopped unexpectedly", run_id)
         finally:
@@ -282,34 +294,43 @@ class RunEngine:
                     return None
                 delay = min(delay * 2, OPEN_RETRY_MAX_S)
 
-    def _stop_stand(self, db, run_id: int, stand_id: str, stand: Stand | None = None) -> None:
-        """Command the stand to stop: on the run's own connection, or on a new one if that is gone."""
-        binding = self.stands.get(stand_id)
-        try:
-            if stand is not None:
-                stand.stop()
-                return
-            if binding is not None:
-                fresh = binding.open_stand()
-                try:
-                    fresh.stop()
-                finally:
-                    fresh.close()
-        except Exception as error:  # noqa: BLE001 - cleanup must not hide the run's outcome
+
+def _stop_stand(db, run_id: int, stand_id: str, binding: StandBinding | None, stand: Stand | None = None) -> None:
+    """Command the stand to stop: on the run's own connection, or on a new one (from its binding) if that is gone."""
+    try:
+        if stand is not None:
+            stand.stop()
+            return
+        if binding is not None:
+            fresh = binding.open_stand()
             try:
-                append_event(db, run_id, "note", detail={"note": f"stop command to stand {stand_id} failed: {error}"})
-            except Exception:  # noqa: BLE001
-                log.exception("run %s: could not note the failed stop", run_id)
+                fresh.stop()
+            finally:
+                fresh.close()
+    except Exception as error:  # noqa: BLE001 - cleanup must not hide the run's outcome
+        try:
+            append_event(db, run_id, "note", detail={"note": f"stop command to stand {stand_id} failed: {error}"})
+        except Exception:  # noqa: BLE001
+            log.exception("run %s: could not note the failed stop", run_id)
 
 
 class _RunExecution:
-    """One thread's execution of one run; every decision reads the journal first."""
+    """One thread's execution of one run; every decision reads the journal first.
 
-    def __init__(self, engine: RunEngine, db, run_id: int, control: _Control):
-        self.engine = engine
+    Given what it needs (the connection, the operator's control, the stands' bindings, the bus) rather than
+    the engine; what it learns from the run's row (its stand, plan, options) is set when run() starts."""
+
+    def __init__(self, db, run_id: int, control: _Control, stands: dict[str, StandBinding], bus: EventBus):
         self.db = db
         self.run_id = run_id
         self.control = control
+        self.stands = stands
+        self.bus = bus
+        self.stand_id: str | None = None
+        self.probe_serial: str | None = None
+        self.options: RunOptions | None = None
+        self.plan: RunPlan | None = None
+        self.binding: StandBinding | None = None
         self.stand: Stand | None = None
         self.probe: Probe | None = None
         self.pose_seconds: list[float] = []
@@ -318,7 +339,7 @@ class _RunExecution:
         self.pose_started = time.monotonic()
 
     def run(self) -> None:
-        run = run_state(self.db, self.run_id)
+        run = get_run(self.db, self.run_id)
         if run["state"] in STANDLESS_STATES:
             return
         self.stand_id = run["stand_id"]
@@ -327,7 +348,7 @@ class _RunExecution:
         try:
             self.options = RunOptions.from_dict(run["options"])
             self.plan = RunPlan.make(run["sequence_name"], self.options, run["sequence_sha256"])
-            self.binding = self.engine.stands[self.stand_id]
+            self.binding = self.stands[self.stand_id]
             self.measured_s = measured_pose_seconds(self.db, self.run_id)
             self._checkpoint()
             self._write_when_possible(lambda: self._set_state(
@@ -346,7 +367,7 @@ class _RunExecution:
             self._end("failed", _reason(error))
         finally:
             if outcome not in ("completed", "shutdown"):
-                self.engine._stop_stand(self.db, self.run_id, self.stand_id, self.stand)
+                _stop_stand(self.db, self.run_id, self.stand_id, self.stands.get(self.stand_id), self.stand)
             self._close_devices()
 
     # --- the steps -------------------------------------------------------------------------------
@@ -355,7 +376,7 @@ class _RunExecution:
         count = self.plan.calibration_count
         self._measure_from(next_pose_index(self.db, self.run_id), count)
         flagged = outliers(fit_calibration(self.db, self.run_id, self.plan, self.options))
-        if self.options.remeasure_outliers and flagged:
+        if self.options.sequencer.remeasure_outliers and flagged:
             attempts = attempts_by_pose(self.db, self.run_id)
             again = sorted({o["pose_index"] for o in flagged if attempts.get(o["pose_index"], 1) == 1})
             for index in again:
@@ -367,7 +388,7 @@ class _RunExecution:
         self._checkpoint()
         result = finish_run(self.db, self.run_id, self.plan, self.options)
         state = "awaiting_release" if result.get("awaiting_release") else "completed"
-        self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": state, **result})
+        self.bus.publish({"type": "state", "run_id": self.run_id, "state": state, **result})
 
     def _measure_from(self, start: int, stop: int) -> None:
         for index in range(start, stop):
@@ -377,51 +398,49 @@ class _RunExecution:
     def _measure(self, planned: PlannedPose, attempt: int) -> None:
         pose = planned.pose
         options = self.options
+        knobs = options.sequencer
         started = self.pose_started = time.monotonic()
         self._publish_pose(planned, "moving")
         self.stand.move_to(pose.inclination_deg, pose.toolface_deg, pose.azimuth_deg)
         try:
-            with _publishing_readbacks(self.stand, lambda moving: self._publish_pose(planned, "moving", **{
-                    "stand_inclination_deg": moving.inclination_deg, "stand_toolface_deg": moving.toolface_deg,
-                    "stand_azimuth_deg": moving.azimuth_deg})):
-                state = self.stand.wait_in_position(options.move_timeout_s, options.position_tolerance_deg,
-                                                    options.scaled(options.dwell_s),
+            with _publishing_readbacks(self.stand, lambda moving: self._publish_pose(planned, "moving", **stand_readback(
+                    moving.inclination_deg, moving.toolface_deg, moving.azimuth_deg))):
+                state = self.stand.wait_in_position(knobs.move_timeout_s, knobs.position_tolerance_deg,
+                                                    options.scaled(knobs.dwell_s),
                                                     cancel=lambda: self.control.abort or self.control.shutdown)
         except WaitCancelled:
             self.control.raise_if_aborted()
             raise
         in_position = time.monotonic()
-        stand_angles = {"stand_inclination_deg": state.inclination_deg, "stand_toolface_deg": state.toolface_deg,
-                        "stand_azimuth_deg": state.azimuth_deg}
+        stand_angles = stand_readback(state.inclination_deg, state.toolface_deg, state.azimuth_deg)
         self._publish_pose(planned, "in_position", **stand_angles)
         sample = None
-        for settle_attempt in range(1, options.settle_attempts + 1):
+        for settle_attempt in range(1, knobs.settle_attempts + 1):
             self._checkpoint(pausable=False)
             sample = self._sample()
             if sample.stationary:
                 break
             self._publish_pose(planned, "settling", spread_g=sample.spread_g, drift_g=sample.drift_g)
-            self.control.wait(options.scaled(options.settle_wait_s))
+            self.control.wait(options.scaled(knobs.settle_wait_s))
         else:
             raise ProbeNotSettled(
                 self.probe.name,
                 f"never settled at position {pose.position} ({pose.inclination_deg:g}°, {pose.toolface_deg:g}°): "
-                f"{options.settle_attempts} samples, last spread {sample.spread_g * 1e6:.0f} µg and drift "
+                f"{knobs.settle_attempts} samples, last spread {sample.spread_g * 1e6:.0f} µg and drift "
                 f"{sample.drift_g * 1e6:.0f} µg; check that the probe is clamped and the stand is not vibrating",
             )
         sampled = time.monotonic()
-        reading = _reading(planned, attempt, sample, stand_angles, settle_attempt)
-        reading["timing_s"] = {"move_and_wait": in_position - started, "settle_and_sample": sampled - in_position}
+        reading = _reading(planned, attempt, sample, stand_angles, settle_attempt,
+                           {"move_and_wait": in_position - started, "settle_and_sample": sampled - in_position})
         record_reading(self.db, self.run_id, planned.index, attempt, reading)
         committed = time.monotonic()
         self.pose_seconds.append(committed - started)
         if attempt == 1:
             self.measured_s[planned.index] = sampled - started
-        self.engine.bus.publish({"type": "timing", "run_id": self.run_id, "pose_index": planned.index,
-                                 "move_and_wait_s": in_position - started, "settle_and_sample_s": sampled - in_position,
-                                 "commit_s": committed - sampled})
-        self._publish_pose(planned, "committed", attempt=attempt, **stand_angles,
-                           **{k: reading[k] for k in ("ax", "ay", "az", "ax_std", "ay_std", "az_std")})
+        self.bus.publish({"type": "timing", "run_id": self.run_id, "pose_index": planned.index,
+                          "move_and_wait_s": in_position - started, "settle_and_sample_s": sampled - in_position,
+                          "commit_s": committed - sampled})
+        self._publish_pose(planned, "committed", attempt=attempt, **reading.values(LIVE_FIELDS))
 
     def _sample(self) -> ProbeSample:
         """One sample of a pose: samples_per_pose readings, or with adaptive sampling until the standard error
@@ -434,17 +453,18 @@ class _RunExecution:
         readings it still needs. The stationarity verdict is the probe's own rule over all the readings, so
         settle detection is what it was."""
         options = self.options
-        if not options.adaptive_sampling:
-            return self.probe.sample(options.samples_per_pose)
-        target = options.sampling_target_g * options.g0
-        first = options.samples_min if self.noise_estimate is None else adaptive_count(options, self.noise_estimate)
+        knobs = options.sequencer
+        if not knobs.adaptive_sampling:
+            return self.probe.sample(knobs.samples_per_pose)
+        target = knobs.sampling_target_g * options.calibration.g0
+        first = knobs.samples_min if self.noise_estimate is None else adaptive_count(options, self.noise_estimate)
         sample = self.probe.sample(first)
-        for _ in range(options.samples_max):  # each round adds at least one reading: bounded
+        for _ in range(knobs.samples_max):  # each round adds at least one reading: bounded
             count = len(sample.raw)
             noise = _pooled_std(sample)
-            if count >= options.samples_max or noise / math.sqrt(max(count, 1)) <= target:
+            if count >= knobs.samples_max or noise / math.sqrt(max(count, 1)) <= target:
                 break
-            more = min(options.samples_max - count, max(1, adaptive_count(options, noise) - count))
+            more = min(knobs.samples_max - count, max(1, adaptive_count(options, noise) - count))
             sample = _merged(sample, self.probe.sample(more), self.probe)
         self.noise_estimate = _pooled_std(sample)
         return sample
@@ -485,7 +505,7 @@ class _RunExecution:
     def _suspend(self, reason: str) -> None:
         suspended_at = utc_now()
         journaled = self._try_set_state("suspended", reason)
-        delay = self.options.retry_interval_s
+        delay = self.options.sequencer.retry_interval_s
         while True:
             self.control.wait(self.options.scaled(delay))
             self.control.raise_if_aborted()
@@ -504,9 +524,9 @@ class _RunExecution:
                 return
             except TRANSIENT_ERRORS as error:
                 self._close_devices()
-                delay = min(delay * 2, self.options.retry_interval_max_s)
-                self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error),
-                                         "retry_in_s": self.options.scaled(delay)})
+                delay = min(delay * 2, self.options.sequencer.retry_interval_max_s)
+                self.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error),
+                                  "retry_in_s": self.options.scaled(delay)})
 
     def _try_set_state(self, state: str, reason: str) -> bool:
         """Journal a state if the database takes it; else publish it live only. True if journaled."""
@@ -514,7 +534,7 @@ class _RunExecution:
             self._set_state(state, reason=reason)
             return True
         except sqlite3.OperationalError as error:  # the database itself is the fault: say so live
-            self.engine.bus.publish({"type": "state", "run_id": self.run_id, "state": state,
+            self.bus.publish({"type": "state", "run_id": self.run_id, "state": state,
                                      "reason": f"{reason} (not journaled yet: {error})"})
             return False
 
@@ -524,18 +544,18 @@ class _RunExecution:
         An engine shutdown gives up (the run stays unfinished and resumes on restart); an abort does too
         when ``abortable`` (the aborted state is then written the same way).
         """
-        delay = self.options.retry_interval_s
+        delay = self.options.sequencer.retry_interval_s
         while True:
             try:
                 return write()
             except sqlite3.OperationalError as error:
-                self.engine.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error)})
+                self.bus.publish({"type": "retry", "run_id": self.run_id, "reason": _reason(error)})
                 self.control.wait(self.options.scaled(delay))
                 if self.control.shutdown:
                     raise _Shutdown() from None
                 if abortable:
                     self.control.raise_if_aborted()
-                delay = min(delay * 2, self.options.retry_interval_max_s)
+                delay = min(delay * 2, self.options.sequencer.retry_interval_max_s)
 
     def _open_devices(self) -> None:
         if self.stand is None:
@@ -560,7 +580,8 @@ class _RunExecution:
         self.stand = self.probe = None
 
     def _set_state(self, state: str, reason: str | None = None, detail: dict | None = None) -> None:
-        self.engine._publish_state(self.db, self.run_id, state, reason, detail)
+        append_event(self.db, self.run_id, "state", state, detail=detail or {}, reason=reason)
+        self.bus.publish({"type": "state", "run_id": self.run_id, "state": state, "reason": reason, **(detail or {})})
 
     def _end(self, state: str, reason: str) -> None:
         try:
@@ -574,7 +595,7 @@ class _RunExecution:
         done = planned.index
         remaining = len(self.plan.poses) - done
         average = sum(self.pose_seconds) / len(self.pose_seconds) if self.pose_seconds else None
-        self.engine.bus.publish({
+        self.bus.publish({
             "type": "pose", "run_id": self.run_id, "stand_id": self.stand_id, "stage": stage,
             "pose_index": planned.index, "position": planned.pose.position, "phase": planned.phase,
             "inclination_deg": planned.pose.inclination_deg, "toolface_deg": planned.pose.toolface_deg,
@@ -621,12 +642,14 @@ class WrongProbe(DeviceError):
     """The probe on the stand is not the one the run is for."""
 
 
-class _Shutdown(Exception):
-    pass
+class _Shutdown(RigError):
+    """The engine stops: the run stays unfinished, to resume on restart."""
+    error_kind = ErrorKind.STOPPED
 
 
-class RepeatedFault(RuntimeError):
+class RepeatedFault(RigError, RuntimeError):
     """A device fault came back unchanged MAX_SAME_SUSPENSIONS times in a row: the run fails instead of cycling."""
+    error_kind = ErrorKind.DEVICE
 
 
 _NUMBERS = re.compile(r"[-+]?\d+(?:\.\d+)?")
@@ -643,29 +666,19 @@ def _merged(first: ProbeSample, more: ProbeSample, probe: Probe) -> ProbeSample:
                      getattr(probe, "drift_limit_g", DRIFT_LIMIT_G))
 
 
-def _reading(planned: PlannedPose, attempt: int, sample, stand_angles: dict, settle_attempts: int) -> dict:
+def _reading(planned: PlannedPose, attempt: int, sample: ProbeSample, stand_angles: dict, settle_attempts: int,
+             timing_s: dict) -> PoseReading:
+    """The pose's reading: the means of the channels the probe has, the accelerometer's spreads."""
     channels = sample.channels
-    reading = {
-        "position": planned.pose.position,
-        "inclination_deg": planned.pose.inclination_deg,
-        "toolface_deg": planned.pose.toolface_deg,
-        "azimuth_deg": planned.pose.azimuth_deg,
-        **stand_angles,
-        "ax": channels["ax"].mean, "ay": channels["ay"].mean, "az": channels["az"].mean,
-        "ax_std": channels["ax"].std, "ay_std": channels["ay"].std, "az_std": channels["az"].std,
-        "count": channels["ax"].count,
-        "rejected_count": sum(sample.rejected.values()),
-        "raw_samples": sample.raw,
-        "phase": planned.phase,
-        "rejected": dict(sample.rejected),
-        "settle_attempts": settle_attempts,
-        "spread_g": sample.spread_g,
-        "drift_g": sample.drift_g,
-    }
-    for name in ("bx", "by", "bz", "temperature_c"):
-        if name in channels:
-            reading[name] = channels[name].mean
-    return reading
+    pose = planned.pose
+    return PoseReading(
+        pose_index=planned.index, attempt=attempt, position=pose.position, inclination_deg=pose.inclination_deg,
+        toolface_deg=pose.toolface_deg, azimuth_deg=pose.azimuth_deg, **stand_angles,
+        **{name: channels[name].mean for name in CHANNELS if name in channels},
+        **{std: channels[name].std for name, std in zip(ACCELEROMETER, ACCELEROMETER_STD)},
+        count=channels[ACCELEROMETER[0]].count, rejected_count=sum(sample.rejected.values()), raw_samples=sample.raw,
+        phase=planned.phase, extra={"rejected": dict(sample.rejected), "settle_attempts": settle_attempts,
+                                    "spread_g": sample.spread_g, "drift_g": sample.drift_g, "timing_s": timing_s})
 
 
 def _reason(error: BaseException) -> str:

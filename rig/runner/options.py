@@ -1,106 +1,67 @@
-"""What a run may be told: every knob of the sequencer, with units in the names and stated defaults.
+"""What a run may be told: three kinds of option, three types, composed here.
 
-Options are stored with the run (runs.options, JSON), so a resumed run behaves exactly as it
-started, and the certificate can state them.
+- the calibration's (rig.calibration.procedure.CalibrationOptions: model, G0, outlier rule, field reference,
+  decision rule), what the fit, the verification and the decision are told;
+- the sequencer's knobs (rig.plans.sequencer_options.SequencerOptions: verification, samples, dwell, settling,
+  timeouts, retries, adaptive sampling, release), what a procedure fixes besides;
+- the line's (LineOptions: the simulated line's clock and the probe's model), set by the station or the
+  simulator, never by a procedure.
+
+Options are stored with the run (runs.options, JSON, one flat object of all three kinds' names), so a
+resumed run behaves exactly as it started, and the certificate can state them.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, field, fields
 
-from rig.calibration.models import DEFAULT_MODEL, get_model
-from rig.calibration.solver import DEFAULT_OUTLIER_THRESHOLD
+from rig.calibration.procedure import CalibrationOptions
+from rig.errors import InvalidInput
+from rig.plans.sequencer_options import SequencerOptions, calibration_and_sequencer, fixable_names
+
+
+@dataclass(frozen=True)
+class LineOptions:
+    """The line's own: what a station or the simulator sets, never a procedure."""
+
+    time_scale: float = 1.0  # divides the runner's own waits (settle, retry): for simulated stands
+    probe_model: str = ""
+
+    def __post_init__(self):
+        if not self.time_scale > 0:
+            raise InvalidInput(f"option time_scale must be positive, not {self.time_scale!r}")
+
+    @classmethod
+    def names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
 
 
 @dataclass(frozen=True)
 class RunOptions:
-    model: str = DEFAULT_MODEL
-    verification: str | tuple[str, ...] = "verify-production"  # verification sequence(s); "" or () for none
-    qualification: bool = False  # True: verify over the Fig. 4 sweeps (verify-fig4a + verify-fig4b)
-    samples_per_pose: int = 64
-    g0: float = 1.0
-    max_inclination_error_deg: float = 0.2  # the decision rule, per product
-    max_toolface_error_deg: float = 0.2
-    outlier_threshold: float = DEFAULT_OUTLIER_THRESHOLD
-    remeasure_outliers: bool = True
-    move_timeout_s: float = 120.0
-    position_tolerance_deg: float = 0.01
-    dwell_s: float = 0.2
-    settle_attempts: int = 10  # samples taken before a pose fails as "never settled"
-    settle_wait_s: float = 0.5  # pause between two settle attempts
-    retry_interval_s: float = 1.0  # while suspended: first wait before asking the devices again
-    retry_interval_max_s: float = 10.0
-    time_scale: float = 1.0  # divides the runner's own waits (settle, retry): for simulated stands
-    probe_model: str = ""
-    field_nT: float | None = None  # the site's total field: with dip_deg, the magnetometer is calibrated too
-    dip_deg: float | None = None
-    max_azimuth_error_deg: float = 0.3  # the decision rule's azimuth limit, with a magnetometer
-    release: str = "automatic"  # "automatic": the decision rule signs; "qa": the run awaits a QA user's release
+    calibration: CalibrationOptions = field(default_factory=CalibrationOptions)
+    sequencer: SequencerOptions = field(default_factory=SequencerOptions)
+    line: LineOptions = field(default_factory=LineOptions)
 
-    # --- adaptive sampling (throughput): a pose's sampling ends when the standard error of its mean reaches
-    # sampling_target_g (in units of G0; a third of an SCA100T class probe's 300 µg sample noise, a fifth of the
-    # 0.02° stand pose error's 350 µg), taking at least samples_min and at most samples_max readings;
-    # samples_per_pose is used when it is off
-    adaptive_sampling: bool = False
-    sampling_target_g: float = 100e-6
-    samples_min: int = 12
-    samples_max: int = 64
-
-    def __post_init__(self):
-        get_model(self.model)
-        _check_adaptive_sampling(self)
-        if isinstance(self.verification, list):  # JSON gives a list back: keep the options hashable and equal
-            object.__setattr__(self, "verification", tuple(self.verification))
-        if not isinstance(self.verification, (str, tuple)) or \
-                not all(isinstance(name, str) for name in (self.verification if isinstance(self.verification, tuple)
-                                                           else [self.verification])):
-            raise ValueError("verification must be a verification sequence name or a list of them")
-        if self.release not in ("automatic", "qa"):
-            raise ValueError(f"release must be 'automatic' or 'qa', not {self.release!r}")
-        if self.samples_per_pose < 2:
-            raise ValueError("samples_per_pose must be at least 2 (the spread needs two samples)")
-        for name in ("move_timeout_s", "time_scale", "g0", "max_inclination_error_deg", "max_toolface_error_deg"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"option {name} must be positive, not {getattr(self, name)!r}")
-        if self.settle_attempts < 1:
-            raise ValueError("settle_attempts must be at least 1")
-        if (self.field_nT is None) != (self.dip_deg is None):
-            raise ValueError("give both field_nT and dip_deg (the site's field reference), or neither")
-
-    @property
-    def calibrates_magnetometer(self) -> bool:
-        return self.field_nT is not None
+    @classmethod
+    def option_names(cls) -> list[str]:
+        """Every name a run's options object may hold: the calibration's, the sequencer's and the line's."""
+        return [*fixable_names(), *LineOptions.names()]
 
     @classmethod
     def from_dict(cls, data: dict | None) -> "RunOptions":
         data = dict(data or {})
-        known = {f.name for f in fields(cls)}
+        known = set(cls.option_names())
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ValueError(f"unknown run option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        return cls(**data)
+            raise InvalidInput(f"unknown run option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        line = {name: data.pop(name) for name in LineOptions.names() if name in data}
+        calibration, sequencer = calibration_and_sequencer(data)
+        return cls(calibration=calibration, sequencer=sequencer, line=LineOptions(**line))
 
     def to_dict(self) -> dict:
-        data = asdict(self)
-        if isinstance(self.verification, tuple):
-            data["verification"] = list(self.verification)
-        return data
-
-    def verification_sequences(self) -> list[str]:
-        if self.qualification:
-            return ["verify-fig4a", "verify-fig4b"]
-        if isinstance(self.verification, tuple):
-            return list(self.verification)
-        return [self.verification] if self.verification else []
+        return {**self.calibration.to_dict(), **self.sequencer.to_dict(),
+                **{name: getattr(self.line, name) for name in LineOptions.names()}}
 
     def scaled(self, seconds: float) -> float:
-        return seconds / self.time_scale
-
-
-def _check_adaptive_sampling(options: RunOptions) -> None:
-    """The adaptive-sampling options make sense together (a floor of at least 6: spread and drift need thirds)."""
-    if not options.sampling_target_g > 0:
-        raise ValueError(f"option sampling_target_g must be a positive number of g, not {options.sampling_target_g!r}")
-    if not 6 <= options.samples_min <= options.samples_max:
-        raise ValueError(f"options samples_min ({options.samples_min!r}) and samples_max ({options.samples_max!r}) "
-                         "need 6 <= samples_min <= samples_max")
+        """One of the runner's own waits on this line's clock."""
+        return seconds / self.line.time_scale

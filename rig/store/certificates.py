@@ -16,7 +16,8 @@ from datetime import date, timedelta
 
 import sqlite_utils
 
-from rig.store import _json
+from rig import json_values
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import CertificateConflict, NotFound
 
@@ -27,11 +28,11 @@ _CODE_PATTERN = re.compile(r"^[A-Z0-9]{2,10}$")
 def store_solution(db: sqlite_utils.Database, run_id, solution: dict) -> int:
     """Keep a fit (Solution.to_dict(), the coefficient file) for a run; returns its id."""
     if not isinstance(solution, dict) or "coefficients" not in solution:
-        raise ValueError("store_solution wants Solution.to_dict() (a dict with 'model' and 'coefficients')")
+        raise InvalidInput("store_solution wants Solution.to_dict() (a dict with 'model' and 'coefficients')")
     with write_transaction(db):
         return db.execute(
             "INSERT INTO solutions (run_id, model, coefficients, created_at) VALUES (?, ?, ?, ?)",
-            [int(run_id), solution.get("model"), _json.dumps(solution), utc_now()],
+            [int(run_id), solution.get("model"), json_values.dumps(solution), utc_now()],
         ).lastrowid
 
 
@@ -45,14 +46,14 @@ def latest_solution(db: sqlite_utils.Database, run_id) -> dict | None:
 def next_certificate_number(db: sqlite_utils.Database, year: int | None, prefix: str) -> str:
     """The next free number of the year for the laboratory code ``prefix``, e.g. STL-2026-000123.
 
-    The code is the laboratory's (rig.certificates.laboratory: set, or derived from the installation's
+    The code is the laboratory's (rig.runner.laboratory: set, or derived from the installation's
     first key id), so two installations do not count in the same series.
 
     Call it inside write_transaction(db) together with store_certificate, so that no other writer can
     take the same number between the two (the UNIQUE constraint is the backstop).
     """
     if not isinstance(prefix, str) or not _CODE_PATTERN.match(prefix):
-        raise ValueError(f"the laboratory code {prefix!r:.40} must be 2 to 10 capital letters and digits")
+        raise InvalidInput(f"the laboratory code {prefix!r:.40} must be 2 to 10 capital letters and digits")
     year = year or date.today().year
     like = f"{prefix}-{year:04d}-%"
     highest = 0
@@ -71,7 +72,7 @@ def store_certificate(db: sqlite_utils.Database, certificate: dict) -> int:
     number is taken or the predecessor is already superseded or does not exist.
     """
     if "signature" not in certificate:
-        raise ValueError("the certificate is not signed; sign it (rig.certificates.signing.sign) before storing")
+        raise InvalidInput("the certificate is not signed; sign it (rig.certificates.signing.sign) before storing")
     body = {k: v for k, v in certificate.items() if k != "signature"}
     supersedes = body.get("supersedes") or None
     supersedes_id = supersedes.get("id") if isinstance(supersedes, dict) else supersedes
@@ -120,7 +121,8 @@ def _certificate_id(db, id_or_number) -> int:
     else:
         row = db.execute("SELECT id FROM certificates WHERE number = ?", [str(id_or_number)]).fetchone()
     if row is None:
-        raise NotFound(f"no certificate {id_or_number!r}; search with find_certificates (`rig certificates list`)")
+        raise NotFound(f"no certificate {id_or_number!r}; search with find_certificates (`rig certificates list`)",
+                       code="certificate_not_found", certificate_id=id_or_number)
     return row[0]
 
 
@@ -198,9 +200,9 @@ def chain_numbers(db: sqlite_utils.Database, status: dict) -> dict:
 def revoke_certificate(db: sqlite_utils.Database, id_or_number, by: str, reason: str) -> int:
     """Record a revocation (a row; the certificate stays as issued); returns the revocation id."""
     if not reason or not reason.strip():
-        raise ValueError("a revocation needs a reason; say why the certificate is withdrawn")
+        raise InvalidInput("a revocation needs a reason; say why the certificate is withdrawn")
     if not by or not str(by).strip():
-        raise ValueError("a revocation needs the name of who revokes it")
+        raise InvalidInput("a revocation needs the name of who revokes it")
     with write_transaction(db):
         cert_id = _certificate_id(db, id_or_number)
         try:

@@ -17,28 +17,22 @@ from datetime import date
 import sqlite_utils
 
 from rig import __version__
-from rig.store import _json
+from rig import json_values
+from rig.calibration.readings import JOURNAL_FIELDS, JSON_COLUMNS, PoseReading
+from rig.errors import InvalidInput
 from rig.store.connection import utc_now, write_transaction
 from rig.store.errors import (DuplicateReading, NotFound, RunFinished, StandBusy,
                               StandCalibrationOverdue)
-from rig.store.schema import ACTIVE_STATES, RUN_STATES, TERMINAL_STATES
+from rig.store.run_states import ACTIVE_STATES, RUN_STATES, TERMINAL_STATES, check_next_state
 from rig.store.stands import ensure_probe, get_stand
-
-#: Columns of pose_readings that a reading dict may set; other keys go into its `extra` JSON.
-READING_COLUMNS = (
-    "position", "inclination_deg", "toolface_deg", "azimuth_deg",
-    "stand_inclination_deg", "stand_toolface_deg", "stand_azimuth_deg",
-    "ax", "ay", "az", "ax_std", "ay_std", "az_std", "bx", "by", "bz",
-    "count", "rejected_count", "raw_samples", "temperature_c", "at",
-)
-REQUIRED_READING_KEYS = ("inclination_deg", "toolface_deg", "ax", "ay", "az")
 
 
 def _run_id(run_id) -> int:
     try:
         return int(run_id)
     except (TypeError, ValueError):
-        raise NotFound(f"run id {run_id!r} is not a number; `rig runs list` shows the ids") from None
+        raise NotFound(f"run id {run_id!r} is not a number; `rig runs list` shows the ids", code="run_not_found",
+                       run_id=repr(run_id)) from None
 
 
 def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequence_name: str,
@@ -57,7 +51,7 @@ def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequ
     """
     today = today or date.today()
     if not operator or not str(operator).strip():
-        raise ValueError("the operator is empty; give the name of the person running the calibration")
+        raise InvalidInput("the operator is empty; give the name of the person running the calibration")
     with write_transaction(db):
         stand = get_stand(db, stand_id)
         due = stand.get("reference_due_date")
@@ -73,9 +67,9 @@ def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequ
             "poses_total, software_version, created_at, options, procedure_name, procedure_version, "
             "procedure_sha256, procedure_overrides, operator_user) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             [stand_id, str(probe_serial).strip(), sequence_name, sequence_sha256, model, operator,
-             poses_total, __version__, now, _json.dumps(options or {}),
+             poses_total, __version__, now, json_values.dumps(options or {}),
              (procedure or {}).get("name"), (procedure or {}).get("version"), (procedure or {}).get("sha256"),
-             None if procedure is None else _json.dumps(procedure.get("overrides") or {}), operator_user],
+             None if procedure is None else json_values.dumps(procedure.get("overrides") or {}), operator_user],
         )
         run_id = cursor.lastrowid
         try:
@@ -91,7 +85,7 @@ def create_run(db: sqlite_utils.Database, stand_id: str, probe_serial: str, sequ
 def _insert_event(db, run_id: int, kind: str, state, reason, pose_index, detail) -> int:
     cursor = db.execute(
         "INSERT INTO run_events (run_id, at, kind, state, reason, pose_index, detail) VALUES (?, ?, ?, ?, ?, ?, ?)",
-        [run_id, utc_now(), kind, state, reason, pose_index, _json.dumps(detail or {})],
+        [run_id, utc_now(), kind, state, reason, pose_index, json_values.dumps(detail or {})],
     )
     return cursor.lastrowid
 
@@ -102,51 +96,54 @@ def append_event(db: sqlite_utils.Database, run_id, kind: str, state: str | None
 
     A reason may be given as ``reason=`` or as detail["reason"]. A terminal state (aborted, failed,
     completed) releases the stand (trigger run_events_release_lease). No state change is accepted
-    after a terminal state: raises RunFinished.
+    after a terminal state: raises RunFinished; nor one the table of run states (run_states.NEXT_STATES)
+    does not allow after the current state: raises InvalidTransition.
     """
     run_id = _run_id(run_id)
     if kind == "state":
         if state not in RUN_STATES:
-            raise ValueError(f"state {state!r} is not one of {', '.join(RUN_STATES)}")
+            raise InvalidInput(f"state {state!r} is not one of {', '.join(RUN_STATES)}")
     elif state is not None:
-        raise ValueError(f"only kind 'state' events carry a state; this is a {kind!r} event")
+        raise InvalidInput(f"only kind 'state' events carry a state; this is a {kind!r} event")
     if reason is None and detail and isinstance(detail.get("reason"), str):
         reason = detail["reason"]
     with write_transaction(db):
-        current = _current_state(db, run_id)
+        current = run_state(db, run_id)
         if kind == "state" and current in TERMINAL_STATES:
             raise RunFinished(f"run {run_id} is already {current}; it takes no further state changes")
+        if kind == "state":
+            check_next_state(run_id, current, state)
         return _insert_event(db, run_id, kind, state, reason, pose_index, detail)
 
 
-def _current_state(db, run_id: int) -> str:
+def run_state(db: sqlite_utils.Database, run_id) -> str:
+    """The run's state: its journal's last state event (view run_status). NotFound for an unknown run."""
+    run_id = _run_id(run_id)
     row = db.execute("SELECT state FROM run_status WHERE run_id = ?", [run_id]).fetchone()
     if row is None:
-        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs")
+        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs", code="run_not_found", run_id=run_id)
     return row[0]
 
 
-def run_state(db: sqlite_utils.Database, run_id) -> dict:
-    """The run with its derived state: state, reason, state_at, poses_done, poses_total, holds_stand..."""
+def get_run(db: sqlite_utils.Database, run_id) -> dict:
+    """The run's row with its derived state: state, reason, state_at, poses_done, poses_total, holds_stand..."""
     run_id = _run_id(run_id)
     rows = list(db.query(
         "SELECT s.*, r.sequence_sha256, r.options, r.software_version, r.procedure_sha256, r.procedure_overrides "
         "FROM run_status s "
         "JOIN runs r ON r.id = s.run_id WHERE s.run_id = ?", [run_id]))
     if not rows:
-        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs")
+        raise NotFound(f"no run {run_id}; `rig runs list` shows the runs", code="run_not_found", run_id=run_id)
     row = rows[0]
-    row["options"] = _json.loads(row["options"], {})
+    row["options"] = json_values.loads(row["options"], {})
     overrides = row.pop("procedure_overrides")
     row["procedure"] = None if row["procedure_name"] is None else {
         "name": row["procedure_name"], "version": row["procedure_version"], "sha256": row["procedure_sha256"],
-        "overrides": _json.loads(overrides, {})}
+        "overrides": json_values.loads(overrides, {})}
     row["holds_stand"] = bool(row["holds_stand"])
     row["id"] = row["run_id"]
     return row
 
-
-get_run = run_state
 
 
 def run_events(db: sqlite_utils.Database, run_id, after_id: int = 0, kind: str | None = None) -> list[dict]:
@@ -158,37 +155,30 @@ def run_events(db: sqlite_utils.Database, run_id, after_id: int = 0, kind: str |
         params.append(kind)
     rows = list(db.query(sql + " ORDER BY id", params))
     for row in rows:
-        row["detail"] = _json.loads(row["detail"], {})
+        row["detail"] = json_values.loads(row["detail"], {})
     return rows
 
 
-def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: int, reading: dict) -> int:
+def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: int,
+                   reading: PoseReading | dict) -> int:
     """Commit one pose's reading and its 'pose' journal event in one transaction; returns the reading id.
 
-    ``reading`` needs inclination_deg, toolface_deg, ax, ay, az; see READING_COLUMNS for the rest
-    (other keys are kept in the row's `extra` JSON). Raises DuplicateReading if (run, pose, attempt)
-    is already committed and RunFinished for a finished run.
+    ``reading``: a PoseReading, or a dict of its fields (PoseReading.from_row: keys that are no field are
+    kept in the row's `extra` JSON); pose_index and attempt are these arguments'. Raises DuplicateReading if
+    (run, pose, attempt) is already committed and RunFinished for a finished run.
     """
     run_id = _run_id(run_id)
-    missing = [key for key in REQUIRED_READING_KEYS if reading.get(key) is None]
-    if missing:
-        raise ValueError(f"the reading of pose {pose_index} lacks {', '.join(missing)}")
-    row = {key: reading[key] for key in READING_COLUMNS if key in reading}
-    row["raw_samples"] = _json.dumps(row["raw_samples"]) if row.get("raw_samples") is not None else None
-    row["extra"] = _json.dumps({k: v for k, v in reading.items() if k not in READING_COLUMNS})
-    row.setdefault("at", utc_now())
-    row["rejected_count"] = int(row.get("rejected_count") or 0)
-    row.update(run_id=run_id, pose_index=int(pose_index), attempt=int(attempt))
-    for key in ("position", "count"):
-        if row.get(key) is not None:
-            row[key] = int(row[key])
-    for key, value in list(row.items()):
-        if key not in ("raw_samples", "extra", "at") and hasattr(value, "item"):
-            row[key] = value.item()  # numpy scalars into Python numbers
+    if not isinstance(reading, PoseReading):
+        reading = PoseReading.from_row({**reading, "pose_index": pose_index})
+    row = {**reading.to_row(), "run_id": run_id, "pose_index": int(pose_index), "attempt": int(attempt)}
+    for name in JSON_COLUMNS:
+        row[name] = None if row[name] is None else json_values.dumps(row[name])
+    if row["at"] is None:
+        row["at"] = utc_now()
     columns = ", ".join(row)
     placeholders = ", ".join("?" for _ in row)
     with write_transaction(db):
-        current = _current_state(db, run_id)
+        current = run_state(db, run_id)
         if current in TERMINAL_STATES:
             raise RunFinished(f"run {run_id} is {current}; it takes no more readings")
         try:
@@ -202,16 +192,14 @@ def record_reading(db: sqlite_utils.Database, run_id, pose_index: int, attempt: 
                 ) from None
             raise
         _insert_event(db, run_id, "pose", None, None, int(pose_index), {
-            "attempt": int(attempt), "reading_id": reading_id, "position": row.get("position"),
-            "inclination_deg": row["inclination_deg"], "toolface_deg": row["toolface_deg"],
-            "ax": row["ax"], "ay": row["ay"], "az": row["az"],
+            "attempt": int(attempt), "reading_id": reading_id, **{name: row[name] for name in JOURNAL_FIELDS},
         })
     return reading_id
 
 
 def _decode_reading(row: dict) -> dict:
-    row["raw_samples"] = _json.loads(row.get("raw_samples"))
-    row["extra"] = _json.loads(row.get("extra"), {})
+    row["raw_samples"] = json_values.loads(row.get("raw_samples"))
+    row["extra"] = json_values.loads(row.get("extra"), {})
     return row
 
 
@@ -220,10 +208,6 @@ def committed_readings(db: sqlite_utils.Database, run_id) -> list[dict]:
     rows = db.query("SELECT * FROM committed_pose_readings WHERE run_id = ? ORDER BY pose_index",
                     [_run_id(run_id)])
     return [_decode_reading(row) for row in rows]
-
-
-#: pose_readings' JSON columns; every other column is a plain number or name.
-JSON_COLUMNS = ("raw_samples", "extra")
 
 
 def _value_columns(db: sqlite_utils.Database) -> str:
@@ -268,17 +252,6 @@ def next_pose_index(db: sqlite_utils.Database, run_id) -> int:
     while index in done:
         index += 1
     return index
-
-
-def release_stand(db: sqlite_utils.Database, run_id) -> bool:
-    """Give up the run's stand lease (idempotent); True if it held one.
-
-    A terminal state event releases the lease by itself; call this only to free a stand without
-    ending the run (there is no such case in normal operation) or to be explicit in cleanup.
-    """
-    with write_transaction(db):
-        cursor = db.execute("DELETE FROM stand_leases WHERE run_id = ?", [_run_id(run_id)])
-    return cursor.rowcount > 0
 
 
 def unfinished_runs(db: sqlite_utils.Database) -> list[int]:

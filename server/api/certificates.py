@@ -16,30 +16,30 @@ from fastapi.responses import JSONResponse, PlainTextResponse, Response
 from starlette.concurrency import run_in_threadpool
 
 from rig.certificates import signing
+from rig.certificates.content import CertificateContentError
 from rig.certificates.firmware import certificate_coefficient_file
-from rig.certificates.issue import reissue_certificate, trusted_keys_for
-from rig.certificates.pdf import pdf_stamp, render_pdf
+from rig.certificates.pdf import pdf_stamp
 from rig.certificates.render import to_json
+from rig.errors import InvalidInput
+from rig.runner.certificate_files import render_pdf
+from rig.runner.certify import reissue_certificate, trusted_keys_for
 from rig.store import (chain_numbers, find_certificates, get_certificate, list_stands, revoke_certificate,
                        stored_certificate)
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.downloads import content_disposition
-from server.errors import declared
+from server.errors import ApiError, declared
 from server.models import (CertificateDetail, CertificateSummary, FileVerification, Reason, Reissued, Revoked,
                            Verification)
 from server.permissions import CERTIFY, EXPORT, READ
 
 router = APIRouter(tags=["certificates"])
 
-CERTIFICATE_ID = "a certificate's id, or its number (RIG-2026-000001)"
-
-
 def _checked_id(certificate_id: str) -> str:
     """The id or number as given; ids SQLite cannot hold (too large, non-ASCII digits) answered as 404."""
     ascii_number = re.fullmatch(r"[0-9]+", certificate_id) is not None
     if (ascii_number and int(certificate_id) >= 2**63) or (certificate_id.isdigit() and not ascii_number):
-        raise HTTPException(404, f"no certificate {certificate_id!r}; GET /api/certificates searches them")
+        raise ApiError(404, "certificate_not_found", certificate_id=certificate_id)
     return certificate_id
 
 
@@ -54,7 +54,7 @@ def _iso_date(value: str | None, name: str) -> str | None:
     try:
         return dt.date.fromisoformat(value).isoformat()
     except ValueError:
-        raise HTTPException(422, f"{name} {value!r} is not a date; write it as YYYY-MM-DD") from None
+        raise ApiError(422, "date_invalid", name=name) from None
 
 
 def date_range(date_from: str | None, date_to: str | None) -> tuple[str | None, str | None]:
@@ -201,7 +201,7 @@ def reissue(certificate_id: str, body: Reason, request: Request,
                                      "can be reissued (reissue the newest of its chain)")
         try:
             issued = reissue_certificate(db, old["id"], body.reason, principal.name)
-        except ValueError as error:
+        except (CertificateContentError, InvalidInput) as error:  # the facts cannot make a certificate (not a bug)
             raise HTTPException(422, str(error)) from None
         record(db, principal, "certificate.reissue", old["number"], new_number=issued["number"],
                new_id=issued["id"], reason=body.reason)
@@ -214,10 +214,7 @@ def revoke(certificate_id: str, body: Reason, request: Request,
            principal: Principal = Depends(require(CERTIFY))) -> dict:
     with request_db(request) as db:
         old = fetch(db, certificate_id)
-        try:
-            revocation_id = revoke_certificate(db, old["id"], principal.name, body.reason)
-        except ValueError as error:
-            raise HTTPException(422, str(error)) from None
+        revocation_id = revoke_certificate(db, old["id"], principal.name, body.reason)  # no reason: InvalidInput (422)
         record(db, principal, "certificate.revoke", old["number"], reason=body.reason)
     return {"id": old["id"], "revocation_id": revocation_id, "status": "revoked"}
 

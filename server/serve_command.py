@@ -1,10 +1,11 @@
 """`rig serve`: the web service (REST API, live events, the browser UI) on uvicorn.
 
-Users and tokens are managed by rig.cli.user_commands. The options that matter behind a reverse
-proxy are --forwarded-allow-ips (whose X-Forwarded-For / X-Forwarded-Proto to believe; by default
-nobody's, so the audit log and the sign-in limit see the real peer) and --secure-cookies (the
-session cookie only over HTTPS); --request-timeout-s closes requests whose headers or body do not
-arrive in time (408). docs/security.md says why.
+Registered into `rig` through the entry point rig.commands:serve (pyproject.toml), so that rig/ does
+not import server/. Users and tokens are managed by rig.cli.user_commands and rig.cli.token_commands.
+The options that matter behind a reverse proxy are --forwarded-allow-ips (whose X-Forwarded-For /
+X-Forwarded-Proto to believe; by default nobody's, so the audit log and the sign-in limit see the
+real peer) and --secure-cookies (the session cookie only over HTTPS); --request-timeout-s closes
+requests whose headers or body do not arrive in time (408). docs/security.md says why.
 """
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ import sys
 from contextlib import closing
 from pathlib import Path
 
-from rig.certificates.signing import default_key_dir
 from rig.cli.audit import audit_cli
 from rig.cli.db_commands import permission_warnings
-from rig.cli.main import CommandError
+from rig.cli.errors import CommandError
+from rig.runner.keyring import default_key_dir
 from rig.store import add_user, count_users, open_db, write_transaction
 
 FIRST_ADMIN = "admin"
@@ -122,10 +123,10 @@ def run_serve(args) -> int:
 
     from server.app import create_app
     from server.config import ServerSettings
-    from server.engine_process import EngineStartError
+    from rig.runner.remote.client import EngineStartError
     from server.runtime import Runtime
 
-    from rig.gc_pauses import freeze_startup_objects
+    from rig.runner.gc_pauses import freeze_startup_objects
 
     if args.simulate and args.stations:
         raise CommandError("give either --simulate N or --stations FILE, not both")

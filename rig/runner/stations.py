@@ -31,8 +31,10 @@ from datetime import date, timedelta
 from pathlib import Path
 from urllib.parse import parse_qsl, quote, urlencode
 
+from rig.errors import InvalidInput, RigError
 from rig.probe import open_probe
 from rig.runner.engine import StandBinding
+from rig.runner.idle_stands import IDLE_POLL_TIMEOUT_S
 from rig.stand import open_stand
 from rig.stand.motion import MotionProfile, profile_from_config
 from rig.store import upsert_stand
@@ -58,7 +60,7 @@ def has_reference_record(stand: dict) -> bool:
     return bool(str((stand or {}).get("reference_certificate") or "").strip())
 
 
-class StationsError(ValueError):
+class StationsError(RigError, ValueError):
     """A stations file that cannot be used; the message names the file, the stand and the fix."""
 
 
@@ -86,8 +88,13 @@ class Station:
     def binding(self) -> StandBinding:
         config = {"stands": {self.id: {"url": self.stand_url, **self.options}}}
         probe_name = f"probe on {self.id} ({self.probe_url})"  # errors then say which device, on which stand
+        # A timeout or retry count given when opening a Modbus stand reconfigures the port's shared link for
+        # good: a fast poll with retries=0 left the next run on the stand without retries, so one dropped
+        # reply suspended it. Modbus stands are therefore polled with the line's own policy.
+        quick = {} if self.stand_url.startswith("modbus") else {"timeout_s": IDLE_POLL_TIMEOUT_S, "retries": 0}
         return StandBinding(self.id, lambda: open_stand(self.id, config),
-                            lambda: open_probe(self.probe_url, name=probe_name), self.motion_profile())
+                            lambda: open_probe(self.probe_url, name=probe_name), self.motion_profile(),
+                            open_idle_stand=lambda: open_stand(self.id, config, **quick))
 
 
 def load_stations(path: str | Path, *, need_probe: bool = True) -> list[Station]:
@@ -228,7 +235,7 @@ def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tc
         elif protocol == "ascii":
             url = f"ascii://{stand['ascii']}"
         else:
-            raise ValueError(f"unknown simulated protocol {protocol!r}; use modbus_tcp, modbus_rtu or ascii")
+            raise InvalidInput(f"unknown simulated protocol {protocol!r}; use modbus_tcp, modbus_rtu or ascii")
         probe = f"socket://{stand['probe_tcp']}" if probe_link == "probe_tcp" else f"serial://{stand['probe']}"
         record = {"name": f"Simulated stand {k + 1} ({protocol.replace('_', ' ')})", "model": "TX-3S (simulated)",
                   "reference_certificate": f"SIM-REF-{stand['id']}", "reference_due_date": due,

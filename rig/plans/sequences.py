@@ -17,13 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
+from rig.calibration.procedure import Measurements
+from rig.errors import RigError
 from rig.resources import data_dir
 
 PURPOSES = ("calibration", "verification")
 
 
-class SequenceError(ValueError):
+class SequenceError(RigError, ValueError):
     """A sequence file that cannot be used; the message names the file and what to fix."""
+    code = "sequence_invalid"
+    reason_param = True
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,12 @@ class Sequence:
     @property
     def azimuths_deg(self) -> np.ndarray:
         return np.array([pose.azimuth_deg for pose in self.poses])
+
+    def measurements(self, gravity, field_nT=None, temperature_c=None) -> Measurements:
+        """Mean readings taken at these poses (simulated, or from a file), as the calibration procedure takes them."""
+        return Measurements([pose.position for pose in self.poses], self.inclinations_deg, self.toolfaces_deg,
+                            np.asarray(gravity, dtype=float), azimuth_deg=self.azimuths_deg, field_nT=field_nT,
+                            temperature_c=temperature_c)
 
     def summary(self) -> dict:
         return {"name": self.name, "purpose": self.purpose, "poses": len(self.poses),
@@ -107,7 +117,7 @@ def load_named(name: str) -> Sequence:
     Anything that is not a name on the search path is "unknown sequence", whether or not some file of
     that name exists, so no answer tells a caller about the server's files.
     """
-    from rig.procedures import is_name
+    from rig.plans.procedures import is_name
 
     path = available().get(name) if is_name(name) else None
     if path is None:

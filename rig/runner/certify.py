@@ -2,9 +2,9 @@
 
 The number is taken, the body built and signed, and the row inserted inside one write transaction,
 so two runs finishing at once cannot get the same number, and a certificate exists only if it was
-committed whole. The signing key lives in the key folder (signing.default_key_dir), never in the
-database; rig.certificates.keyring records it (and every retired key) in table signing_keys. The
-number is CODE-YYYY-NNNNNN with the laboratory's code (rig.certificates.laboratory), which the body's
+committed whole. The signing key lives in the key folder (rig.runner.keyring.default_key_dir), never in the
+database; rig.runner.keyring records it (and every retired key) in table signing_keys. The
+number is CODE-YYYY-NNNNNN with the laboratory's code (rig.runner.laboratory), which the body's
 laboratory block carries too.
 """
 
@@ -16,8 +16,10 @@ from datetime import datetime, timezone
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from rig import store
-from rig.certificates import content, keyring, signing
-from rig.certificates import laboratory as lab
+from rig.certificates import content, signing
+from rig.errors import InvalidInput
+from rig.runner import keyring
+from rig.runner import laboratory as lab
 from rig.store.connection import write_transaction
 
 
@@ -59,7 +61,7 @@ def prepare_certificate(db, run_id, verification: dict | None, authorised_by: st
     """
     key = signing_key_for(db, key_dir)
     laboratory = {**lab.certificate_block(db, key_dir), **{k: v for k, v in (laboratory or {}).items() if k != "code"}}
-    run = store.run_state(db, run_id)
+    run = store.get_run(db, run_id)
     stand = store.get_stand(db, run["stand_id"])
     probe = store.get_probe(db, run["probe_serial"])
     solution = solution or store.latest_solution(db, run_id)
@@ -105,10 +107,10 @@ def reissue_certificate(db, id_or_number, reason: str, authorised_by: str | dict
     an update of "laboratory" may change its name and address, not its code.
     """
     if not reason or not reason.strip():
-        raise ValueError("a reissue needs a reason; say what was wrong with the certificate it replaces")
+        raise InvalidInput("a reissue needs a reason; say what was wrong with the certificate it replaces")
     forbidden = {"number", "issued_at", "supersedes", "signature", "format", "format_version"} & set(updates or {})
     if forbidden:
-        raise ValueError(f"a reissue sets {', '.join(sorted(forbidden))} itself; leave them out of updates")
+        raise InvalidInput(f"a reissue sets {', '.join(sorted(forbidden))} itself; leave them out of updates")
     signing_key_for(db, key_dir)  # made and recorded before the transaction, like prepare_certificate
     issued_at = issued_at or _now()
     with write_transaction(db):
