@@ -17,7 +17,7 @@ import pytest
 from tests.test_server_crash import (POSES, PROTOCOLS, TIME_SCALE, assert_each_pose_once, committed, line_load,
                                      process_gone, query, start_a_run_on_each_stand, wait_for_runs, wait_until)
 
-pytestmark = pytest.mark.timeout(150)
+pytestmark = [pytest.mark.timeout(150), pytest.mark.serial]  # wall-clock asserts: run alone (tests/conftest.py)
 
 
 def health(server) -> dict:

@@ -13,7 +13,7 @@ from rig.probe import DeviceTimeout, LinkLost, open_probe, summarise
 from rig.probe import frames
 from rig.stand import open_stand
 
-pytestmark = pytest.mark.timeout(30)
+pytestmark = [pytest.mark.timeout(30), pytest.mark.serial]  # wall-clock asserts: run alone (tests/conftest.py)
 
 
 def pty_probe(line, **options):

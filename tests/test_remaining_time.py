@@ -15,7 +15,7 @@ import pytest
 
 from tests import api_fixtures
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.timeout(240), pytest.mark.serial]  # wall-clock asserts: run alone (tests/conftest.py)
 TIME_SCALE = 10
 
 

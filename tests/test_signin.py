@@ -183,6 +183,7 @@ def test_cli_actions_on_users_and_tokens_are_audited_as_the_os_user(server):
     assert first_admin and first_admin[0]["user"] == cli_actor()
 
 
+@pytest.mark.serial  # compares sign-in times of a few ms: runs alone (tests/conftest.py)
 def test_sign_in_takes_the_same_time_for_unknown_disabled_wrong_and_right(tmp_path):
     """One scrypt on every path: interleaved sign-ins, medians within 20 % of each other.
 

@@ -60,6 +60,7 @@ def test_the_pose_error_is_fixed_per_move_and_of_tx3s_size(sim):
     assert len({pair for pair in errors}) == 20
 
 
+@pytest.mark.serial  # binds a range of fixed ports that another worker could take: runs alone (tests/conftest.py)
 def test_consecutive_ports_and_a_clean_stop_that_frees_them():
     first = SimulatedLine(stands=3, time_scale=50.0).start()
     base = int(endpoint(first, "modbus_tcp").rsplit(":", 1)[1])

@@ -8,7 +8,7 @@ from tests.devices_fixtures import endpoint, sim, sim_line  # noqa: F401
 from rig.stand import DeviceTimeout, StandAlarm, open_stand
 from rig.stand.commandset import Template, load_command_set
 
-pytestmark = pytest.mark.timeout(30)
+pytestmark = [pytest.mark.timeout(30), pytest.mark.serial]  # wall-clock asserts: run alone (tests/conftest.py)
 
 
 def ascii_stand(line, **options):

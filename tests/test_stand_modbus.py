@@ -11,7 +11,7 @@ from tests.devices_fixtures import TIME_SCALE, endpoint, sim, sim_line  # noqa: 
 from rig.sim import SimulatedLine
 from rig.stand import DeviceTimeout, LinkLost, StandAlarm, open_stand
 
-pytestmark = pytest.mark.timeout(30)
+pytestmark = [pytest.mark.timeout(30), pytest.mark.serial]  # wall-clock asserts: run alone (tests/conftest.py)
 
 
 def tcp_stand(line, stand=0, **options):

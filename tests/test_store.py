@@ -240,6 +240,7 @@ def test_certificate_lookup_by_odd_ids_is_not_found(tmp_path):
     db.close()
 
 
+@pytest.mark.serial  # gives up within 2 s: runs alone (tests/conftest.py)
 def test_writers_of_one_process_queue_on_one_lock_and_give_up_with_a_clear_error(tmp_path, monkeypatch):
     """A writer waits for another thread's write transaction, and after BUSY_TIMEOUT_MS says why it stopped."""
     import threading

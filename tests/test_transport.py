@@ -16,7 +16,7 @@ import serial
 from rig.transport import DeviceTimeout, LinkLost, SerialLine
 from rig.transport.modbus import ModbusEndpoint, ModbusLink, modbus_link
 
-pytestmark = pytest.mark.timeout(20)
+pytestmark = [pytest.mark.timeout(20), pytest.mark.serial]  # wall-clock asserts: run alone (tests/conftest.py)
 
 
 @pytest.fixture

@@ -273,6 +273,7 @@ def _raw(line, data: bytes, wait_s: float = 8.0) -> tuple[bytes, float, bool]:
             answer += chunk
 
 
+@pytest.mark.serial  # a 2 s request timeout measured to 1.5-5 s: runs alone (tests/conftest.py)
 def test_a_body_that_does_not_arrive_in_time_is_408_and_closed(line):
     partial = (b"POST /api/session HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                b"Content-Length: 100\r\n\r\n{\"name\": \"adm")
@@ -281,6 +282,7 @@ def test_a_body_that_does_not_arrive_in_time_is_408_and_closed(line):
     assert b"not complete within 2 s" in answer and closed and 1.5 < seconds < 5, seconds
 
 
+@pytest.mark.serial  # a 2 s request timeout measured to 1.5-5 s: runs alone (tests/conftest.py)
 def test_headers_that_do_not_arrive_in_time_are_408_and_closed(line):
     for partial in (b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n", b"GET /api/hea", b""):
         answer, seconds, closed = _raw(line, partial)
@@ -303,6 +305,7 @@ def _response(sock) -> bytes:
     return head + b"\r\n\r\n" + body
 
 
+@pytest.mark.serial  # a 2 s request timeout measured to 1.5-5 s: runs alone (tests/conftest.py)
 def test_a_slow_but_timely_request_and_keep_alive_still_work(line):
     with socket.create_connection(("127.0.0.1", line.port), timeout=8) as sock:
         sock.sendall(b"POST /api/session HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
