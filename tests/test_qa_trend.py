@@ -19,7 +19,7 @@ from tests.api_fixtures import REPO  # noqa: F401  (puts benchmarks/ on the path
 
 import line_load  # noqa: E402
 
-TIME_SCALE = 50
+TIME_SCALE = 200  # the chart judges pose errors, not time: six runs go by fast
 STAND = "sim-1"
 
 
