@@ -71,8 +71,10 @@ def installed(tmp_path_factory) -> dict:
     wheels = list(dist.glob("rig-*.whl"))
     assert len(wheels) == 1, wheels
     run([sys.executable, "-m", "venv", venv], root, env)
-    run([venv / "bin" / "python", "-m", "pip", "install", "--quiet", "--disable-pip-version-check", wheels[0]],
-        root, env)
+    # --no-compile: byte-compiling every dependency's modules at install is a third of the setup; the
+    # modules rig imports compile as they load, and the "nothing written inside" check leaves caches out
+    run([venv / "bin" / "python", "-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--no-compile",
+         wheels[0]], root, env)
     env["PATH"] = f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}"
     return {"wheel": wheels[0], "venv": venv, "rig": venv / "bin" / "rig", "python": venv / "bin" / "python",
             "env": env, "root": root}
