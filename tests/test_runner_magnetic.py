@@ -13,11 +13,12 @@ from tests.runner_fixtures import engine_on
 
 pytestmark = pytest.mark.timeout(120)
 FIELD_NT, DIP_DEG = 52000.0, 55.0
+TIME_SCALE = 200.0  # the survey run's accuracy is judged, not its time: it goes by fast
 
 
 @pytest.fixture(scope="module")
 def line():
-    with SimulatedLine(stands=1, time_scale=50.0, seed=31, magnetometer=True, field_nT=FIELD_NT,
+    with SimulatedLine(stands=1, time_scale=TIME_SCALE, seed=31, magnetometer=True, field_nT=FIELD_NT,
                        dip_deg=DIP_DEG) as simulated:
         yield simulated
 
@@ -32,8 +33,8 @@ def engine(line, tmp_path, monkeypatch):
 
 def test_survey_run_calibrates_the_magnetometer_and_verifies_azimuth(engine, line):
     run_id = engine.start_run("sim-1", line.stands[0].probe.serial, "yan2017-36-mag", operator="op",
-                              options={"time_scale": 50.0, "verification": "verify-azimuth", "samples_per_pose": 16,
-                                       "field_nT": FIELD_NT, "dip_deg": DIP_DEG})
+                              options={"time_scale": TIME_SCALE, "verification": "verify-azimuth",
+                                       "samples_per_pose": 16, "field_nT": FIELD_NT, "dip_deg": DIP_DEG})
     assert engine.wait(run_id, 100) == "completed"
     with closing(store.open_db(engine.db_path)) as db:
         cert = store.certificate_document(db, store.find_certificates(db, run_id=run_id)[0]["id"])

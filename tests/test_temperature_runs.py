@@ -12,19 +12,20 @@ from rig.sim import SimulatedLine
 from tests.runner_fixtures import engine_on, rig
 
 pytestmark = pytest.mark.timeout(180)
+TIME_SCALE = 200.0  # the compensation is judged, not the runs' time: they go by fast
 
 
 def test_runs_at_three_chamber_temperatures_give_a_compensated_calibration(tmp_path, monkeypatch):
     monkeypatch.setenv("RIG_KEY_DIR", str(tmp_path / "keys"))
     db_path = tmp_path / "chamber.db"
-    with SimulatedLine(stands=1, time_scale=50.0, seed=41) as line:
+    with SimulatedLine(stands=1, time_scale=TIME_SCALE, seed=41) as line:
         engine = engine_on(line, db_path)
         stand = line.stands[0]
         run_ids = []
         for celsius in (-10.0, 25.0, 85.0):
             stand.set_chamber(celsius, 0.0)
             run_id = engine.start_run("sim-1", stand.probe.serial, operator="op",
-                                      options={"time_scale": 50.0, "verification": "", "samples_per_pose": 16})
+                                      options={"time_scale": TIME_SCALE, "verification": "", "samples_per_pose": 16})
             assert engine.wait(run_id, 60) == "completed"
             run_ids.append(run_id)
         engine.shutdown(5)
