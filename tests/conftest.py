@@ -1,4 +1,4 @@
-"""How the suite is run fast (scripts/test, docs/testing.md): side by side on pytest-xdist workers, a test
+"""How the suite is run fast (scripts/test, README.md): side by side on pytest-xdist workers, a test
 module at a time per worker, and then the tests marked `serial` one after another, alone.
 
 `serial` marks a test whose assertions hold on wall-clock time (a watchdog's seconds, a reply within a
