@@ -1,20 +1,29 @@
-"""Pose sets designed for the model being fitted: D-optimal over a grid of stand poses, by exchange.
+"""Pose sets designed for the model being fitted, by exchange over a grid of stand poses: I-optimal
+for the angle errors over the sphere (what the procedures ship), or D-optimal.
 
-Why D-optimal (and not I-optimal for the angle errors): eq. 5 is fitted axis by axis, each axis a
-linear least-squares problem in its 8 coefficients (models.py), so a design's information about
-axis j is Mⱼ = Xⱼᵀ·Xⱼ with Xⱼ that axis' design matrix. The D criterion Σⱼ log det Mⱼ (the volume of
-the coefficients' joint confidence ellipsoids, all three axes) does not depend on how the
-coefficients are scaled or named, needs no weighting of inclination against toolface, and by the
-Kiefer-Wolfowitz equivalence theorem a D-optimal design is also G-optimal: it minimises the largest
-prediction variance over the candidate poses, which is what the acceptance test bounds (the largest
-angle error over the Fig. 4 sweeps). An I-optimal design would weigh the average error instead,
-depends on a chosen weighting over the sphere, and is no easier to compute. The benchmark
-(docs/benchmarks-throughput.md) checks the angle errors the designs give.
+Why I-optimal for the angle errors (and not D-optimal): eq. 5 is fitted axis by axis, each axis a
+linear least-squares problem in its 8 coefficients (models.py), with Mⱼ = Xⱼᵀ·Xⱼ axis j's information.
+A certificate judges inclination and toolface, not coefficients. The fit's error in axis j's corrected
+reading at a pose p is xⱼ(p)ᵀ·δcⱼ, of variance σ²·xⱼ(p)ᵀ·Mⱼ⁻¹·xⱼ(p); the inclination error is that
+reading error along ∂g/∂inclination, the toolface error along ∂g/∂toolface divided by cos(inclination).
+So the mean over the sphere of the two angle errors' variance is σ²·Σⱼ tr(Wⱼ·Mⱼ⁻¹), with Wⱼ the
+sphere's average of sⱼ(p)·xⱼ(p)·xⱼ(p)ᵀ and sⱼ(p) how much axis j's reading moves the angles at p
+(ANGLE_SPHERE_STEP_DEG grid, weighted by area; the toolface where it is judged, |inclination| ≤
+TOOLFACE_LIMIT_DEG, as verify-production and verify-fast judge it). The I design minimises that.
+The D criterion Σⱼ log det Mⱼ weighs every direction of the coefficients alike, also those that
+barely move an angle, and its Kiefer-Wolfowitz bound on the largest prediction variance is about the
+readings of each axis, not about toolface, whose errors grow as 1/cos(inclination) toward the
+vertical. On the benchmark's independent probes (docs/benchmarks-throughput.md) 28 I-optimal poses
+give smaller angle errors than 28 D-optimal ones, with the same motion time. D stays available: it
+needs no sphere, and it is what yan2017-fast version 1 measured.
 
-Algorithm: Fedorov's exchange. From a seeded random start of N distinct candidates, swap the
+Algorithm: exchange. D: Fedorov's, from a seeded random start of N distinct candidates, swap the
 design point and candidate pair that increases the criterion most, by the rank-one determinant
 update det(M − xxᵀ + yyᵀ) / det M = (1 − d(x))(1 + d(y)) + d(x, y)² with d(u, v) = uᵀM⁻¹v, until
-no swap gains; a few random starts, the best kept. Everything is pure numpy, no I/O.
+no swap gains; a few random starts, the best kept. I: from the D-optimal design and from a few
+seeded random starts, replace each design point in turn by the candidate that lowers Σⱼ tr(Wⱼ·Mⱼ⁻¹)
+most (every candidate's Mⱼ inverted at once), until a pass gains nothing. Everything is pure numpy,
+no I/O.
 """
 
 from __future__ import annotations
@@ -33,6 +42,14 @@ TOOLFACE_STEP_DEG = 15.0
 #: Random starts of the exchange, and the most swaps one start may make.
 STARTS = 6
 MAX_SWAPS = 400
+#: The I design's random starts (besides the D-optimal one) and its passes over the design, at most.
+I_STARTS = 3
+I_MAX_PASSES = 50
+#: The I criterion's sphere: a grid this fine, area-weighted; the toolface error counted up to this inclination.
+ANGLE_SPHERE_STEP_DEG = 5.0
+TOOLFACE_LIMIT_DEG = 75.0
+#: The design criteria `rig sequences design --criterion` takes, and what a sequence file calls them.
+CRITERIA = {"i": "I-optimal for the angle errors", "d": "D-optimal"}
 
 
 class DesignError(ValueError):
@@ -45,6 +62,9 @@ class Design:
     toolface_deg: np.ndarray
     log_det: float  # Σ over the axes of log det(Xⱼᵀ Xⱼ), columns scaled to unit norm over the candidates
     rank: tuple[int, int, int]  # per axis, of the scaled design matrix
+    #: rms over the sphere of the angle errors the fit makes from 100 µg of reading error a pose, degrees
+    angle_error_deg_per_100ug: float = float("nan")
+    criterion: str = "d"
 
 
 def minimum_poses(model: ErrorModel) -> int:
@@ -122,7 +142,112 @@ def d_optimal(model: ErrorModel, poses: int, seed: int = 1,
     if min(ranks) < model.parameters_per_axis:
         raise DesignError(f"the design's rank is {min(ranks)} of {model.parameters_per_axis} on some axis: "
                           "these poses cannot determine the model; widen the inclination range or add poses")
-    return Design(inc[chosen], tf[chosen], best[0], ranks)
+    return Design(inc[chosen], tf[chosen], best[0], ranks,
+                  angle_error_deg_per_100ug(model, inc[chosen], tf[chosen]), "d")
+
+
+def design(model: ErrorModel, poses: int, criterion: str = "i", seed: int = 1,
+           inclination_range_deg: tuple[float, float] = (-90.0, 90.0)) -> Design:
+    """The design of ``poses`` grid poses by ``criterion`` ("i" or "d", see CRITERIA)."""
+    if criterion == "d":
+        return d_optimal(model, poses, seed, inclination_range_deg)
+    if criterion == "i":
+        return i_optimal(model, poses, seed, inclination_range_deg)
+    raise DesignError(f"unknown design criterion {criterion!r}; use one of {', '.join(CRITERIA)}")
+
+
+def angle_weights(model: ErrorModel) -> list[np.ndarray]:
+    """Per axis, Wⱼ: the sphere's area-weighted mean of sⱼ(p)·xⱼ(p)·xⱼ(p)ᵀ (the module docstring's I criterion).
+
+    sⱼ(p) = e_θⱼ² + e_φⱼ²/cos²θ: with e_θ = ∂g/∂θ and e_φ = ∂g/∂φ / cos θ unit vectors (frames.gravity_vector),
+    an error δ in axis j's corrected reading moves the inclination by e_θⱼ·δ and the toolface by e_φⱼ·δ/cos θ.
+    """
+    step = ANGLE_SPHERE_STEP_DEG
+    inclination, toolface = np.meshgrid(np.arange(-90.0 + step / 2, 90.0, step), np.arange(0.0, 360.0, step),
+                                        indexing="ij")
+    inclination, toolface = inclination.ravel(), toolface.ravel()
+    theta, phi = np.radians(inclination), np.radians(toolface)
+    area = np.cos(theta) / np.sum(np.cos(theta))
+    e_theta = np.stack([np.sin(theta) * np.sin(phi), -np.cos(theta), -np.sin(theta) * np.cos(phi)], axis=-1)
+    e_phi = np.stack([-np.cos(phi), np.zeros_like(phi), -np.sin(phi)], axis=-1)
+    judged = np.abs(inclination) <= TOOLFACE_LIMIT_DEG
+    toolface_gain = np.where(judged, 1.0 / np.cos(theta) ** 2, 0.0)
+    sensitivity = e_theta**2 + e_phi**2 * toolface_gain[:, None]
+    return [(matrix * (area * sensitivity[:, j])[:, None]).T @ matrix
+            for j, matrix in enumerate(axis_matrices(model, inclination, toolface))]
+
+
+def angle_error_deg_per_100ug(model: ErrorModel, inclination_deg, toolface_deg) -> float:
+    """rms over the sphere of the angle errors a fit at these poses makes from 100 µg of reading error a pose."""
+    weights = angle_weights(model)
+    total = 0.0
+    for matrix, weight in zip(axis_matrices(model, inclination_deg, toolface_deg), weights):
+        total += float(np.trace(weight @ np.linalg.pinv(matrix.T @ matrix)))
+    return float(np.degrees(np.sqrt(total / 2.0) * 100e-6))  # the mean of the two angles' variance
+
+
+def i_optimal(model: ErrorModel, poses: int, seed: int = 1,
+              inclination_range_deg: tuple[float, float] = (-90.0, 90.0)) -> Design:
+    """The I-optimal set of ``poses`` distinct grid poses for the angle errors; DesignError if it cannot be made."""
+    start = d_optimal(model, poses, seed, inclination_range_deg)  # checks the count and the range, and a start
+    inc, tf = candidate_poses(inclination_range_deg)
+    matrices = axis_matrices(model, inc, tf)
+    norms = [np.linalg.norm(m, axis=0) for m in matrices]
+    scale = [np.where(n > 0, n, 1.0) for n in norms]
+    scaled = [m / s for m, s in zip(matrices, scale)]
+    weights = [w / np.outer(s, s) for w, s in zip(angle_weights(model), scale)]  # the same columns, scaled
+    index = {(a, b): k for k, (a, b) in enumerate(zip(inc.tolist(), tf.tolist()))}
+    starts = [np.array([index[(a, b)] for a, b in zip(start.inclination_deg.tolist(), start.toolface_deg.tolist())])]
+    rng = np.random.default_rng([seed, 0x1])
+    starts += [rng.choice(len(inc), poses, replace=False) for _ in range(I_STARTS)]
+    best: tuple[float, np.ndarray] | None = None
+    for chosen in starts:
+        value, chosen = _i_exchange(scaled, weights, chosen)
+        if np.isfinite(value) and (best is None or value < best[0]):
+            best = (value, chosen)
+    chosen = np.sort(best[1])  # the D start is finite, so best is set
+    ranks = rank_check(model, inc[chosen], tf[chosen])
+    if min(ranks) < model.parameters_per_axis:
+        raise DesignError(f"the design's rank is {min(ranks)} of {model.parameters_per_axis} on some axis: "
+                          "these poses cannot determine the model; widen the inclination range or add poses")
+    return Design(inc[chosen], tf[chosen], _log_det(scaled, chosen), ranks,
+                  angle_error_deg_per_100ug(model, inc[chosen], tf[chosen]), "i")
+
+
+def _i_value(scaled: list[np.ndarray], weights: list[np.ndarray], chosen: np.ndarray) -> float:
+    total = 0.0
+    for matrix, weight in zip(scaled, weights):
+        information = matrix[chosen].T @ matrix[chosen]
+        sign, log_det = np.linalg.slogdet(information)
+        if sign <= 0 or log_det < -200:
+            return np.inf
+        total += float(np.trace(weight @ np.linalg.inv(information)))
+    return total
+
+
+def _i_exchange(scaled: list[np.ndarray], weights: list[np.ndarray], start: np.ndarray) -> tuple[float, np.ndarray]:
+    """Point by point, the candidate that lowers Σⱼ tr(Wⱼ·Mⱼ⁻¹) most, until a pass gains nothing."""
+    chosen = np.array(start)
+    value = _i_value(scaled, weights, chosen)
+    for _ in range(I_MAX_PASSES):
+        improved = False
+        for i in range(len(chosen)):
+            values = np.zeros(len(scaled[0]))
+            for matrix, weight in zip(scaled, weights):
+                rest = matrix[chosen].T @ matrix[chosen] - np.outer(matrix[chosen[i]], matrix[chosen[i]])
+                information = rest[None] + np.einsum("ni,nj->nij", matrix, matrix)  # each candidate in place of i
+                sign, log_det = np.linalg.slogdet(information)
+                usable = (sign > 0) & (log_det > -200)
+                inverse = np.linalg.inv(np.where(usable[:, None, None], information, np.eye(len(rest))[None]))
+                values += np.where(usable, np.einsum("ij,nji->n", weight, inverse), np.inf)
+            values[np.delete(chosen, i)] = np.inf  # no pose twice
+            k = int(np.argmin(values))
+            if values[k] < value * (1 - 1e-9) and k != chosen[i]:
+                chosen[i], value = k, float(values[k])
+                improved = True
+        if not improved:
+            break
+    return value, chosen
 
 
 def _log_det(scaled: list[np.ndarray], chosen: np.ndarray) -> float:

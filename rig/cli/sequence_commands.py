@@ -1,7 +1,7 @@
 """`rig sequences design|order|time`: pose sets for one's own stand (rig.plans.design, rig.runner.plan).
 
-    rig sequences design --model yan2017 --poses N [--seed S] [--inclination-range A B] -o FILE.toml
-    rig sequences order NAME|FILE [--after NAME|FILE] [--stations FILE --stand ID] -o FILE.toml
+    rig sequences design --model yan2017 --poses N [--criterion i|d] [--seed S] [--inclination-range A B] -o FILE.toml
+    rig sequences order NAME|FILE [--after NAME|FILE] [--before NAME|FILE] [--stations FILE --stand ID] -o FILE.toml
     rig sequences time NAME|FILE... [--stations FILE --stand ID] [--option NAME=VALUE ...]
 
 The stand's speeds and accelerations are its stations entry's ``motion`` table (docs/stations.md), or
@@ -17,6 +17,7 @@ from rig.plans import sequences
 from rig.cli.errors import CommandError
 from rig.runner.options import RunOptions
 from rig.runner.plan import expected_samples, pose_times
+from rig.calibration.design import CRITERIA
 from rig.plans.design import design_sequence, name_for, order_sequence, pose_tuple
 from rig.stand.motion import DEFAULT_PROFILE, HOME_POSE, MotionProfile
 
@@ -25,6 +26,8 @@ def add_arguments(parser) -> None:
     """The design/order/time options of the `rig sequences` group."""
     parser.add_argument("--model", default="yan2017", help="design: the error model the poses are for")
     parser.add_argument("--poses", type=int, default=None, help="design: how many poses")
+    parser.add_argument("--criterion", choices=list(CRITERIA), default="i",
+                        help="design: i, I-optimal for the angle errors over the sphere (default); d, D-optimal")
     parser.add_argument("--seed", type=int, default=1, help="design: seed of the exchange's random starts")
     parser.add_argument("--inclination-range", type=float, nargs=2, default=(-90.0, 90.0), metavar=("A", "B"),
                         help="design: the inclinations the stand may take, degrees (default -90 90)")
@@ -32,6 +35,9 @@ def add_arguments(parser) -> None:
                         help="design, order: the sequence file to write (its name is FILE)")
     parser.add_argument("--after", default=None, metavar="NAME|FILE",
                         help="order: start where this sequence ends (a verification ordered after its calibration)")
+    parser.add_argument("--before", default=None, metavar="NAME|FILE",
+                        help="order: end with the move to this sequence's first pose (a calibration before its "
+                             "verification)")
     parser.add_argument("--stations", default=os.environ.get("RIG_STATIONS"), metavar="FILE",
                         help="order, time: the stations file that gives --stand's speeds (default $RIG_STATIONS)")
     parser.add_argument("--stand", default=None, metavar="ID", help="order, time: the stand whose motion to use")
@@ -67,10 +73,10 @@ def run_design(args) -> int:
                            "--poses 24 -o my-24.toml")
     name = name_for(args.output)
     low, high = args.inclination_range
-    text = design_sequence(name, args.model, args.poses, args.seed, (low, high))
+    text = design_sequence(name, args.model, args.poses, args.seed, (low, high), args.criterion)
     _write(text, args.output)
     designed = sequences.parse(text.encode(), args.output)
-    print(f"wrote {args.output}: {len(designed.poses)} poses, D-optimal for {args.model}; "
+    print(f"wrote {args.output}: {len(designed.poses)} poses, {CRITERIA[args.criterion]} for {args.model}; "
           f"next: rig sequences order {args.output} -o {args.output}")
     return 0
 
@@ -85,10 +91,15 @@ def run_order(args) -> int:
     if args.after:
         before = sequences.load(args.after)
         start, start_label = pose_tuple(before.poses[-1]), f"the last pose of {before.name}"
-    text = order_sequence(sequence, name_for(args.output), profile, start, f"{start_label} ({label})")
+    end, end_label, tail = None, "", []
+    if args.before:
+        after = sequences.load(args.before)
+        end, end_label = pose_tuple(after.poses[0]), f"the first pose of {after.name}"
+        tail = [end]
+    text = order_sequence(sequence, name_for(args.output), profile, start, f"{start_label} ({label})", end, end_label)
     ordered = sequences.parse(text.encode(), args.output)
-    was = profile.path_s([pose_tuple(p) for p in sequence.poses], start)
-    now = profile.path_s([pose_tuple(p) for p in ordered.poses], start)
+    was = profile.path_s([pose_tuple(p) for p in sequence.poses] + tail, start)
+    now = profile.path_s([pose_tuple(p) for p in ordered.poses] + tail, start)
     _write(text, args.output)
     print(f"wrote {args.output}: {len(ordered.poses)} poses; modelled motion {was:.1f} s -> {now:.1f} s ({label})")
     return 0

@@ -1,6 +1,6 @@
 """Making sequence files for one's own stand: design a pose set, order it for travel, write it as TOML.
 
-`rig sequences design` (D-optimal poses for the model, rig.calibration.design), `rig sequences order`
+`rig sequences design` (I- or D-optimal poses for the model, rig.calibration.design), `rig sequences order`
 (the same poses in the order that takes the stand least motion time, by the one motion model of
 rig.stand.motion) and `rig sequences time` (rig.runner.plan.pose_times) are built from these.
 
@@ -8,6 +8,8 @@ Ordering is a shortest open path from the stand's start pose through every pose,
 model's move times as the distances: nearest neighbour (from the start, and the file's own order as a
 second start), then 2-opt (reverse a stretch of the path while that shortens it) until no reversal
 gains. Optimal tours are not needed: on 20-60 poses this lands within a few per cent of the best.
+A calibration ordered `--before` its verification counts the move to the verification's first pose
+as part of the path (its end fixed there), so the run as a whole moves least.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig.calibration.design import d_optimal
+from rig.calibration.design import CRITERIA, design
 from rig.calibration.models import get_model
 from rig.plans.sequences import Pose, Sequence, parse
 from rig.stand.motion import HOME_POSE, MotionProfile
@@ -52,26 +54,28 @@ def _quote(text: str) -> str:
 
 
 def design_sequence(name: str, model_name: str, poses: int, seed: int = 1,
-                    inclination_range_deg: tuple[float, float] = (-90.0, 90.0)) -> str:
-    """A D-optimal calibration sequence's TOML text (poses in grid order: order it for travel next)."""
+                    inclination_range_deg: tuple[float, float] = (-90.0, 90.0), criterion: str = "i") -> str:
+    """A designed calibration sequence's TOML text (poses in grid order: order it for travel next)."""
     model = get_model(model_name)
-    design = d_optimal(model, poses, seed, inclination_range_deg)
+    made = design(model, poses, criterion, seed, inclination_range_deg)
     low, high = inclination_range_deg
-    description = (f"{poses} poses D-optimal for model {model.name} ({len(model.coefficient_names)} coefficients), "
+    optimal = CRITERIA[criterion]
+    description = (f"{poses} poses {optimal} for model {model.name} ({len(model.coefficient_names)} coefficients), "
                    f"inclination {low:g}..{high:g} deg, seed {seed}")
-    notes = [f"made by: rig sequences design --model {model.name} --poses {poses} --seed {seed} "
-             f"--inclination-range {low:g} {high:g}",
-             f"rank per axis {'/'.join(str(r) for r in design.rank)} of {model.parameters_per_axis}; "
-             f"sum over the axes of log det(information) {design.log_det:.3f}"]
-    pose_list = [(float(i), float(t), 0.0) for i, t in zip(design.inclination_deg, design.toolface_deg)]
-    return sequence_toml(name, description, "calibration", "rig sequences design (D-optimal, Fedorov exchange)",
-                         pose_list, notes)
+    notes = [f"made by: rig sequences design --model {model.name} --poses {poses} --criterion {criterion} "
+             f"--seed {seed} --inclination-range {low:g} {high:g}",
+             f"rank per axis {'/'.join(str(r) for r in made.rank)} of {model.parameters_per_axis}; "
+             f"sum over the axes of log det(information) {made.log_det:.3f}; rms angle error over the sphere "
+             f"{made.angle_error_deg_per_100ug:.5f} deg per 100 ug of reading error a pose"]
+    pose_list = [(float(i), float(t), 0.0) for i, t in zip(made.inclination_deg, made.toolface_deg)]
+    source = f"rig sequences design ({optimal}, exchange)"
+    return sequence_toml(name, description, "calibration", source, pose_list, notes)
 
 
 def move_matrix_s(profile: MotionProfile, poses: list[tuple[float, float, float]],
-                  start: tuple[float, float, float]) -> np.ndarray:
-    """Move times between every pair, index 0 the start pose, 1..n the poses."""
-    points = [tuple(start), *[tuple(p) for p in poses]]
+                  start: tuple[float, float, float], end: tuple[float, float, float] | None = None) -> np.ndarray:
+    """Move times between every pair, index 0 the start pose, 1..n the poses, n + 1 the end pose if given."""
+    points = [tuple(start), *[tuple(p) for p in poses], *([tuple(end)] if end is not None else [])]
     n = len(points)
     matrix = np.zeros((n, n))
     for i in range(n):
@@ -80,14 +84,14 @@ def move_matrix_s(profile: MotionProfile, poses: list[tuple[float, float, float]
     return matrix
 
 
-def path_s(matrix: np.ndarray, order: list[int]) -> float:
-    """Motion time of visiting poses ``order`` (1-based indices into matrix) from the start (index 0)."""
-    path = [0, *order]
+def path_s(matrix: np.ndarray, order: list[int], end: int | None = None) -> float:
+    """Motion time of visiting poses ``order`` (1-based indices into matrix) from the start (index 0), to ``end``."""
+    path = [0, *order, *([end] if end is not None else [])]
     return float(sum(matrix[a, b] for a, b in zip(path, path[1:])))
 
 
-def _nearest_neighbour(matrix: np.ndarray) -> list[int]:
-    left = set(range(1, len(matrix)))
+def _nearest_neighbour(matrix: np.ndarray, poses: int) -> list[int]:
+    left = set(range(1, poses + 1))
     order, here = [], 0
     while left:
         here = min(left, key=lambda j: (matrix[here, j], j))
@@ -96,14 +100,15 @@ def _nearest_neighbour(matrix: np.ndarray) -> list[int]:
     return order
 
 
-def _two_opt(matrix: np.ndarray, order: list[int]) -> list[int]:
-    """Reverse stretches path[i..j] while that shortens the open path (the start fixed, the end free)."""
-    path = [0, *order]
+def _two_opt(matrix: np.ndarray, order: list[int], end: int | None = None) -> list[int]:
+    """Reverse stretches path[i..j] while that shortens the open path (the start fixed, the end free or ``end``)."""
+    path = [0, *order, *([end] if end is not None else [])]
     n = len(path)
+    last = n - 1 if end is not None else n  # a fixed end never moves
     for _ in range(MAX_PASSES):
         improved = False
-        for i in range(1, n - 1):
-            for j in range(i + 1, n):
+        for i in range(1, last - 1):
+            for j in range(i + 1, last):
                 before = matrix[path[i - 1], path[i]] + (matrix[path[j], path[j + 1]] if j + 1 < n else 0.0)
                 after = matrix[path[i - 1], path[j]] + (matrix[path[i], path[j + 1]] if j + 1 < n else 0.0)
                 if after < before - 1e-9:
@@ -111,15 +116,18 @@ def _two_opt(matrix: np.ndarray, order: list[int]) -> list[int]:
                     improved = True
         if not improved:
             break
-    return path[1:]
+    return path[1:last]
 
 
 def travel_order(profile: MotionProfile, poses: list[tuple[float, float, float]],
-                 start: tuple[float, float, float] = HOME_POSE) -> list[int]:
-    """0-based indices of ``poses`` in the order with the least motion time found from ``start``."""
-    matrix = move_matrix_s(profile, poses, start)
-    candidates = [_two_opt(matrix, _nearest_neighbour(matrix)), _two_opt(matrix, list(range(1, len(poses) + 1)))]
-    best = min(candidates, key=lambda order: path_s(matrix, order))
+                 start: tuple[float, float, float] = HOME_POSE,
+                 end: tuple[float, float, float] | None = None) -> list[int]:
+    """0-based indices of ``poses`` in the order with the least motion time found from ``start`` (to ``end``)."""
+    matrix = move_matrix_s(profile, poses, start, end)
+    last = len(poses) + 1 if end is not None else None
+    candidates = [_two_opt(matrix, _nearest_neighbour(matrix, len(poses)), last),
+                  _two_opt(matrix, list(range(1, len(poses) + 1)), last)]
+    best = min(candidates, key=lambda order: path_s(matrix, order, last))
     return [k - 1 for k in best]
 
 
@@ -128,14 +136,20 @@ def pose_tuple(pose: Pose) -> tuple[float, float, float]:
 
 
 def order_sequence(sequence: Sequence, name: str, profile: MotionProfile,
-                   start: tuple[float, float, float] = HOME_POSE, start_label: str = "the stand's home") -> str:
-    """The sequence's poses in travel order, as a sequence file's TOML text (the same poses, the same purpose)."""
+                   start: tuple[float, float, float] = HOME_POSE, start_label: str = "the stand's home",
+                   end: tuple[float, float, float] | None = None, end_label: str = "") -> str:
+    """The sequence's poses in travel order, as a sequence file's TOML text (the same poses, the same purpose).
+
+    With ``end`` (the next sequence's first pose) the move there counts as the path's last.
+    """
     poses = [pose_tuple(p) for p in sequence.poses]
-    order = travel_order(profile, poses, start)
-    before = profile.path_s(poses, start)
-    after = profile.path_s([poses[k] for k in order], start)
-    notes = [f"made by: rig sequences order {sequence.name}, from {start_label}",
-             f"modelled motion time {before:.1f} s in the original order, {after:.1f} s in this one"]
+    order = travel_order(profile, poses, start, end)
+    tail = [end] if end is not None else []
+    before = profile.path_s(poses + tail, start)
+    after = profile.path_s([poses[k] for k in order] + tail, start)
+    to = f", to {end_label}" if end is not None else ""
+    notes = [f"made by: rig sequences order {sequence.name}, from {start_label}{to}",
+             f"modelled motion time {before:.1f} s in the original order, {after:.1f} s in this one{to}"]
     comments = [f"(position {sequence.poses[k].position} of {sequence.name})" for k in order]
     description = f"{sequence.description} — in travel order"
     source = sequence.source or sequence.name
