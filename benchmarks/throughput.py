@@ -1,9 +1,10 @@
 """Stand time per certificate, and what it costs in accuracy: designed pose sets, travel order, adaptive sampling.
 
 Side by side, in one run, for the default procedure (yan2017-36 + verify-production, 64 readings a
-pose) and the alternatives (Table 1 and verify-production in travel order; 18 and 24 D-optimal poses
-in travel order with verify-fast; each with and without adaptive sampling; 24 designed + adaptive is
-the procedure yan2017-fast):
+pose) and the alternatives (Table 1 and verify-production in travel order; 18 I-optimal poses, the 24
+D-optimal poses of yan2017-fast (procedure yan2017-fast version 1), 28 D-optimal and the 28 I-optimal
+poses of yan2017-fast-28, all in travel order with verify-fast, with and without adaptive sampling;
+28 I-optimal + adaptive is the procedure yan2017-fast, version 2):
 
 1. Stand time by the motion model at real speed (rig.runner.plan.pose_times: the one motion model,
    dwell, settle, sampling), and as measured wall time of `rig calibrate` on a simulated stand at time
@@ -15,7 +16,9 @@ the procedure yan2017-fast):
    its own draw of pose errors and noise; the mean over probes (and draws) of the largest inclination
    error over the Fig. 4a sweep and of the largest toolface error over the Fig. 4b sweep, the worst
    calibration's largest of both, and how many calibrations exceed 0.12°. Targets: within 5 % of
-   yan2017-36's (or better), no probe above 0.12°.
+   yan2017-36's (or better), no probe above 0.12°. The tail once more on a second set of probes
+   (seeds 1001..), and its rate on the larger set the design was chosen on (seeds 5001.., SELECTION
+   probes), which the table does not use.
 3. The certificate's expanded uncertainty, U = 2·sqrt(rms² + (0.05°/√3)²) with rms the verification
    poses' error (rig.certificates.content.expanded_uncertainty_deg), mean over the same probes, for
    inclination and toolface: at most 10 % above the default's.
@@ -23,9 +26,9 @@ the procedure yan2017-fast):
    every 0.5 s from the journal by the function GET /api/runs/{id} uses; the median error against the
    real remaining time from 30 % progress on (target 15 %).
 
-    .venv/bin/python benchmarks/throughput.py [--probes 100] [--no-real-speed] [--no-write]
+    .venv/bin/python benchmarks/throughput.py [--probes 100] [--selection-probes 500] [--no-real-speed] [--no-write]
 
-Writes docs/benchmarks-throughput.md and rebuilds docs/benchmarks.md. About 4 minutes.
+Writes docs/benchmarks-throughput.md and rebuilds docs/benchmarks.md. About 7 minutes.
 """
 
 from __future__ import annotations
@@ -61,7 +64,8 @@ from rig.certificates.content import expanded_uncertainty_deg  # noqa: E402
 from rig.runner.options import RunOptions  # noqa: E402
 from rig.runner.plan import RunPlan, expected_samples, pose_times  # noqa: E402
 from rig.runner.time_left import run_remaining_s  # noqa: E402
-from rig.plans.design import design_sequence, order_sequence, pose_tuple  # noqa: E402
+from rig.calibration.design import candidate_poses  # noqa: E402
+from rig.plans.design import design_sequence, order_sequence, pose_tuple, sequence_toml  # noqa: E402
 from rig.stand.motion import DEFAULT_PROFILE  # noqa: E402
 from rig.store import open_db, run_state  # noqa: E402
 
@@ -79,6 +83,8 @@ DRAWS = 10
 FIRST_PROBE_SEED = 2001
 #: ... and a second set of probes, for the tail (the worst case and the count above 0.12°) once more.
 SECOND_PROBE_SEED = 1001
+#: ... and the probes the shipped design was chosen on (yan2017-fast-28 against 28 D-optimal poses and yan2017-fast).
+SELECTION_PROBE_SEED = 5001
 ADAPTIVE = {"adaptive_sampling": True, "sampling_target_g": 100e-6, "samples_min": 12, "samples_max": 64}
 
 
@@ -95,7 +101,7 @@ class Config:
 
 
 def make_sequences(folder: Path) -> None:
-    """Table 1 and verify-production in travel order, and 18 designed poses in travel order, as files."""
+    """Table 1 and verify-production in travel order, and 18 I-optimal and 28 D-optimal poses in travel order."""
     def write(name: str, text: str) -> None:
         (folder / f"{name}.toml").write_text(text, encoding="utf-8")
 
@@ -103,9 +109,14 @@ def make_sequences(folder: Path) -> None:
     end = pose_tuple(sequences.load(folder / "yan2017-36-travel.toml").poses[-1])
     write("verify-production-travel", order_sequence(sequences.load("verify-production"), "verify-production-travel",
                                                      DEFAULT_PROFILE, end, "the last pose of yan2017-36-travel"))
-    write("design-18", design_sequence("design-18", "yan2017", 18, seed=1))
-    write("design-18-travel", order_sequence(sequences.load(folder / "design-18.toml"), "design-18-travel",
-                                             DEFAULT_PROFILE))
+    candidates = candidate_poses()  # every pose a design may choose: the ideal calibration's
+    write("every-pose", sequence_toml("every-pose", "every candidate pose of rig sequences design", "calibration",
+                                      "rig.calibration.design.candidate_poses", [(i, t, 0.0) for i, t in zip(*candidates)]))
+    verify_first = pose_tuple(sequences.load("verify-fast").poses[0])  # designs are ordered --before verify-fast
+    for name, poses, criterion in (("design-18", 18, "i"), ("design-28-d", 28, "d")):
+        write(name, design_sequence(name, "yan2017", poses, seed=1, criterion=criterion))
+        write(f"{name}-travel", order_sequence(sequences.load(folder / f"{name}.toml"), f"{name}-travel",
+                                               DEFAULT_PROFILE, end=verify_first, end_label="the first pose of verify-fast"))
 
 
 CONFIGS = [
@@ -113,11 +124,19 @@ CONFIGS = [
     Config("default + adaptive sampling", "yan2017-36", "verify-production", True),
     Config("Table 1 in travel order", "yan2017-36-travel", "verify-production-travel", False),
     Config("Table 1 in travel order + adaptive", "yan2017-36-travel", "verify-production-travel", True),
-    Config("designed 18, travel order", "design-18-travel", "verify-fast", False),
-    Config("designed 18, travel order + adaptive", "design-18-travel", "verify-fast", True),
-    Config("designed 24 (yan2017-fast)", "yan2017-fast", "verify-fast", False),
-    Config("**yan2017-fast procedure** (designed 24 + adaptive)", "yan2017-fast", "verify-fast", True),
+    Config("designed 18 (I-optimal), travel order", "design-18-travel", "verify-fast", False),
+    Config("designed 18 (I-optimal), travel order + adaptive", "design-18-travel", "verify-fast", True),
+    Config("designed 24 (D-optimal; yan2017-fast version 1)", "yan2017-fast", "verify-fast", False),
+    Config("yan2017-fast version 1 (designed 24 D-optimal + adaptive)", "yan2017-fast", "verify-fast", True),
+    Config("designed 28 (D-optimal), travel order + adaptive", "design-28-d-travel", "verify-fast", True),
+    Config("designed 28 (I-optimal; yan2017-fast-28)", "yan2017-fast-28", "verify-fast", False),
+    Config("**yan2017-fast procedure** (version 2: designed 28 I-optimal + adaptive)", "yan2017-fast-28",
+           "verify-fast", True),
 ]
+#: The procedure's version 1 (what it measured before yan2017-fast-28) and 28 D-optimal poses, for the tails.
+FAST_V1, DESIGN_28_D = CONFIGS[7], CONFIGS[8]
+#: What the evaluation itself reaches: every candidate pose, read without pose error or noise (the sweeps as always).
+IDEAL = Config("ideal calibration", "every-pose", "verify-fast", False)
 
 
 # ----- 1. stand time ----------------------------------------------------------------------------------------
@@ -185,9 +204,10 @@ def measure(config: Config, tmp: Path, env: dict, endpoints: dict, k: int) -> di
 
 
 # ----- 2, 3. accuracy and uncertainty -----------------------------------------------------------------------
-def readings(probe: SimulatedProbe, inclination, toolface, rng, cross: np.ndarray, samples: int) -> np.ndarray:
+def readings(probe: SimulatedProbe, inclination, toolface, rng, cross: np.ndarray, samples: int,
+             stand_sigma_deg: float = STAND_SIGMA_DEG) -> np.ndarray:
     """Averaged readings in m/s² at commanded angles: stand error, the unmodelled cross-axis term, noise."""
-    actual_inclination, actual_toolface = perturb_pose(inclination, toolface, rng, STAND_SIGMA_DEG)
+    actual_inclination, actual_toolface = perturb_pose(inclination, toolface, rng, stand_sigma_deg)
     g = gravity_vector(actual_inclination, actual_toolface, 1.0)
     clean = probe.truth.forward(g) + cross * np.column_stack([g[:, 1] * g[:, 2], g[:, 0] * g[:, 2], g[:, 0] * g[:, 1]])
     return (clean + rng.normal(0.0, probe.noise_g / np.sqrt(samples), clean.shape)) * G0_MS2
@@ -204,13 +224,15 @@ def _rms(values) -> float:
     return float(np.sqrt(np.mean(values**2)))
 
 
-def accuracy(config: Config, probes: int, folder: Path) -> dict:
+def accuracy(config: Config, probes: int, folder: Path, first_seed: int = FIRST_PROBE_SEED, ideal: bool = False) -> dict:
+    """The Fig. 4 errors and U over the probes; ``ideal``: the calibration's readings without pose error or noise."""
     calibration = sequences.load(_path(config.calibration, folder))
     verification = sequences.load(_path(config.verification, folder))
     fig4a, fig4b = sequences.load("verify-fig4a"), sequences.load("verify-fig4b")
     samples = expected_samples(RunOptions.from_dict(config.options))
+    calibration_sigma_deg, calibration_samples = (0.0, 10**12) if ideal else (STAND_SIGMA_DEG, samples)
     inclination, toolface, worst, u_inclination, u_toolface = [], [], [], [], []
-    for seed, draw in [(seed, draw) for seed in range(FIRST_PROBE_SEED, FIRST_PROBE_SEED + probes)
+    for seed, draw in [(seed, draw) for seed in range(first_seed, first_seed + probes)
                        for draw in range(DRAWS)]:
         probe = SimulatedProbe.random(seed)
         rng = np.random.default_rng([seed, 0x7417, draw])
@@ -218,7 +240,8 @@ def accuracy(config: Config, probes: int, folder: Path) -> dict:
         sweep_a = readings(probe, fig4a.inclinations_deg, fig4a.toolfaces_deg, rng, cross, 64)
         sweep_b = readings(probe, fig4b.inclinations_deg, fig4b.toolfaces_deg, rng, cross, 64)
         checks = readings(probe, verification.inclinations_deg, verification.toolfaces_deg, rng, cross, samples)
-        measured = readings(probe, calibration.inclinations_deg, calibration.toolfaces_deg, rng, cross, samples)
+        measured = readings(probe, calibration.inclinations_deg, calibration.toolfaces_deg, rng, cross,
+                            calibration_samples, calibration_sigma_deg)
         solution = fit_at_angles(YAN2017, calibration.inclinations_deg, calibration.toolfaces_deg, measured,
                                  g0=G0_MS2)
         errors_a = angle_errors(solution, fig4a.inclinations_deg, fig4a.toolfaces_deg, sweep_a)
@@ -280,6 +303,8 @@ def time_left_at_real_speed(tmp: Path, env: dict) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--probes", type=int, default=100)
+    parser.add_argument("--selection-probes", type=int, default=500,
+                        help="probes of the set the design was chosen on, for the tail's rate (0: skip)")
     parser.add_argument("--no-real-speed", action="store_true", help="skip the time-left run at real speed (~95 s)")
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
@@ -302,10 +327,11 @@ def main(argv=None) -> int:
         rows.append(row)
         print(f"{config.label}: model {row['model']['total_s']:.1f} s, measured {row['measured']['wall_s']:.2f} s "
               f"at x{MEASURED_TIME_SCALE:g}, accuracy {row['accuracy']}", flush=True)
-    global FIRST_PROBE_SEED
-    first, FIRST_PROBE_SEED = FIRST_PROBE_SEED, SECOND_PROBE_SEED  # the tail again, on other probes
-    second = {"default": accuracy(CONFIGS[0], args.probes, folder), "fast": accuracy(CONFIGS[-1], args.probes, folder)}
-    FIRST_PROBE_SEED = first
+    tails = {"default": CONFIGS[0], "fast": CONFIGS[-1], "v1": FAST_V1}
+    second = {key: accuracy(config, args.probes, folder, SECOND_PROBE_SEED) for key, config in tails.items()}
+    floor = accuracy(IDEAL, args.probes, folder, ideal=True)
+    selection = {key: accuracy(config, args.selection_probes, folder, SELECTION_PROBE_SEED)
+                 for key, config in {**tails, "d28": DESIGN_28_D}.items()} if args.selection_probes else None
     real = None if args.no_real_speed else time_left_at_real_speed(tmp, env)
     if real:
         print(f"time left at real speed: {real}", flush=True)
@@ -343,20 +369,37 @@ def main(argv=None) -> int:
         ("Fig. 4a max inclination error ≤ 1.05 × yan2017-36's", fa["inclination_deg"] / base_acc["inclination_deg"], 1.05),
         ("Fig. 4b max toolface error ≤ 1.05 × yan2017-36's", fa["toolface_deg"] / base_acc["toolface_deg"], 1.05),
         (f"no probe above 0.12° (default's worst: {base_acc['worst_deg']:.3f}°, {base_acc['above']} of "
-         f"{args.probes * DRAWS} calibrations above; yan2017-fast: {fa['above']})", fa["worst_deg"], WORST_LIMIT_DEG),
+         f"{args.probes * DRAWS} calibrations above; yan2017-fast version 2: {fa['above']})", fa["worst_deg"], WORST_LIMIT_DEG),
         ("expanded uncertainty, inclination ≤ 1.10 × default", fa["u_inclination_deg"] / base_acc["u_inclination_deg"], 1.10),
         ("expanded uncertainty, toolface ≤ 1.10 × default", fa["u_toolface_deg"] / base_acc["u_toolface_deg"], 1.10),
     ]
-    lines += ["", "Targets, for the yan2017-fast procedure against the default:", "",
+    lines += ["", "Targets, for the yan2017-fast procedure (version 2) against the default:", "",
               "| target | value | limit | met |", "|---|---:|---:|---|"]
     lines += [f"| {name} | {value:.3f} | {limit:g} | {'yes' if value <= limit else '**no**'} |"
               for name, value, limit in checks]
+    calibrations = args.probes * DRAWS
     lines += ["", f"The tail once more, on {args.probes} other probes (seeds from {SECOND_PROBE_SEED}), {DRAWS} "
-                  f"calibrations each: the default's worst {second['default']['worst_deg']:.3f}°, "
-                  f"{second['default']['above']} of {args.probes * DRAWS} above 0.12°; yan2017-fast's worst "
-                  f"{second['fast']['worst_deg']:.3f}°, {second['fast']['above']} above; means "
-                  f"{second['default']['inclination_deg']:.4f}° / {second['default']['toolface_deg']:.4f}° and "
+                  f"calibrations each, above 0.12° (worst): the default {second['default']['above']} of "
+                  f"{calibrations} ({second['default']['worst_deg']:.3f}°), yan2017-fast version 1 "
+                  f"{second['v1']['above']} ({second['v1']['worst_deg']:.3f}°), yan2017-fast version 2 "
+                  f"{second['fast']['above']} ({second['fast']['worst_deg']:.3f}°); means (Fig. 4a / 4b) "
+                  f"{second['default']['inclination_deg']:.4f}° / {second['default']['toolface_deg']:.4f}°, "
+                  f"{second['v1']['inclination_deg']:.4f}° / {second['v1']['toolface_deg']:.4f}° and "
                   f"{second['fast']['inclination_deg']:.4f}° / {second['fast']['toolface_deg']:.4f}°."]
+    if selection:
+        chosen = args.selection_probes * DRAWS
+        lines += ["", f"The rate of that tail, on the {args.selection_probes} probes yan2017-fast-28 was chosen on "
+                      f"(seeds from {SELECTION_PROBE_SEED}; neither the table nor the line above uses them), {DRAWS} "
+                      f"calibrations each ({chosen} in all), above 0.12°: the default {selection['default']['above']} "
+                      f"({100 * selection['default']['above'] / chosen:.2f} %), yan2017-fast version 1 "
+                      f"{selection['v1']['above']} ({100 * selection['v1']['above'] / chosen:.2f} %), 28 D-optimal "
+                      f"poses {selection['d28']['above']} ({100 * selection['d28']['above'] / chosen:.2f} %), "
+                      f"yan2017-fast version 2 {selection['fast']['above']} "
+                      f"({100 * selection['fast']['above'] / chosen:.2f} %)."]
+    lines += ["", f"What the evaluation itself reaches: an ideal calibration (all {len(candidate_poses()[0])} "
+                  f"candidate poses, read without pose error or noise; the same probes, cross-axis terms and "
+                  f"sweeps) has means {floor['inclination_deg']:.4f}° / {floor['toolface_deg']:.4f}° and its "
+                  f"worst of {calibrations} calibrations is {floor['worst_deg']:.3f}° ({floor['above']} above 0.12°)."]
     lines += ["", f"The measured runs' own certificates (one simulated probe each, verification at the sequence's "
                   f"poses): default U inclination {default['measured']['u_inclination']:.4f}°, toolface "
                   f"{default['measured']['u_toolface']:.4f}°; yan2017-fast {fw['u_inclination']:.4f}°, "
@@ -370,15 +413,17 @@ def main(argv=None) -> int:
     lines += ["", f"({time.monotonic() - started:.0f} s.) Reading it: motion dominates a TX-3S class stand's time, "
               "and the toolface table's long turns (120° hops in verify-production) most of it, so the order alone "
               "saves much; fewer well-chosen poses and adaptive sampling (at the 100 µg target this probe's "
-              "300 µg noise needs 9 readings, so a pose takes the floor's 12 instead of 64) save the rest. The D-optimal 24 fit at least as well as Table 1's 36 "
-              "over the Fig. 4 sweeps: the design spreads the poses over the whole sphere where Table 1 keeps "
-              "them on two great circles. The expanded uncertainty is dominated by the stand's own accuracy "
-              "(0.05°/√3) and the verification poses' pose error, which neither design changes. The worst probe is the "
-              "tail of the stand's pose error (σ 0.02° on each of the 76 + 180 sweep poses, which alone reach about "
-              "0.06°, doubled for toolface at ±60° inclination by the unmodelled cross-axis term and the fit's own "
-              "error): it moves by ±0.02° from one noise draw to the next, for Table 1 as for the designs, so over "
-              "1000 calibrations neither the default nor yan2017-fast keeps every one below 0.12°; the counts "
-              "above 0.12° compare the tails, on two sets of probes."]
+              "300 µg noise needs 9 readings, so a pose takes the floor's 12 instead of 64) save the rest. Designed "
+              "poses spread over the whole sphere where Table 1 keeps them on two great circles. The I-optimal "
+              "design (rig.calibration.design) spends its poses where the fit's errors move inclination and "
+              "toolface, averaged over the sphere; D-optimal weighs every coefficient alike. The expanded "
+              "uncertainty is dominated by the stand's own accuracy (0.05°/√3) and the verification poses' pose "
+              "error, which no design changes. The worst probe is the tail of a sum: the sweeps' own pose error "
+              "(σ 0.02° on each of the 76 + 180 sweep poses; the ideal calibration's line shows how far that and "
+              "the unmodelled cross-axis term reach alone) plus the fit's error, which the design and the number "
+              "of poses set (toolface at ±60° doubles it). Version 2 shrinks the fit's part; over 1000 "
+              "calibrations a count of a few above 0.12° or none is the draw, so the rate on the selection "
+              "probes is the steadier comparison of the tails."]
     if not args.no_write:
         (DOCS / "benchmarks-throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
         rebuild()
