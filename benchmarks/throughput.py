@@ -2,9 +2,9 @@
 
 Side by side, in one run, for the default procedure (yan2017-36 + verify-production, 64 readings a
 pose) and the alternatives (Table 1 and verify-production in travel order; 18 I-optimal poses, the 24
-D-optimal poses of yan2017-fast (procedure yan2017-fast version 1), 28 D-optimal and the 28 I-optimal
-poses of yan2017-fast-28, all in travel order with verify-fast, with and without adaptive sampling;
-28 I-optimal + adaptive is the procedure yan2017-fast, version 2):
+D-optimal poses of yan2017-fast (procedure yan2017-fast version 1), 30 D-optimal and the 30 I-optimal
+poses of yan2017-fast-30, all in travel order with verify-fast, with and without adaptive sampling;
+30 I-optimal + adaptive is the procedure yan2017-fast, version 2):
 
 1. Stand time by the motion model at real speed (rig.runner.plan.pose_times: the one motion model,
    dwell, settle, sampling), and as measured wall time of `rig calibrate` on a simulated stand at time
@@ -83,7 +83,7 @@ DRAWS = 10
 FIRST_PROBE_SEED = 2001
 #: ... and a second set of probes, for the tail (the worst case and the count above 0.12°) once more.
 SECOND_PROBE_SEED = 1001
-#: ... and the probes the shipped design was chosen on (yan2017-fast-28 against 28 D-optimal poses and yan2017-fast).
+#: ... and the probes the shipped design was chosen on (yan2017-fast-30 against 30 D-optimal poses and yan2017-fast).
 SELECTION_PROBE_SEED = 5001
 ADAPTIVE = {"adaptive_sampling": True, "sampling_target_g": 100e-6, "samples_min": 12, "samples_max": 64}
 
@@ -101,7 +101,7 @@ class Config:
 
 
 def make_sequences(folder: Path) -> None:
-    """Table 1 and verify-production in travel order, and 18 I-optimal and 28 D-optimal poses in travel order."""
+    """Table 1 and verify-production in travel order, and 18 I-optimal and 30 D-optimal poses in travel order."""
     def write(name: str, text: str) -> None:
         (folder / f"{name}.toml").write_text(text, encoding="utf-8")
 
@@ -113,7 +113,7 @@ def make_sequences(folder: Path) -> None:
     write("every-pose", sequence_toml("every-pose", "every candidate pose of rig sequences design", "calibration",
                                       "rig.calibration.design.candidate_poses", [(i, t, 0.0) for i, t in zip(*candidates)]))
     verify_first = pose_tuple(sequences.load("verify-fast").poses[0])  # designs are ordered --before verify-fast
-    for name, poses, criterion in (("design-18", 18, "i"), ("design-28-d", 28, "d")):
+    for name, poses, criterion in (("design-18", 18, "i"), ("design-30-d", 30, "d")):
         write(name, design_sequence(name, "yan2017", poses, seed=1, criterion=criterion))
         write(f"{name}-travel", order_sequence(sequences.load(folder / f"{name}.toml"), f"{name}-travel",
                                                DEFAULT_PROFILE, end=verify_first, end_label="the first pose of verify-fast"))
@@ -128,13 +128,13 @@ CONFIGS = [
     Config("designed 18 (I-optimal), travel order + adaptive", "design-18-travel", "verify-fast", True),
     Config("designed 24 (D-optimal; yan2017-fast version 1)", "yan2017-fast", "verify-fast", False),
     Config("yan2017-fast version 1 (designed 24 D-optimal + adaptive)", "yan2017-fast", "verify-fast", True),
-    Config("designed 28 (D-optimal), travel order + adaptive", "design-28-d-travel", "verify-fast", True),
-    Config("designed 28 (I-optimal; yan2017-fast-28)", "yan2017-fast-28", "verify-fast", False),
-    Config("**yan2017-fast procedure** (version 2: designed 28 I-optimal + adaptive)", "yan2017-fast-28",
+    Config("designed 30 (D-optimal), travel order + adaptive", "design-30-d-travel", "verify-fast", True),
+    Config("designed 30 (I-optimal; yan2017-fast-30)", "yan2017-fast-30", "verify-fast", False),
+    Config("**yan2017-fast procedure** (version 2: designed 30 I-optimal + adaptive)", "yan2017-fast-30",
            "verify-fast", True),
 ]
-#: The procedure's version 1 (what it measured before yan2017-fast-28) and 28 D-optimal poses, for the tails.
-FAST_V1, DESIGN_28_D = CONFIGS[7], CONFIGS[8]
+#: The procedure's version 1 (what it measured before yan2017-fast-30) and 30 D-optimal poses, for the tails.
+FAST_V1, DESIGN_30_D = CONFIGS[7], CONFIGS[8]
 #: What the evaluation itself reaches: every candidate pose, read without pose error or noise (the sweeps as always).
 IDEAL = Config("ideal calibration", "every-pose", "verify-fast", False)
 
@@ -331,7 +331,7 @@ def main(argv=None) -> int:
     second = {key: accuracy(config, args.probes, folder, SECOND_PROBE_SEED) for key, config in tails.items()}
     floor = accuracy(IDEAL, args.probes, folder, ideal=True)
     selection = {key: accuracy(config, args.selection_probes, folder, SELECTION_PROBE_SEED)
-                 for key, config in {**tails, "d28": DESIGN_28_D}.items()} if args.selection_probes else None
+                 for key, config in {**tails, "d30": DESIGN_30_D}.items()} if args.selection_probes else None
     real = None if args.no_real_speed else time_left_at_real_speed(tmp, env)
     if real:
         print(f"time left at real speed: {real}", flush=True)
@@ -388,12 +388,12 @@ def main(argv=None) -> int:
                   f"{second['fast']['inclination_deg']:.4f}° / {second['fast']['toolface_deg']:.4f}°."]
     if selection:
         chosen = args.selection_probes * DRAWS
-        lines += ["", f"The rate of that tail, on the {args.selection_probes} probes yan2017-fast-28 was chosen on "
+        lines += ["", f"The rate of that tail, on the {args.selection_probes} probes yan2017-fast-30 was chosen on "
                       f"(seeds from {SELECTION_PROBE_SEED}; neither the table nor the line above uses them), {DRAWS} "
                       f"calibrations each ({chosen} in all), above 0.12°: the default {selection['default']['above']} "
                       f"({100 * selection['default']['above'] / chosen:.2f} %), yan2017-fast version 1 "
-                      f"{selection['v1']['above']} ({100 * selection['v1']['above'] / chosen:.2f} %), 28 D-optimal "
-                      f"poses {selection['d28']['above']} ({100 * selection['d28']['above'] / chosen:.2f} %), "
+                      f"{selection['v1']['above']} ({100 * selection['v1']['above'] / chosen:.2f} %), 30 D-optimal "
+                      f"poses {selection['d30']['above']} ({100 * selection['d30']['above'] / chosen:.2f} %), "
                       f"yan2017-fast version 2 {selection['fast']['above']} "
                       f"({100 * selection['fast']['above'] / chosen:.2f} %)."]
     lines += ["", f"What the evaluation itself reaches: an ideal calibration (all {len(candidate_poses()[0])} "

@@ -309,7 +309,7 @@ def test_the_fast_procedure_runs_through_the_api(own_server):
     assert response.status_code == 201, response.text
     run = server.wait_for_run(response.json()["id"], timeout_s=90)
     assert run["state"] == "completed" and run["procedure"]["name"] == "yan2017-fast"
-    assert run["sequence_name"] == "yan2017-fast-28" and run["options"]["adaptive_sampling"] is True
+    assert run["sequence_name"] == "yan2017-fast-30" and run["options"]["adaptive_sampling"] is True
     certificate = server.get(f"/api/certificates/{run['certificates'][0]['id']}", "qa").json()["certificate"]
     assert certificate["procedure"]["name"] == "yan2017-fast" and certificate["engineering_run"] is None
     assert certificate["verification"]["sequence"] == "verify-fast"

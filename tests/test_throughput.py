@@ -108,28 +108,28 @@ def test_yan2017_fast_is_the_documented_design_in_travel_order():
     verify = sequences.load("verify-fast")
     assert verify.purpose == "verification" and len(verify.poses) >= 9
     assert np.all(np.abs(verify.inclinations_deg) <= 75) and len(set(verify.toolfaces_deg)) >= 3
-    fast_28 = sequences.load("yan2017-fast-28")
+    fast_30 = sequences.load("yan2017-fast-30")
     fitted = {(p.inclination_deg, p.toolface_deg)
-              for p in (*fast.poses, *fast_28.poses, *sequences.load("yan2017-36").poses)}
+              for p in (*fast.poses, *fast_30.poses, *sequences.load("yan2017-36").poses)}
     assert not fitted & {(p.inclination_deg, p.toolface_deg) for p in verify.poses}
 
 
-def test_the_fast_procedure_measures_the_i_optimal_28_and_version_1_keeps_its_sequence():
-    """Version 2 calibrates with yan2017-fast-28; yan2017-fast, which version 1's record names, never changes."""
+def test_the_fast_procedure_measures_the_i_optimal_30_and_version_1_keeps_its_sequence():
+    """Version 2 calibrates with yan2017-fast-30; yan2017-fast, which version 1's record names, never changes."""
     procedure = tomllib.loads((REPO / "procedures" / "yan2017-fast.toml").read_text())
-    assert procedure["version"] == 2 and procedure["calibration"] == "yan2017-fast-28"
+    assert procedure["version"] == 2 and procedure["calibration"] == "yan2017-fast-30"
     # the sha256 version 1's runs and certificates recorded: a changed file would make them lie
     assert sequences.load("yan2017-fast").sha256 == "650df48c9223c5540d8f6bec8c2f4649107fe42a63d7c972781eb71234aeda66"
-    fast_28 = sequences.load("yan2017-fast-28")
-    design = i_optimal(YAN2017, 28, seed=1)
-    assert sorted((p.inclination_deg, p.toolface_deg) for p in fast_28.poses) == sorted(
+    fast_30 = sequences.load("yan2017-fast-30")
+    design = i_optimal(YAN2017, 30, seed=1)
+    assert sorted((p.inclination_deg, p.toolface_deg) for p in fast_30.poses) == sorted(
         zip(design.inclination_deg.tolist(), design.toolface_deg.tolist()))
     assert design.rank == (8, 8, 8)
     # the criterion it minimises is lower than the D-optimal design's of the same size
-    d_28 = d_optimal(YAN2017, 28, seed=1)
-    assert design.angle_error_deg_per_100ug < d_28.angle_error_deg_per_100ug
-    assert angle_error_deg_per_100ug(YAN2017, d_28.inclination_deg, d_28.toolface_deg) == pytest.approx(
-        d_28.angle_error_deg_per_100ug)
+    d_30 = d_optimal(YAN2017, 30, seed=1)
+    assert design.angle_error_deg_per_100ug < d_30.angle_error_deg_per_100ug
+    assert angle_error_deg_per_100ug(YAN2017, d_30.inclination_deg, d_30.toolface_deg) == pytest.approx(
+        d_30.angle_error_deg_per_100ug)
 
 
 # ----- order and time ---------------------------------------------------------------------------------------
@@ -181,7 +181,7 @@ def test_time_prints_the_table_of_motion_dwell_settle_sampling():
     # dwell 0.2 s and 64 readings at 100 Hz a pose
     assert rows["yan2017-36"][2] == pytest.approx(36 * 0.2, abs=0.05)
     assert rows["yan2017-36"][4] == pytest.approx(36 * 0.64, abs=0.05)
-    adaptive = rig("sequences", "time", "yan2017-fast-28", "verify-fast", "--option", "adaptive_sampling=true")
+    adaptive = rig("sequences", "time", "yan2017-fast-30", "verify-fast", "--option", "adaptive_sampling=true")
     fast_total = float(adaptive.stdout.splitlines()[-1].split()[-1])
     assert fast_total <= 0.5 * rows["total"][-1]
     bad = rig("sequences", "time", "yan2017-36", "--option", "samples_min=2")
@@ -237,22 +237,22 @@ def test_yan2017_fast_through_rig_calibrate_completes_with_a_certificate(sim, tm
         (summary,) = store.find_certificates(conn, run_id=1)
         certificate = store.get_certificate(conn, summary["id"])["certificate"]
     calibration = sequences.load(procedure["calibration"])
-    assert certificate["method"]["sequence_name"] == calibration.name == "yan2017-fast-28"
+    assert certificate["method"]["sequence_name"] == calibration.name == "yan2017-fast-30"
     assert certificate["method"]["sequence_sha256"] == calibration.sha256
     assert certificate["run"]["options"]["adaptive_sampling"] is True
     order = certificate["run"]["measured_order"]
-    assert [index for index, _ in order] == list(range(28 + 9))  # the travel order, as the stand measured it
+    assert [index for index, _ in order] == list(range(30 + 9))  # the travel order, as the stand measured it
     counts = [r["count"] for r in certificate["readings"]]
     assert all(12 <= c <= 64 for c in counts) and float(np.median(counts)) < 40
     assert math.isfinite(certificate["uncertainty"]["inclination"]["expanded_deg"])
 
 
 def test_a_database_that_recorded_version_1_keeps_it_and_new_runs_follow_version_2(tmp_path):
-    """The upgrade from yan2017-fast version 1 (24 D-optimal poses) to 2 (yan2017-fast-28), on a database on disk."""
+    """The upgrade from yan2017-fast version 1 (24 D-optimal poses) to 2 (yan2017-fast-30), on a database on disk."""
     from rig.store.procedures import get_procedure, sync_shipped
 
     shipped = (REPO / "procedures" / "yan2017-fast.toml").read_text()
-    version_1 = shipped.replace("version = 2", "version = 1").replace('calibration = "yan2017-fast-28"',
+    version_1 = shipped.replace("version = 2", "version = 1").replace('calibration = "yan2017-fast-30"',
                                                                       'calibration = "yan2017-fast"')
     recorded = procedures.parse(version_1, "version 1")
     with closing(store.open_db(tmp_path / "line.db")) as db:
@@ -262,7 +262,7 @@ def test_a_database_that_recorded_version_1_keeps_it_and_new_runs_follow_version
         db.conn.commit()
         assert sync_shipped(db) == []  # version 2 registers beside version 1; nothing was changed in place
         latest = get_procedure(db, "yan2017-fast")
-        assert (latest.version, latest.calibration) == (2, "yan2017-fast-28")
+        assert (latest.version, latest.calibration) == (2, "yan2017-fast-30")
         old = get_procedure(db, "yan2017-fast", 1)
         assert old.calibration == "yan2017-fast" and old.sha256 == recorded.sha256
     # a version-1 run resumes on the sequence it started with, by the sha256 it recorded

@@ -13,8 +13,8 @@ TOOLFACE_LIMIT_DEG, as verify-production and verify-fast judge it). The I design
 The D criterion Σⱼ log det Mⱼ weighs every direction of the coefficients alike, also those that
 barely move an angle, and its Kiefer-Wolfowitz bound on the largest prediction variance is about the
 readings of each axis, not about toolface, whose errors grow as 1/cos(inclination) toward the
-vertical. On the benchmark's independent probes (docs/benchmarks-throughput.md) 28 I-optimal poses
-give smaller angle errors than 28 D-optimal ones, with the same motion time. D stays available: it
+vertical. On the benchmark's independent probes (docs/benchmarks-throughput.md) 30 I-optimal poses
+give smaller mean angle errors than 30 D-optimal ones at about the same stand time. D stays available: it
 needs no sphere, and it is what yan2017-fast version 1 measured.
 
 Algorithm: exchange. D: Fedorov's, from a seeded random start of N distinct candidates, swap the
