@@ -269,3 +269,18 @@ def test_a_database_that_recorded_version_1_keeps_it_and_new_runs_follow_version
     fast = sequences.load("yan2017-fast")
     plan = RunPlan.make("yan2017-fast", RunOptions.from_dict(old.options()), fast.sha256)
     assert len([p for p in plan.poses if p.phase == "calibration"]) == 24
+
+
+def test_order_before_a_verification_counts_the_move_to_its_first_pose(tmp_path):
+    first = sequences.load("verify-fast").poses[0]
+    end = (first.inclination_deg, first.toolface_deg, first.azimuth_deg)
+    plain, before = tmp_path / "plain.toml", tmp_path / "before.toml"
+    assert rig("sequences", "order", "yan2017-sphere-24", "-o", str(plain)).returncode == 0
+    result = rig("sequences", "order", "yan2017-sphere-24", "--before", "verify-fast", "-o", str(before))
+    assert result.returncode == 0, result.stderr
+    assert "to the first pose of verify-fast" in before.read_text()
+    with_end = lambda path: DEFAULT_PROFILE.path_s(  # noqa: E731
+        [(p.inclination_deg, p.toolface_deg, p.azimuth_deg) for p in sequences.load(path).poses] + [end])
+    angles = lambda path: sorted((p.inclination_deg, p.toolface_deg) for p in sequences.load(path).poses)  # noqa: E731
+    assert angles(before) == angles("yan2017-sphere-24")
+    assert with_end(before) <= with_end(plain) + 1e-6
