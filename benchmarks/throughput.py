@@ -172,7 +172,7 @@ def stop(process: subprocess.Popen) -> None:
         process.wait(5)
 
 
-def calibrate(endpoints: dict, db: Path, config: Config, time_scale: float, env: dict) -> subprocess.Popen:
+def start_calibration(endpoints: dict, db: Path, config: Config, time_scale: float, env: dict) -> subprocess.Popen:
     stand = endpoints["stands"][0]
     args = [*RIG, "calibrate", "--db", str(db), "--stand", f"modbus-tcp://{stand['modbus_tcp']}", "--probe",
             f"serial://{stand['probe']}", "--serial", stand["probe_serial"], "--operator", "bench", "--quiet",
@@ -196,7 +196,7 @@ def run_record(db: Path) -> dict:
 
 def measure(config: Config, tmp: Path, env: dict, endpoints: dict, k: int) -> dict:
     db = tmp / f"run-{k}.db"
-    process = calibrate(endpoints, db, config, MEASURED_TIME_SCALE, env)
+    process = start_calibration(endpoints, db, config, MEASURED_TIME_SCALE, env)
     out, err = process.communicate(timeout=600)
     if process.returncode not in (0, 3):
         raise RuntimeError(f"{config.label}: rig calibrate failed: {out}{err}")
@@ -269,7 +269,7 @@ def time_left_at_real_speed(tmp: Path, env: dict) -> dict:
     samples = []
     try:
         config = CONFIGS[-1]
-        process = calibrate(endpoints, db, config, 1.0, env)
+        process = start_calibration(endpoints, db, config, 1.0, env)
         deadline = time.monotonic() + 600
         while process.poll() is None and time.monotonic() < deadline:
             time.sleep(0.5)
