@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 
+from server.asgi_replies import send_json_and_close
+
 
 class BodySizeLimit:
     def __init__(self, app, max_bytes: int):
@@ -19,10 +21,7 @@ class BodySizeLimit:
     async def _refuse(self, send, status: int = 413, detail: str | None = None) -> None:
         body = json.dumps({"detail": detail or f"the request body is larger than {self.max_bytes} bytes; "
                                                "send less (no request of this API needs that much)"}).encode()
-        await send({"type": "http.response.start", "status": status,
-                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                                (b"connection", b"close")]})
-        await send({"type": "http.response.body", "body": body})
+        await send_json_and_close(send, status, body)
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":

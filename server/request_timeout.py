@@ -23,6 +23,8 @@ import json
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
+from server.asgi_replies import send_json_and_close
+
 DEFAULT_TIMEOUT_S = 30.0
 #: The protocol's backstop for an unfinished body comes this long after the ASGI 408.
 BACKSTOP_GRACE_S = 1.0
@@ -47,10 +49,7 @@ class RequestBodyTimeout:
 
     async def _refuse(self, send) -> None:
         body = _timeout_body(self.timeout_s)
-        await send({"type": "http.response.start", "status": 408,
-                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                                (b"connection", b"close")]})
-        await send({"type": "http.response.body", "body": body})
+        await send_json_and_close(send, 408, body)
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
