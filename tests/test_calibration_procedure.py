@@ -9,6 +9,7 @@ from rig.calibration.magnetic import DEFAULT_DIP_DEG, DEFAULT_FIELD_NT
 from rig.calibration.procedure import CalibrationOptions, Measurements, calibrate, decide, verify
 from rig.calibration.simprobe import SimulatedProbe, simulate_mean_readings, simulate_survey_readings
 from rig.calibration.solver import fit_at_angles
+from rig.errors import InvalidInput
 from rig.plans import sequences
 from rig.runner.options import RunOptions
 
@@ -81,3 +82,24 @@ def test_with_a_field_reference_the_magnetometer_is_calibrated_and_azimuth_verif
     assert calibration.magnetometer is not None and calibration.magnetometer.reference == DEFAULT_FIELD_NT
     record = verify(calibration, [(check.name, measurements(check))], options)
     assert "azimuth_error_deg" in record and "quality" in record and record["result"] == decide(calibration, record)
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"samples_per_pose": "abc"}, "option samples_per_pose must be a whole number, not 'abc'"),
+    ({"samples_per_pose": 2.5}, "option samples_per_pose must be a whole number"),
+    ({"adaptive_sampling": 1}, "option adaptive_sampling must be true or false"),
+    ({"g0": True}, "option g0 must be a number"),
+    ({"dwell_s": "long"}, "option dwell_s must be a number"),
+    ({"model": 3}, "option model must be text"),
+    ({"time_scale": "x"}, "option time_scale must be a number"),
+])
+def test_an_option_of_the_wrong_type_is_refused_by_its_name(options, message):
+    """Not a TypeError from comparing "abc" with 2 deep inside a check: the caller's mistake, said as such."""
+    with pytest.raises(InvalidInput, match=message):
+        RunOptions.from_dict(options)
+
+
+def test_numbers_where_numbers_are_due_pass():
+    options = RunOptions.from_dict({"g0": 10, "dwell_s": 1, "field_nT": 50000, "dip_deg": 60,
+                                    "verification": ["verify-smoke"], "adaptive_sampling": True})
+    assert options.calibration.g0 == 10 and options.sequencer.dwell_s == 1 and options.sequencer.adaptive_sampling
