@@ -121,7 +121,7 @@ def _certificate_id(db, id_or_number) -> int:
     else:
         row = db.execute("SELECT id FROM certificates WHERE number = ?", [str(id_or_number)]).fetchone()
     if row is None:
-        raise NotFound(f"no certificate {id_or_number!r}; search with find_certificates (`rig certificates list`)",
+        raise NotFound(f"no certificate {id_or_number!r}; `rig certificates list` lists them",
                        code="certificate_not_found", certificate_id=id_or_number)
     return row[0]
 
