@@ -191,14 +191,8 @@ def i_optimal(model: ErrorModel, poses: int, seed: int = 1,
               inclination_range_deg: tuple[float, float] = (-90.0, 90.0)) -> Design:
     """The I-optimal set of ``poses`` distinct grid poses for the angle errors; DesignError if it cannot be made."""
     start = d_optimal(model, poses, seed, inclination_range_deg)  # checks the count and the range, and a start
-    inc, tf = candidate_poses(inclination_range_deg)
-    matrices = axis_matrices(model, inc, tf)
-    norms = [np.linalg.norm(m, axis=0) for m in matrices]
-    scale = [np.where(n > 0, n, 1.0) for n in norms]
-    scaled = [m / s for m, s in zip(matrices, scale)]
-    weights = [w / np.outer(s, s) for w, s in zip(angle_weights(model), scale)]  # the same columns, scaled
-    index = {(a, b): k for k, (a, b) in enumerate(zip(inc.tolist(), tf.tolist()))}
-    starts = [np.array([index[(a, b)] for a, b in zip(start.inclination_deg.tolist(), start.toolface_deg.tolist())])]
+    inc, tf, scaled, weights = i_criterion(model, inclination_range_deg)
+    starts = [candidate_indices(inc, tf, start.inclination_deg, start.toolface_deg)]
     rng = np.random.default_rng([seed, 0x1])
     starts += [rng.choice(len(inc), poses, replace=False) for _ in range(I_STARTS)]
     best: tuple[float, np.ndarray] | None = None
@@ -215,7 +209,31 @@ def i_optimal(model: ErrorModel, poses: int, seed: int = 1,
                   angle_error_deg_per_100ug(model, inc[chosen], tf[chosen]), "i")
 
 
-def _i_value(scaled: list[np.ndarray], weights: list[np.ndarray], chosen: np.ndarray) -> float:
+def i_criterion(model: ErrorModel, inclination_range_deg: tuple[float, float] = (-90.0, 90.0)
+                ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """The candidates and the I criterion's pieces: per axis the column-scaled design matrix and Wⱼ, scaled alike.
+
+    Scaling the columns to unit norm over the candidates keeps the 8×8 inversions well conditioned; it
+    changes neither the criterion's value nor which set minimises it.
+    """
+    inc, tf = candidate_poses(inclination_range_deg)
+    matrices = axis_matrices(model, inc, tf)
+    scale = [np.where(n > 0, n, 1.0) for n in (np.linalg.norm(m, axis=0) for m in matrices)]
+    scaled = [m / s for m, s in zip(matrices, scale)]
+    weights = [w / np.outer(s, s) for w, s in zip(angle_weights(model), scale)]  # the same columns, scaled
+    return inc, tf, scaled, weights
+
+
+def candidate_indices(candidate_inclination_deg, candidate_toolface_deg, inclination_deg, toolface_deg) -> np.ndarray:
+    """Indices into the candidates of these grid poses."""
+    index = {(a, b): k for k, (a, b) in enumerate(zip(np.asarray(candidate_inclination_deg, float).tolist(),
+                                                      np.asarray(candidate_toolface_deg, float).tolist()))}
+    return np.array([index[(a, b)] for a, b in zip(np.asarray(inclination_deg, float).tolist(),
+                                                   np.asarray(toolface_deg, float).tolist())])
+
+
+def i_value(scaled: list[np.ndarray], weights: list[np.ndarray], chosen: np.ndarray) -> float:
+    """Σⱼ tr(Wⱼ·Mⱼ⁻¹) of the candidates ``chosen`` (np.inf where the information is singular)."""
     total = 0.0
     for matrix, weight in zip(scaled, weights):
         information = matrix[chosen].T @ matrix[chosen]
@@ -229,19 +247,11 @@ def _i_value(scaled: list[np.ndarray], weights: list[np.ndarray], chosen: np.nda
 def _i_exchange(scaled: list[np.ndarray], weights: list[np.ndarray], start: np.ndarray) -> tuple[float, np.ndarray]:
     """Point by point, the candidate that lowers Σⱼ tr(Wⱼ·Mⱼ⁻¹) most, until a pass gains nothing."""
     chosen = np.array(start)
-    value = _i_value(scaled, weights, chosen)
+    value = i_value(scaled, weights, chosen)
     for _ in range(I_MAX_PASSES):
         improved = False
         for i in range(len(chosen)):
-            values = np.zeros(len(scaled[0]))
-            for matrix, weight in zip(scaled, weights):
-                rest = matrix[chosen].T @ matrix[chosen] - np.outer(matrix[chosen[i]], matrix[chosen[i]])
-                information = rest[None] + np.einsum("ni,nj->nij", matrix, matrix)  # each candidate in place of i
-                sign, log_det = np.linalg.slogdet(information)
-                usable = (sign > 0) & (log_det > -200)
-                inverse = np.linalg.inv(np.where(usable[:, None, None], information, np.eye(len(rest))[None]))
-                values += np.where(usable, np.einsum("ij,nji->n", weight, inverse), np.inf)
-            values[np.delete(chosen, i)] = np.inf  # no pose twice
+            values = swap_i_values(scaled, weights, chosen, i)
             k = int(np.argmin(values))
             if values[k] < value * (1 - 1e-9) and k != chosen[i]:
                 chosen[i], value = k, float(values[k])
@@ -249,6 +259,20 @@ def _i_exchange(scaled: list[np.ndarray], weights: list[np.ndarray], start: np.n
         if not improved:
             break
     return value, chosen
+
+
+def swap_i_values(scaled: list[np.ndarray], weights: list[np.ndarray], chosen: np.ndarray, i: int) -> np.ndarray:
+    """The I criterion with each candidate in place of design point i, all at once (np.inf: singular or chosen)."""
+    values = np.zeros(len(scaled[0]))
+    for matrix, weight in zip(scaled, weights):
+        rest = matrix[chosen].T @ matrix[chosen] - np.outer(matrix[chosen[i]], matrix[chosen[i]])
+        information = rest[None] + np.einsum("ni,nj->nij", matrix, matrix)  # each candidate in place of i
+        sign, log_det = np.linalg.slogdet(information)
+        usable = (sign > 0) & (log_det > -200)
+        inverse = np.linalg.inv(np.where(usable[:, None, None], information, np.eye(len(rest))[None]))
+        values += np.where(usable, np.einsum("ij,nji->n", weight, inverse), np.inf)
+    values[np.delete(chosen, i)] = np.inf  # no pose twice
+    return values
 
 
 def _log_det(scaled: list[np.ndarray], chosen: np.ndarray) -> float:
