@@ -1,6 +1,7 @@
 """docs/benchmarks.md: every benchmark's last results in one page, made from docs/benchmarks-*.md.
 
-Each benchmark script keeps its own file (docs/benchmarks-paper.md, -drivers, -magnetic, -load, -soak, -soak-server, -outliers, -throughput)
+Each benchmark script keeps its own file (docs/benchmarks-paper.md, -drivers, -magnetic, -load, -soak, -soak-server, -outliers, -throughput,
+-motion-design)
 and calls rebuild() after writing it, so docs/benchmarks.md always holds the latest of each, in the
 order below, with links to the scripts that made them.
 
@@ -24,6 +25,8 @@ SECTIONS = [
     ("benchmarks-outliers", "benchmarks/outliers.py", "outlier flags on clean runs and on a slipped probe"),
     ("benchmarks-throughput", "benchmarks/throughput.py",
      "stand time per certificate: designed poses, travel order, adaptive sampling; time left"),
+    ("benchmarks-motion-design", "benchmarks/motion_design.py",
+     "exploration: a motion-aware design for yan2017-fast's tail (not shipped)"),
 ]
 
 
