@@ -169,6 +169,44 @@ def test_kill_9_of_the_engine_process_mid_run_restarts_it_and_resumes_every_run(
     assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
 
 
+def test_kill_9_while_a_run_awaits_release_keeps_it_waiting_and_qa_releases_it_after_the_restart(tmp_path):
+    """A run of a release = "qa" procedure that waits for QA survives a kill -9 of rig serve: after the restart
+    it still waits (not resumed, not ended, no certificate), its stand stays free, and QA's release signs it."""
+    from tests.test_procedures import QUICK_QA
+
+    server = line_load.start_server(tmp_path, 1, TIME_SCALE, PROTOCOLS, seed=5)
+    try:
+        tokens = line_load.make_tokens(server)
+        operator, qa = ({"Authorization": f"Bearer {tokens[role]}"} for role in ("operator", "qa"))
+        with httpx.Client(base_url=server.url, timeout=20) as client:
+            assert client.post("/api/procedures", headers=qa, json={"toml": QUICK_QA}).status_code == 201
+            stand = client.get("/api/stands/status", headers=operator).json()[0]
+            started = client.post("/api/runs", headers=operator, json={
+                "stand_id": stand["stand_id"], "probe_serial": stand["probe_serial_hint"],
+                "procedure": "quick-qa-release"})
+            assert started.status_code == 201, started.text
+            run_id = started.json()["id"]
+            wait_until(lambda: client.get(f"/api/runs/{run_id}", headers=qa).json()["state"] in
+                       ("awaiting_release", "completed", "failed"), 60, "the run to end its poses")
+            assert client.get(f"/api/runs/{run_id}", headers=qa).json()["state"] == "awaiting_release"
+        kill_9(server)
+        assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
+        server = line_load.start_server(tmp_path, 1, TIME_SCALE, PROTOCOLS, seed=5, db=server.db)
+        with httpx.Client(base_url=server.url, timeout=20) as client:
+            run = client.get(f"/api/runs/{run_id}", headers=qa).json()
+            assert run["state"] == "awaiting_release" and run["certificates"] == [] and not run["holds_stand"], run
+            assert client.get("/api/health").json()["active_runs"] == 0  # nothing resumed it
+            released = client.post(f"/api/runs/{run_id}/release", headers=qa, json={"comment": "after a restart"})
+            assert released.status_code == 200, released.text
+            run = client.get(f"/api/runs/{run_id}", headers=qa).json()
+            assert run["state"] == "completed" and len(run["certificates"]) == 1
+            verify = client.get(f"/api/certificates/{run['certificates'][0]['id']}/verify", headers=qa).json()
+            assert verify["valid_signature"] and verify["trusted_key"]
+    finally:
+        server.stop()
+    assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
+
+
 @pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_to_the_whole_process_group_stops_both_processes_in_order(tmp_path, signal_number):
     """Ctrl-C in a terminal (SIGINT) and a service manager's stop (SIGTERM) reach every process of the group: the
