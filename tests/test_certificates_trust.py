@@ -183,6 +183,16 @@ def audit_actions(db_path) -> list[str]:
         return [row["action"] for row in store.audit_entries(db, limit=100)][::-1]
 
 
+def test_the_first_signature_records_its_key_in_the_audit_log_once(lab):
+    """Which key signs is in the log from the very first certificate, not only from the first rotation."""
+    issue(lab["db"], seed=8, serial="FIRST-2")
+    with closing(store.open_db(lab["db"])) as db:
+        entries = store.audit_entries(db, action="key.register")
+    assert len(entries) == 1, entries  # the first certificate registered it; the second found it known
+    assert entries[0]["target"] == lab["key_id"] and entries[0]["user"] == "system"
+    assert entries[0]["detail"]["state"] == "current" and entries[0]["detail"]["origin"] == "own"
+
+
 def test_rotation_keeps_old_certificates_valid_and_refuses_the_retired_key_afterwards(capsys, tmp_path, lab):
     old_private = (lab["keys"] / "signing_key.pem").read_bytes()
     code, out, _ = rig(capsys, "keys", "rotate", "--db", lab["db"])

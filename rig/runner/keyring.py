@@ -32,6 +32,7 @@ from rig.errors import ErrorKind, InvalidInput
 from rig.store import keys as key_table
 from rig.store.connection import db_path_of, resolve_db_path, utc_now, write_transaction
 from rig.store.errors import StoreError
+from rig.store.users import audit
 
 
 class SigningKeyRefused(StoreError):
@@ -107,6 +108,10 @@ def key_folder(db=None, key_dir=None) -> Path:
     return default_key_dir(db_path_of(db) if db is not None else None)
 
 
+#: Who the audit log names for what the software does by itself (no person asked for it).
+FIRST_USE_ACTOR = "system"
+
+
 def _check_registered(db, key: Ed25519PrivateKey, folder: Path) -> Ed25519PrivateKey:
     public = key.public_key()
     kid = signing.key_id(public)
@@ -118,6 +123,11 @@ def _check_registered(db, key: Ed25519PrivateKey, folder: Path) -> Ed25519Privat
         current = key_table.current_key(db)
         if row is None and current is None:  # first use: this folder's key becomes the installation's
             row = key_table.register_own_key(db, kid, signing.public_key_pem(public))
+            # in the same commit: which key signs is a fact QA must find in the log, even the first one
+            audit(db, FIRST_USE_ACTOR, "key.register", kid, {
+                "origin": "own", "state": "current",
+                "reason": "the first certificate of this installation (or of a database from before keys were "
+                          "recorded) found this key in the key folder"})
     if row is not None and row["state"] == "current":
         return key
     finished = _finish_rotation(folder, current)
