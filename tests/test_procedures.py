@@ -83,6 +83,18 @@ def test_a_procedure_that_cannot_decide_is_refused_by_name(change, message):
     assert message in str(caught.value) and "quick.toml" in str(caught.value)
 
 
+@pytest.mark.parametrize("line, message", [
+    ('dwell_s = "long"', "option dwell_s must be a number, not 'long'"),
+    ("adaptive_sampling = 1", "option adaptive_sampling must be true or false"),
+    ("settle_attempts = 2.5", "option settle_attempts must be a whole number"),
+])
+def test_a_knob_of_the_wrong_type_is_refused_when_the_procedure_is_read(line, message):
+    """Not at the first run that uses it: the option types check their values' types themselves."""
+    with pytest.raises(ProcedureError) as caught:
+        procedures.parse(QUICK_QA.replace("samples_per_pose = 16", f"samples_per_pose = 16\n{line}"), "quick.toml")
+    assert message in str(caught.value) and "quick.toml" in str(caught.value)
+
+
 # ----- what an operator may not decide (API) -------------------------------------------------------------
 @pytest.mark.parametrize("options", [{"verification": ""}, {"max_inclination_error_deg": 10}, {"model": "linear6"},
                                      {"samples_per_pose": 2}, {"qualification": False}, {"field_nT": 50000},

@@ -31,6 +31,30 @@ from rig.calibration.temperature import REFERENCE_TEMPERATURE_C
 from rig.errors import InvalidInput
 
 
+def check_option_types(options, *, checked_elsewhere: tuple[str, ...] = ()) -> None:
+    """Each field of an options dataclass holds a value of its default's type (a None default: a number or
+    None), refused with the option's name. Every kind of option calls it first in __post_init__, so a run's
+    options, a procedure file and a stored run are checked alike, and "abc" never reaches a comparison
+    (a TypeError that says nothing to a person)."""
+    for option in fields(options):
+        if option.name in checked_elsewhere:
+            continue
+        value, default = getattr(options, option.name), option.default
+        if isinstance(default, bool):
+            wanted, ok = "true or false", isinstance(value, bool)
+        elif isinstance(default, int):
+            wanted, ok = "a whole number", isinstance(value, int) and not isinstance(value, bool)
+        elif isinstance(default, float) or default is None:
+            wanted = "a number"
+            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)) or (default is None and value is None)
+        elif isinstance(default, str):
+            wanted, ok = "text", isinstance(value, str)
+        else:
+            continue
+        if not ok:
+            raise InvalidInput(f"option {option.name} must be {wanted}, not {value!r}")
+
+
 @dataclass(frozen=True)
 class CalibrationOptions:
     """What the fit, the verification and the decision are told; a run stores them among its options."""
@@ -45,6 +69,7 @@ class CalibrationOptions:
     max_azimuth_error_deg: float = 0.3  # the decision rule's azimuth limit, with a magnetometer
 
     def __post_init__(self):
+        check_option_types(self)
         get_model(self.model)
         for name in ("g0", "max_inclination_error_deg", "max_toolface_error_deg"):
             if not getattr(self, name) > 0:

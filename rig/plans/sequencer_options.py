@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-from rig.calibration.procedure import CalibrationOptions
+from rig.calibration.procedure import CalibrationOptions, check_option_types
 from rig.errors import InvalidInput
 
 RELEASES = ("automatic", "qa")
@@ -43,6 +43,7 @@ class SequencerOptions:
     samples_max: int = 64
 
     def __post_init__(self):
+        check_option_types(self, checked_elsewhere=("verification",))  # a name or a list of names: below
         _check_adaptive_sampling(self)
         if isinstance(self.verification, list):  # JSON gives a list back: keep the options hashable and equal
             object.__setattr__(self, "verification", tuple(self.verification))

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
-from rig.calibration.procedure import CalibrationOptions
+from rig.calibration.procedure import CalibrationOptions, check_option_types
 from rig.errors import InvalidInput
 from rig.plans.sequencer_options import SequencerOptions, calibration_and_sequencer, fixable_names
 
@@ -28,6 +28,7 @@ class LineOptions:
     probe_model: str = ""
 
     def __post_init__(self):
+        check_option_types(self)
         if not self.time_scale > 0:
             raise InvalidInput(f"option time_scale must be positive, not {self.time_scale!r}")
 
@@ -54,8 +55,6 @@ class RunOptions:
         unknown = sorted(set(data) - known)
         if unknown:
             raise InvalidInput(f"unknown run option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        for name, value in data.items():
-            _check_type(name, value, _DEFAULTS[name])
         line = {name: data.pop(name) for name in LineOptions.names() if name in data}
         calibration, sequencer = calibration_and_sequencer(data)
         return cls(calibration=calibration, sequencer=sequencer, line=LineOptions(**line))
@@ -68,27 +67,3 @@ class RunOptions:
         """One of the runner's own waits on this line's clock."""
         return seconds / self.line.time_scale
 
-
-#: Each option's default, whose type says what a value of that option must be.
-_DEFAULTS = {**CalibrationOptions().to_dict(), **SequencerOptions().to_dict(),
-             **{name: getattr(LineOptions(), name) for name in LineOptions.names()}}
-
-
-def _check_type(name: str, value, default) -> None:
-    """A value of the wrong type is the caller's mistake, said with the option's name (the types' own checks
-    compare numbers, and "abc" < 2 would be a TypeError that says nothing to a person)."""
-    if name == "verification":
-        return  # a name or a list of names: SequencerOptions checks it
-    if isinstance(default, bool):
-        wanted, ok = "true or false", isinstance(value, bool)
-    elif isinstance(default, int):
-        wanted, ok = "a whole number", isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(default, float) or default is None:  # None: the field reference, a number when given
-        wanted = "a number"
-        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)) or (default is None and value is None)
-    elif isinstance(default, str):
-        wanted, ok = "text", isinstance(value, str)
-    else:
-        return
-    if not ok:
-        raise InvalidInput(f"option {name} must be {wanted}, not {value!r}")
