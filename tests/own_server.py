@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import signal
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -19,6 +18,7 @@ from pathlib import Path
 import httpx
 
 from tests.api_fixtures import REPO, RIG, free_port
+from tests.processes import stop_process
 
 sys.path.insert(0, str(REPO / "benchmarks"))
 import line_load  # noqa: E402
@@ -66,13 +66,7 @@ def own_server(tmp: Path, *options: str, stands: int = 0):
         line_load.wait_healthy(url, tries=50)
         yield OwnServer(url, port, db, env, process, match.group(2), output=lines)
     finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(5)
+        stop_process(process)
 
 
 def bearer(token: str) -> dict:

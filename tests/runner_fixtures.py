@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from tests.processes import stop_process
+
 TIME_SCALE = 50.0
 
 
@@ -41,12 +43,7 @@ def sim_process(stands: int = 1, seed: int = 1, time_scale: float = TIME_SCALE, 
         endpoints = json.loads(line)
         yield endpoints
     finally:
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(5)
+        stop_process(process, signal.SIGTERM)
 
 
 def stand_url(endpoints: dict, protocol: str = "modbus_tcp", k: int = 0) -> str:

@@ -14,8 +14,9 @@ import time
 import httpx
 import pytest
 
-from tests.test_server_crash import (POSES, PROTOCOLS, TIME_SCALE, assert_each_pose_once, committed, line_load,
-                                     process_gone, query, start_a_run_on_each_stand, wait_for_runs, wait_until)
+from tests.test_server_crash import (POSES, PROTOCOLS, TIME_SCALE, assert_each_pose_once, committed, latest_states,
+                                     line_load, process_gone, start_a_run_on_each_stand, wait_for_runs,
+                                     wait_until)
 
 pytestmark = [pytest.mark.timeout(150), pytest.mark.serial]  # wall-clock asserts: run alone (tests/conftest.py)
 
@@ -67,8 +68,7 @@ def test_sigterm_ends_rig_serve_within_10_s_even_with_a_hung_engine(tmp_path):
         wait_until(lambda: any("did not stop within" in line for line in server.output), 5, "the kill to be logged")
         done = [committed(server.db, r) for r in run_ids]
         assert all(n < POSES for n in done), done
-        states = dict(query(server.db, "SELECT run_id, state FROM run_events WHERE id IN (SELECT max(id) FROM "
-                                       "run_events WHERE kind = 'state' GROUP BY run_id)"))
+        states = latest_states(server.db)
         assert all(states[r] in ("running", "queued") for r in run_ids), states  # left to resume, not ended
         server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=7, db=server.db)
         with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:

@@ -36,6 +36,12 @@ def query(db: Path, sql: str, *args):
         conn.close()
 
 
+def latest_states(db: Path) -> dict[int, str]:
+    """Run id -> its state now: the last state row of the journal."""
+    return dict(query(db, "SELECT run_id, state FROM run_events WHERE id IN (SELECT max(id) FROM run_events "
+                          "WHERE kind = 'state' GROUP BY run_id)"))
+
+
 def committed(db: Path, run_id: int) -> int:
     return query(db, "SELECT count(*) FROM pose_readings WHERE run_id = ?", run_id)[0][0]
 
@@ -127,8 +133,7 @@ def test_kill_9_mid_run_then_restart_resumes_every_run(tmp_path, seed):
             assert query(server.db, "PRAGMA integrity_check")[0][0] == "ok"
             done = [committed(server.db, r) for r in run_ids]
             assert all(n < POSES for n in done), done  # killed mid-run
-            states = dict(query(server.db, "SELECT run_id, state FROM run_events WHERE id IN (SELECT max(id) FROM "
-                                           "run_events WHERE kind = 'state' GROUP BY run_id)"))
+            states = latest_states(server.db)
             assert all(states[r] in ("running", "queued") for r in run_ids), states  # unfinished, not ended
             server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=seed, db=server.db)
             assert any("resumed unfinished runs" in line for line in server.output), server.output
@@ -220,8 +225,7 @@ def test_a_signal_to_the_whole_process_group_stops_both_processes_in_order(tmp_p
         server.process.wait(30)
         wait_until(lambda: process_gone(engine), 5, "the engine process to end")
         assert not any("engine process ended" in line for line in server.output), server.output
-        states = dict(query(server.db, "SELECT run_id, state FROM run_events WHERE id IN (SELECT max(id) FROM "
-                                       "run_events WHERE kind = 'state' GROUP BY run_id)"))
+        states = latest_states(server.db)
         assert all(states[r] in ("running", "queued") for r in run_ids), states  # left to resume, not ended
         server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=5, db=server.db)
         with httpx.Client(base_url=server.url, headers=auth, timeout=20) as client:

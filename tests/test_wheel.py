@@ -16,7 +16,6 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -29,6 +28,7 @@ import pytest
 
 from rig.certificates import signing
 from rig.runner import keyring
+from tests.processes import stop_process
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
@@ -170,10 +170,4 @@ def serve_one_run(installed: dict, work: Path) -> tuple[dict, dict]:
             body = answer.json()
             return body.get("certificate", body), served
     finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(15)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(5)
+        stop_process(process, wait_s=15)
