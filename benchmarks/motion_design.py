@@ -14,7 +14,7 @@ selection probes (seeds from 5001, throughput.SELECTION_PROBE_SEED), never on th
     .venv/bin/python benchmarks/motion_design.py --poses 36 40 44 --lam 0.5 1 2 --probes 500 --limit 0.11
 
 What it found (2026-12-15; selection probes, 500 × 10 calibrations, above 0.11° as the steadier count of the
-tail): yan2017-fast-30 (N 30, λ 0) 94.5 s by the model, 13 above 0.11°, worst 0.118°; λ = 1 cuts its motion
+tail, the sweeps read against the commanded angles, as throughput.py then did): yan2017-fast-30 (N 30, λ 0) 94.5 s by the model, 13 above 0.11°, worst 0.118°; λ = 1 cuts its motion
 from 75.9 to 57.9 s for 2 % more rms angle error, so more poses fit: N 36 λ 0.5..3 80-83 s, 20-55 above;
 N 40 λ 0.5..3 86-96 s, 12-17; N 44 λ 0.5 98.1 s, 7; λ 1 91.2 s, 10; λ 2..3 87 s, 16-18; N 48 λ 0.5 99.6 s, 9;
 every one of them worst 0.120..0.136°. The criterion falls (rms 0.00329 → 0.00278 °/100 µg at N 44) but the
@@ -126,7 +126,9 @@ def main(argv=None) -> int:
             err = dz.angle_error_deg_per_100ug(model, inc, tf)
             print(f"N {poses} lam {lam:g}: model {m['total_s']:.1f} s (motion {m['motion_s']:.1f}), "
                   f"I-rms {err:.5f}, mean {acc['inclination_deg']:.4f}/{acc['toolface_deg']:.4f}, "
-                  f"worst {acc['worst_deg']:.3f}, above {args.limit:g}° {acc['above']} of {args.probes * tp.DRAWS}, "
+                  f"worst {acc['worst_deg']:.3f}, above {args.limit:g}° {acc['above']} of {args.probes * tp.DRAWS} "
+                  f"(against the commanded sweep angles: worst {acc[tp.AS_COMMANDED]['worst_deg']:.3f}, above "
+                  f"{acc[tp.AS_COMMANDED]['above']}), "
                   f"U {acc['u_inclination_deg']:.4f}/{acc['u_toolface_deg']:.4f} ({time.monotonic() - started:.0f} s)",
                   flush=True)
             if args.write:

@@ -19,6 +19,11 @@ poses of yan2017-fast-30, all in travel order with verify-fast, with and without
    yan2017-36's (or better), no probe above 0.12°. The tail once more on a second set of probes
    (seeds 1001..), and its rate on the larger set the design was chosen on (seeds 5001.., SELECTION
    probes), which the table does not use.
+   A probe's error is its calibrated angle against the angle the stand really held (the simulation
+   knows it): that is what the calibration made, and what the targets judge. Each sweep is also read
+   against the commanded angles, as a stand that cannot see its own σ 0.02° would read it; that adds
+   the sweep's pose error to every probe alike (the largest of 256 such errors is about 3σ), which no
+   calibration can remove, and it is shown beside the targets, not judged (PROBE_ERROR, AS_COMMANDED).
 3. The certificate's expanded uncertainty, U = 2·sqrt(rms² + (0.05°/√3)²) with rms the verification
    poses' error (rig.certificates.content.expanded_uncertainty_deg), mean over the same probes, for
    inclination and toolface: at most 10 % above the default's.
@@ -55,6 +60,7 @@ sys.path.insert(0, str(REPO))
 
 from benchmarks_index import rebuild  # noqa: E402
 from rig.plans import sequences  # noqa: E402
+from rig.calibration import frames  # noqa: E402
 from rig.calibration.frames import gravity_vector  # noqa: E402
 from rig.calibration.procedure import CalibrationOptions, calibrate  # noqa: E402
 from rig.calibration.simprobe import SimulatedProbe, perturb_pose  # noqa: E402
@@ -205,12 +211,15 @@ def measure(config: Config, tmp: Path, env: dict, endpoints: dict, k: int) -> di
 
 # ----- 2, 3. accuracy and uncertainty -----------------------------------------------------------------------
 def readings(probe: SimulatedProbe, inclination, toolface, rng, cross: np.ndarray, samples: int,
-             stand_sigma_deg: float = STAND_SIGMA_DEG) -> np.ndarray:
-    """Averaged readings in m/s² at commanded angles: stand error, the unmodelled cross-axis term, noise."""
+             stand_sigma_deg: float = STAND_SIGMA_DEG) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Averaged readings in m/s² at commanded angles (stand error, the unmodelled cross-axis term, noise),
+    and the inclination and toolface the stand really held, in degrees (from the true gravity direction,
+    so a pose pushed past ±90° is read as the same direction the other side of the vertical)."""
     actual_inclination, actual_toolface = perturb_pose(inclination, toolface, rng, stand_sigma_deg)
     g = gravity_vector(actual_inclination, actual_toolface, 1.0)
     clean = probe.truth.forward(g) + cross * np.column_stack([g[:, 1] * g[:, 2], g[:, 0] * g[:, 2], g[:, 0] * g[:, 1]])
-    return (clean + rng.normal(0.0, probe.noise_g / np.sqrt(samples), clean.shape)) * G0_MS2
+    noisy = (clean + rng.normal(0.0, probe.noise_g / np.sqrt(samples), clean.shape)) * G0_MS2
+    return noisy, frames.inclination_deg(g), frames.toolface_deg(g)
 
 
 def _max(values) -> float:
@@ -224,37 +233,56 @@ def _rms(values) -> float:
     return float(np.sqrt(np.mean(values**2)))
 
 
+#: The two readings of a sweep (module docstring, point 2): the probe's own error, which the targets judge,
+#: and the same sweep against the commanded angles, which adds the sweep stand's pose error.
+PROBE_ERROR, AS_COMMANDED = "probe_error", "as_commanded"
+
+
+def _fig4_summary(inclination: list[float], toolface: list[float]) -> dict:
+    worst = np.maximum(inclination, toolface)
+    return {"inclination_deg": float(np.mean(inclination)), "toolface_deg": float(np.mean(toolface)),
+            "worst_deg": float(np.max(worst)), "above": int(np.sum(worst > WORST_LIMIT_DEG))}
+
+
 def accuracy(config: Config, probes: int, folder: Path, first_seed: int = FIRST_PROBE_SEED, ideal: bool = False) -> dict:
-    """The Fig. 4 errors and U over the probes; ``ideal``: the calibration's readings without pose error or noise."""
+    """The Fig. 4 errors and U over the probes; ``ideal``: the calibration's readings without pose error or noise.
+
+    The Fig. 4 figures at the top level are the probe's error (PROBE_ERROR); under AS_COMMANDED the same
+    sweeps read against the commanded angles.
+    """
     calibration = sequences.load(_path(config.calibration, folder))
     verification = sequences.load(_path(config.verification, folder))
     fig4a, fig4b = sequences.load("verify-fig4a"), sequences.load("verify-fig4b")
     samples = expected_samples(RunOptions.from_dict(config.options))
     calibration_sigma_deg, calibration_samples = (0.0, 10**12) if ideal else (STAND_SIGMA_DEG, samples)
-    inclination, toolface, worst, u_inclination, u_toolface = [], [], [], [], []
+    largest = {PROBE_ERROR: ([], []), AS_COMMANDED: ([], [])}  # per reading: Fig. 4a inclination, Fig. 4b toolface
+    u_inclination, u_toolface = [], []
     for seed, draw in [(seed, draw) for seed in range(first_seed, first_seed + probes)
                        for draw in range(DRAWS)]:
         probe = SimulatedProbe.random(seed)
         rng = np.random.default_rng([seed, 0x7417, draw])
         cross = rng.uniform(-CROSS_AXIS_MAX_G, CROSS_AXIS_MAX_G, 3)
-        sweep_a = readings(probe, fig4a.inclinations_deg, fig4a.toolfaces_deg, rng, cross, 64)
-        sweep_b = readings(probe, fig4b.inclinations_deg, fig4b.toolfaces_deg, rng, cross, 64)
-        checks = readings(probe, verification.inclinations_deg, verification.toolfaces_deg, rng, cross, samples)
-        measured = readings(probe, calibration.inclinations_deg, calibration.toolfaces_deg, rng, cross,
-                            calibration_samples, calibration_sigma_deg)
+        sweep_a, held_inclination_a, held_toolface_a = readings(probe, fig4a.inclinations_deg, fig4a.toolfaces_deg,
+                                                                rng, cross, 64)
+        sweep_b, held_inclination_b, held_toolface_b = readings(probe, fig4b.inclinations_deg, fig4b.toolfaces_deg,
+                                                                rng, cross, 64)
+        checks, _, _ = readings(probe, verification.inclinations_deg, verification.toolfaces_deg, rng, cross, samples)
+        measured, _, _ = readings(probe, calibration.inclinations_deg, calibration.toolfaces_deg, rng, cross,
+                                  calibration_samples, calibration_sigma_deg)
         solution = calibrate(calibration.measurements(measured), OPTIONS).accelerometer
-        errors_a = angle_errors(solution, fig4a.inclinations_deg, fig4a.toolfaces_deg, sweep_a)
-        errors_b = angle_errors(solution, fig4b.inclinations_deg, fig4b.toolfaces_deg, sweep_b)
+        references = {PROBE_ERROR: ((held_inclination_a, held_toolface_a), (held_inclination_b, held_toolface_b)),
+                      AS_COMMANDED: ((fig4a.inclinations_deg, fig4a.toolfaces_deg),
+                                     (fig4b.inclinations_deg, fig4b.toolfaces_deg))}
+        for reading, (reference_a, reference_b) in references.items():
+            errors_a = angle_errors(solution, *reference_a, sweep_a)
+            errors_b = angle_errors(solution, *reference_b, sweep_b)
+            largest[reading][0].append(_max(errors_a["inclination_error_deg"]))
+            largest[reading][1].append(_max(errors_b["toolface_error_deg"]))
         errors_v = angle_errors(solution, verification.inclinations_deg, verification.toolfaces_deg, checks)
-        inclination.append(_max(errors_a["inclination_error_deg"]))
-        toolface.append(_max(errors_b["toolface_error_deg"]))
-        worst.append(max(inclination[-1], toolface[-1]))
         u_inclination.append(expanded_uncertainty_deg(_rms(errors_v["inclination_error_deg"]))["expanded_deg"])
         u_toolface.append(expanded_uncertainty_deg(_rms(errors_v["toolface_error_deg"]))["expanded_deg"])
-    return {"inclination_deg": float(np.mean(inclination)), "toolface_deg": float(np.mean(toolface)),
-            "worst_deg": float(np.max(worst)), "above": int(np.sum(np.asarray(worst) > WORST_LIMIT_DEG)),
-            "u_inclination_deg": float(np.mean(u_inclination)),
-            "u_toolface_deg": float(np.mean(u_toolface))}
+    return {**_fig4_summary(*largest[PROBE_ERROR]), AS_COMMANDED: _fig4_summary(*largest[AS_COMMANDED]),
+            "u_inclination_deg": float(np.mean(u_inclination)), "u_toolface_deg": float(np.mean(u_toolface))}
 
 
 def _path(name: str, folder: Path) -> str | Path:
@@ -337,6 +365,7 @@ def main(argv=None) -> int:
 
     default, fast = rows[0], rows[-1]
     base_acc = default["accuracy"]
+    calibrations = args.probes * DRAWS
     lines = ["# Benchmark: stand time per certificate (designed poses, travel order, adaptive sampling)", "",
              f"Made by `benchmarks/throughput.py --probes {args.probes}` on "
              f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, Python {platform.python_version()}; "
@@ -345,7 +374,13 @@ def main(argv=None) -> int:
              f"on `rig sim` at time scale {MEASURED_TIME_SCALE:g} over Modbus TCP, creation to completion. Accuracy: "
              f"{args.probes} simulated probes the designs never saw, each calibrated {DRAWS} times (its own draw of "
              f"pose errors and noise each time; means over all of them), readings in m/s² (g0 {G0_MS2}), an unmodelled "
-             f"cross-axis term up to {CROSS_AXIS_MAX_G * 1e3:g} mg, stand pose error σ {STAND_SIGMA_DEG}°.", "",
+             f"cross-axis term up to {CROSS_AXIS_MAX_G * 1e3:g} mg, stand pose error σ {STAND_SIGMA_DEG}° at every "
+             "pose of the calibration, the verification and the sweeps.", "",
+             "The Fig. 4 columns are the probe's error: its calibrated angle against the angle the stand really "
+             "held at that sweep pose, which the simulation knows. That is what the calibration made, and what the "
+             "targets judge. The second table reads the same sweeps against the commanded angles, as a stand "
+             f"that cannot see its own σ {STAND_SIGMA_DEG}° would: that adds the sweep's pose error to every "
+             "procedure alike, and no calibration can take it out.", "",
              "| calibration + verification | poses | readings a pose | motion s | dwell s | settle s | sampling s | "
              "model total s (real speed) | × default | measured s at ×10 (×10) | × default | Fig. 4a max incl. err ° "
              "(mean) | Fig. 4b max toolface err ° (mean) | worst probe ° | probes above 0.12° | U incl. ° | U toolface ° |",
@@ -359,16 +394,27 @@ def main(argv=None) -> int:
             f"{m['sampling_s']:.1f} | {m['total_s']:.1f} | {m['total_s'] / default['model']['total_s']:.2f} | "
             f"{w['wall_s']:.2f} ({w['wall_s'] * MEASURED_TIME_SCALE:.0f}) | "
             f"{w['wall_s'] / default['measured']['wall_s']:.2f} | {a['inclination_deg']:.4f} | {a['toolface_deg']:.4f} | "
-            f"{a['worst_deg']:.3f} | {a['above']} of {args.probes * DRAWS} | {a['u_inclination_deg']:.4f} | "
+            f"{a['worst_deg']:.3f} | {a['above']} of {calibrations} | {a['u_inclination_deg']:.4f} | "
             f"{a['u_toolface_deg']:.4f} |")
+    lines += ["", f"The same sweeps read against the commanded angles (the sweep stand's σ {STAND_SIGMA_DEG}° "
+                  "counted as the probe's error):", "",
+              "| calibration + verification | Fig. 4a max incl. err ° (mean) | Fig. 4b max toolface err ° (mean) | "
+              "worst calibration ° | above 0.12° |", "|---|---:|---:|---:|---:|"]
+    lines += [f"| {row['config'].label} | {c['inclination_deg']:.4f} | {c['toolface_deg']:.4f} | {c['worst_deg']:.3f} | "
+              f"{c['above']} of {calibrations} |" for row in rows for c in [row["accuracy"][AS_COMMANDED]]]
+    floor_c = floor[AS_COMMANDED]
+    lines.append(f"| ideal calibration (all {len(candidate_poses()[0])} candidate poses, read without pose error or "
+                 f"noise) | {floor_c['inclination_deg']:.4f} | {floor_c['toolface_deg']:.4f} | {floor_c['worst_deg']:.3f} "
+                 f"| {floor_c['above']} of {calibrations} |")
     fa, fm, fw = fast["accuracy"], fast["model"], fast["measured"]
+    fc, dc = fa[AS_COMMANDED], base_acc[AS_COMMANDED]
     checks = [
         ("stand time by the model ≤ 0.5 × default", fm["total_s"] / default["model"]["total_s"], 0.5),
         ("measured stand time at ×10 ≤ 0.5 × default", fw["wall_s"] / default["measured"]["wall_s"], 0.5),
         ("Fig. 4a max inclination error ≤ 1.05 × yan2017-36's", fa["inclination_deg"] / base_acc["inclination_deg"], 1.05),
         ("Fig. 4b max toolface error ≤ 1.05 × yan2017-36's", fa["toolface_deg"] / base_acc["toolface_deg"], 1.05),
-        (f"no probe above 0.12° (default's worst: {base_acc['worst_deg']:.3f}°, {base_acc['above']} of "
-         f"{args.probes * DRAWS} calibrations above; yan2017-fast version 2: {fa['above']})", fa["worst_deg"], WORST_LIMIT_DEG),
+        (f"no probe above 0.12°: the worst of {calibrations} calibrations ({fa['above']} above; the default's worst "
+         f"{base_acc['worst_deg']:.3f}°, {base_acc['above']} above)", fa["worst_deg"], WORST_LIMIT_DEG),
         ("expanded uncertainty, inclination ≤ 1.10 × default", fa["u_inclination_deg"] / base_acc["u_inclination_deg"], 1.10),
         ("expanded uncertainty, toolface ≤ 1.10 × default", fa["u_toolface_deg"] / base_acc["u_toolface_deg"], 1.10),
     ]
@@ -376,29 +422,42 @@ def main(argv=None) -> int:
               "| target | value | limit | met |", "|---|---:|---:|---|"]
     lines += [f"| {name} | {value:.3f} | {limit:g} | {'yes' if value <= limit else '**no**'} |"
               for name, value, limit in checks]
-    calibrations = args.probes * DRAWS
+    lines += ["", f"Read against the commanded angles instead (not judged): Fig. 4a {fc['inclination_deg'] / dc['inclination_deg']:.3f} "
+                  f"and Fig. 4b {fc['toolface_deg'] / dc['toolface_deg']:.3f} × the default's; worst "
+                  f"{fc['worst_deg']:.3f}° with {fc['above']} of {calibrations} above 0.12°, where the default has "
+                  f"{dc['worst_deg']:.3f}° and {dc['above']} above and the ideal calibration reaches "
+                  f"{floor_c['worst_deg']:.3f}°: read so, the count above 0.12° is mostly the draw of the sweeps' own "
+                  "pose errors."]
+
+    def tail(result: dict) -> str:
+        commanded = result[AS_COMMANDED]
+        return (f"{result['above']} ({result['worst_deg']:.3f}°; against the commanded angles {commanded['above']}, "
+                f"{commanded['worst_deg']:.3f}°)")
     lines += ["", f"The tail once more, on {args.probes} other probes (seeds from {SECOND_PROBE_SEED}), {DRAWS} "
-                  f"calibrations each, above 0.12° (worst): the default {second['default']['above']} of "
-                  f"{calibrations} ({second['default']['worst_deg']:.3f}°), yan2017-fast version 1 "
-                  f"{second['v1']['above']} ({second['v1']['worst_deg']:.3f}°), yan2017-fast version 2 "
-                  f"{second['fast']['above']} ({second['fast']['worst_deg']:.3f}°); means (Fig. 4a / 4b) "
-                  f"{second['default']['inclination_deg']:.4f}° / {second['default']['toolface_deg']:.4f}°, "
-                  f"{second['v1']['inclination_deg']:.4f}° / {second['v1']['toolface_deg']:.4f}° and "
-                  f"{second['fast']['inclination_deg']:.4f}° / {second['fast']['toolface_deg']:.4f}°."]
+                  f"calibrations each, probes' errors above 0.12° (worst): the default {tail(second['default'])}, "
+                  f"yan2017-fast version 1 {tail(second['v1'])}, yan2017-fast version 2 {tail(second['fast'])}; "
+                  f"means (Fig. 4a / 4b) {second['default']['inclination_deg']:.4f}° / "
+                  f"{second['default']['toolface_deg']:.4f}°, {second['v1']['inclination_deg']:.4f}° / "
+                  f"{second['v1']['toolface_deg']:.4f}° and {second['fast']['inclination_deg']:.4f}° / "
+                  f"{second['fast']['toolface_deg']:.4f}°."]
     if selection:
         chosen = args.selection_probes * DRAWS
+
+        def rate(result: dict) -> str:
+            commanded = result[AS_COMMANDED]["above"]
+            return (f"{result['above']} (worst {result['worst_deg']:.3f}°; against the commanded angles {commanded}, "
+                    f"{100 * commanded / chosen:.2f} %)")
         lines += ["", f"The rate of that tail, on the {args.selection_probes} probes yan2017-fast-30 was chosen on "
                       f"(seeds from {SELECTION_PROBE_SEED}; neither the table nor the line above uses them), {DRAWS} "
-                      f"calibrations each ({chosen} in all), above 0.12°: the default {selection['default']['above']} "
-                      f"({100 * selection['default']['above'] / chosen:.2f} %), yan2017-fast version 1 "
-                      f"{selection['v1']['above']} ({100 * selection['v1']['above'] / chosen:.2f} %), 30 D-optimal "
-                      f"poses {selection['d30']['above']} ({100 * selection['d30']['above'] / chosen:.2f} %), "
-                      f"yan2017-fast version 2 {selection['fast']['above']} "
-                      f"({100 * selection['fast']['above'] / chosen:.2f} %)."]
+                      f"calibrations each ({chosen} in all), probes' errors above 0.12°: the default "
+                      f"{rate(selection['default'])}, yan2017-fast version 1 {rate(selection['v1'])}, 30 D-optimal "
+                      f"poses {rate(selection['d30'])}, yan2017-fast version 2 {rate(selection['fast'])}. (The design "
+                      "was chosen on this set's count against the commanded angles.)"]
     lines += ["", f"What the evaluation itself reaches: an ideal calibration (all {len(candidate_poses()[0])} "
                   f"candidate poses, read without pose error or noise; the same probes, cross-axis terms and "
-                  f"sweeps) has means {floor['inclination_deg']:.4f}° / {floor['toolface_deg']:.4f}° and its "
-                  f"worst of {calibrations} calibrations is {floor['worst_deg']:.3f}° ({floor['above']} above 0.12°)."]
+                  f"sweeps) has probes' errors of {floor['inclination_deg']:.4f}° / {floor['toolface_deg']:.4f}° "
+                  f"(means) and {floor['worst_deg']:.3f}° at worst of {calibrations} calibrations: the unmodelled "
+                  "cross-axis term and the sweep readings' noise, which no pose set removes."]
     lines += ["", f"The measured runs' own certificates (one simulated probe each, verification at the sequence's "
                   f"poses): default U inclination {default['measured']['u_inclination']:.4f}°, toolface "
                   f"{default['measured']['u_toolface']:.4f}°; yan2017-fast {fw['u_inclination']:.4f}°, "
@@ -417,12 +476,12 @@ def main(argv=None) -> int:
               "design (rig.calibration.design) spends its poses where the fit's errors move inclination and "
               "toolface, averaged over the sphere; D-optimal weighs every coefficient alike. The expanded "
               "uncertainty is dominated by the stand's own accuracy (0.05°/√3) and the verification poses' pose "
-              "error, which no design changes. The worst probe is the tail of a sum: the sweeps' own pose error "
-              "(σ 0.02° on each of the 76 + 180 sweep poses; the ideal calibration's line shows how far that and "
-              "the unmodelled cross-axis term reach alone) plus the fit's error, which the design and the number "
-              "of poses set (toolface at ±60° doubles it). Version 2 shrinks the fit's part; over 1000 "
-              "calibrations a count of a few above 0.12° or none is the draw, so the rate on the selection "
-              "probes is the steadier comparison of the tails."]
+              "error, which no design changes. A probe's error at a sweep pose is the fit's error (the "
+              "calibration poses' pose error and noise, which the design and the number of poses set; toolface "
+              "at ±60° doubles it) plus the unmodelled cross-axis term. Read against the commanded angles, each of "
+              f"the 76 + 180 sweep poses adds its own pose error (σ {STAND_SIGMA_DEG}°, the largest of them about "
+              "3σ), the same for every procedure: it narrows the differences between them and makes the count "
+              "above 0.12° a draw of the sweeps, not a property of the calibration."]
     if not args.no_write:
         (DOCS / "benchmarks-throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
         rebuild()

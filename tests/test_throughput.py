@@ -17,12 +17,15 @@ import pytest
 
 from rig import store
 from rig.plans import procedures, sequences
+from rig.calibration.frames import angle_difference_deg, inclination_deg, toolface_deg
+from rig.calibration.simprobe import SimulatedProbe
 from rig.calibration.design import DesignError, angle_error_deg_per_100ug, d_optimal, i_optimal, rank_check
 from rig.calibration.models import YAN2017
 from rig.runner.options import RunOptions
 from rig.runner.plan import RunPlan, pose_times
 from rig.sim.physics import AxisMotion
 from rig.stand.motion import DEFAULT_PROFILE, profile_from_config
+from tests.benchmark_modules import load_benchmark
 from tests.runner_fixtures import calibrate_args, rig, sim_process
 
 REPO = Path(__file__).resolve().parents[1]
@@ -284,3 +287,33 @@ def test_order_before_a_verification_counts_the_move_to_its_first_pose(tmp_path)
     angles = lambda path: sorted((p.inclination_deg, p.toolface_deg) for p in sequences.load(path).poses)  # noqa: E731
     assert angles(before) == angles("yan2017-sphere-24")
     assert with_end(before) <= with_end(plain) + 1e-6
+
+
+# ----- the benchmark's accuracy (benchmarks/throughput.py) ------------------------------------------------
+def test_the_benchmark_reads_a_probes_error_against_the_angles_the_stand_held():
+    """The targets judge the probe's own error, so the reference must be the pose really held, past ±90° too."""
+    throughput = load_benchmark("throughput")
+    probe = SimulatedProbe.random(2001)
+    rng = np.random.default_rng(7)
+    commanded_inclination = np.array([-90.0, -60.0, 0.0, 45.0, 90.0])
+    commanded_toolface = np.array([0.0, 120.0, 359.99, 200.0, 0.0])
+    noiseless = 10**15  # samples: the mean's noise far below the angles compared
+    readings, held_inclination, held_toolface = throughput.readings(
+        probe, commanded_inclination, commanded_toolface, rng, np.zeros(3), noiseless, stand_sigma_deg=0.05)
+    truly_corrected = probe.truth.correct(readings / throughput.G0_MS2)  # the probe's own truth: no fit error
+    assert np.allclose(inclination_deg(truly_corrected), held_inclination, atol=1e-6)
+    assert np.allclose(angle_difference_deg(toolface_deg(truly_corrected[1:4]), held_toolface[1:4]), 0.0, atol=1e-6)
+    assert np.all(np.abs(held_inclination) <= 90.0)  # a pose pushed past the vertical is read the other side of it
+    assert 0.0 < np.max(np.abs(held_inclination - commanded_inclination)) < 0.3  # the stand's error, not a copy
+
+
+def test_the_benchmark_reports_both_readings_and_the_commanded_one_adds_the_sweeps_pose_error():
+    throughput = load_benchmark("throughput")
+    config = throughput.Config("default", "yan2017-36", "verify-production", False)
+    result = throughput.accuracy(config, 1, Path("."), first_seed=2001)
+    commanded = result[throughput.AS_COMMANDED]
+    assert set(commanded) == {"inclination_deg", "toolface_deg", "worst_deg", "above"}
+    # over 10 calibrations and 256 sweep poses each, the sweeps' own σ 0.02° shows in every mean
+    assert result["inclination_deg"] < commanded["inclination_deg"]
+    assert result["toolface_deg"] < commanded["toolface_deg"]
+    assert 0.0 < result["worst_deg"] < 0.12
