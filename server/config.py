@@ -22,6 +22,9 @@ class ServerSettings:
     seed: int = 1
     #: Wire protocols of the simulated stands, cycled over them: modbus_tcp, modbus_rtu, ascii.
     sim_protocols: tuple[str, ...] = ("modbus_tcp",)
+    #: With simulate: the probe format the simulated probes speak, as their probe URLs' format= names it (a
+    #: file's absolute path or a shipped name; rig.runner.stations.checked_probe_format); None: rig-sentences.
+    probe_format: str | None = None
     #: Largest request body accepted, bytes; a larger one is refused with 413 before it is read whole.
     max_body_bytes: int = 1024 * 1024
     #: Failed sign-ins allowed per user name, and per client address, in login_window_s.

@@ -2,9 +2,10 @@
 
 Started before uvicorn and stopped after it. With `simulate=N` it starts a SimulatedLine in this
 process (the simulated devices, as a real line's stands would be, are not part of the runs' process)
-and registers its stands; otherwise it loads the integrator's stations file. The runs execute in a
-child process (rig.runner.remote) that resumes, at start, the runs a crash left unfinished; the API
-asks it through `engine`, a RunControl, as it would ask a RunEngine in this process.
+and registers its stands (with `probe_format`, the probes speak that format and their probe URLs carry
+format=); otherwise it loads the integrator's stations file. The runs execute in a child process
+(rig.runner.remote) that resumes, at start, the runs a crash left unfinished; the API asks it through
+`engine`, a RunControl, as it would ask a RunEngine in this process.
 """
 
 from __future__ import annotations
@@ -77,10 +78,12 @@ class Runtime:
         if self.settings.simulate:
             from rig.sim import SimulatedLine
             self.line = SimulatedLine(stands=self.settings.simulate, modbus_port=0,
-                                      time_scale=self.settings.time_scale, seed=self.settings.seed).start()
+                                      time_scale=self.settings.time_scale, seed=self.settings.seed,
+                                      probe_format=self.settings.probe_format).start()
             endpoints = self.line.endpoints()
             self.probe_hints = {stand["id"]: stand["probe_serial"] for stand in endpoints["stands"]}
-            return simulated_stations(endpoints, protocols=tuple(self.settings.sim_protocols))
+            return simulated_stations(endpoints, protocols=tuple(self.settings.sim_protocols),
+                                      probe_format=self.settings.probe_format)
         if self.settings.stations_file:
             return load_stations(self.settings.stations_file)
         return []

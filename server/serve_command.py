@@ -40,6 +40,11 @@ def register(subparsers) -> None:
     serve.add_argument("--sim-protocols", default="modbus_tcp", metavar="LIST",
                        help="with --simulate: the stands' wire protocols, comma-separated and cycled over the "
                             "stands: modbus_tcp, modbus_rtu, ascii (default modbus_tcp)")
+    serve.add_argument("--probe-format", default=None, metavar="FILE",
+                       help="with --simulate: the simulated probes speak this probe format (a shipped name such "
+                            "as vendor-c, or a TOML path; it needs a [simulator] table) instead of the project's "
+                            "own sentences, and the stands' probe URLs carry ?format= (a stations file names "
+                            "each stand's probe_format itself)")
     serve.add_argument("--max-body-kib", type=int, default=1024, metavar="KIB",
                        help="largest request body accepted, KiB (default 1024); larger ones get 413")
     serve.add_argument("--stations", default=None, metavar="FILE", help="the line's stations file (TOML)")
@@ -103,6 +108,26 @@ def parse_forwarded_allow_ips(text: str) -> tuple[str, ...]:
     return items
 
 
+def checked_sim_probe_format(probe_format: str, simulate: int) -> str:
+    """--probe-format as the simulated stands' probe URLs give it (format=): a file's absolute path or a shipped
+    name; a missing, invalid or unservable format is refused here, before the port is bound."""
+    from rig.errors import InvalidInput
+    from rig.probe import ProbeFormatError
+    from rig.runner.stations import checked_probe_format
+    from rig.sim.line import servable_probe_format
+
+    if not simulate:
+        raise CommandError("--probe-format is for --simulate N (the simulated probes speak it); with --stations, "
+                           "name each stand's format in the stations file (probe_format = \"FILE\", "
+                           "docs/stations.md)")
+    try:
+        chosen = checked_probe_format(probe_format)
+        servable_probe_format(chosen)
+    except (ProbeFormatError, InvalidInput) as error:
+        raise CommandError(f"--probe-format: {error}") from None
+    return chosen
+
+
 def uvicorn_config(app, settings):
     """uvicorn's settings: proxy headers only from --forwarded-allow-ips (uvicorn would believe 127.0.0.1
     by default), and the h11 protocol with a deadline on receiving each request (server/request_timeout.py)."""
@@ -137,6 +162,7 @@ def run_serve(args) -> int:
     if not protocols or unknown:
         raise CommandError(f"--sim-protocols {args.sim_protocols!r}: use a comma-separated list of "
                            f"{', '.join(SIM_PROTOCOLS)}")
+    probe_format = None if args.probe_format is None else checked_sim_probe_format(args.probe_format, args.simulate)
     if args.max_body_kib < 1:
         raise CommandError("--max-body-kib must be 1 or more")
     if not 0 < args.request_timeout_s <= 3600:
@@ -144,7 +170,7 @@ def run_serve(args) -> int:
     proxies = parse_forwarded_allow_ips(args.forwarded_allow_ips)
     settings = ServerSettings(db_path=Path(args.db) if args.db else None, simulate=args.simulate,
                               time_scale=args.time_scale, seed=args.seed, sim_protocols=protocols,
-                              max_body_bytes=args.max_body_kib * 1024,
+                              probe_format=probe_format, max_body_bytes=args.max_body_kib * 1024,
                               stations_file=Path(args.stations) if args.stations else None,
                               resume_unfinished=not args.no_resume, secure_cookies=args.secure_cookies,
                               forwarded_allow_ips=proxies, request_timeout_s=args.request_timeout_s)
@@ -165,7 +191,8 @@ def run_serve(args) -> int:
           "with the database, keep it private)", flush=True)
     if runtime.simulated:
         print(f"rig serve: simulator control {runtime.control_address} (JSON lines, docs/protocols.md); "
-              f"protocols {','.join(protocols)}", flush=True)
+              f"protocols {','.join(protocols)}"
+              f"{'; probe format ' + probe_format if probe_format else ''}", flush=True)
     if not runtime.stations:
         print("rig serve: no stands: start with --simulate N or --stations FILE", file=sys.stderr, flush=True)
     if runtime.resumed:

@@ -202,27 +202,45 @@ def devices_config(stations: list[Station]) -> dict:
 def probe_url_with_format(path: Path, stand_id: str, probe_url: str, probe_format) -> str:
     """The probe URL with ``format=`` the station's probe format: a file relative to the stations file, or
     a shipped format's name; loaded here, so a wrong format is refused before any run."""
-    from rig.probe import ProbeFormatError, load_probe_format
+    from rig.probe import ProbeFormatError
 
     where = f"{path}: stand {stand_id}: probe_format"
     if not isinstance(probe_format, str) or not probe_format:
         raise StationsError(f"{where} must be the name or path of a probe format file, not {probe_format!r:.40}")
     if "format=" in probe_url.partition("?")[2]:
         raise StationsError(f"{where} and a format= in the probe URL: give one of the two")
-    beside = Path(path).parent / probe_format
-    chosen = str(beside.resolve()) if beside.is_file() else probe_format
     try:
-        load_probe_format(chosen)
+        chosen = checked_probe_format(probe_format, Path(path).parent)
     except ProbeFormatError as error:
         raise StationsError(f"{where}: {error}") from None
+    return with_format_query(probe_url, chosen)
+
+
+def checked_probe_format(probe_format: str, folder: Path | str = ".") -> str:
+    """What a probe URL's ``format=`` names: a file's absolute path (a relative one taken from ``folder``), or
+    a shipped format's name as given; loaded here, so a missing or invalid format is refused now
+    (ProbeFormatError, naming the file)."""
+    from rig.probe import load_probe_format
+
+    beside = Path(folder) / probe_format
+    chosen = str(beside.resolve()) if beside.is_file() else probe_format
+    load_probe_format(chosen)
+    return chosen
+
+
+def with_format_query(probe_url: str, chosen: str) -> str:
+    """The probe URL with ``format=chosen`` added, quoted for open_probe's parse_qsl: a space, ``+``, ``&``,
+    ``#`` or ``%`` in a path survive the round trip."""
     return f"{probe_url}{'&' if '?' in probe_url else '?'}format={quote(chosen, safe='/')}"
 
 
 def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tcp",),
-                       probe_link: str = "probe") -> list[Station]:
+                       probe_link: str = "probe", probe_format: str | None = None) -> list[Station]:
     """Stations for the stands of a SimulatedLine (its endpoints()), cycling through ``protocols``.
 
-    protocols: "modbus_tcp", "modbus_rtu" or "ascii"; probe_link: "probe" (pty) or "probe_tcp".
+    protocols: "modbus_tcp", "modbus_rtu" or "ascii"; probe_link: "probe" (pty) or "probe_tcp";
+    probe_format: the format the line's probes speak (SimulatedLine(probe_format=...), as checked_probe_format
+    returns it), given to each probe URL as ``format=``; None: the project's own sentences.
     """
     stations = []
     due = (date.today() + timedelta(days=365)).isoformat()
@@ -237,6 +255,8 @@ def simulated_stations(endpoints: dict, protocols: tuple[str, ...] = ("modbus_tc
         else:
             raise InvalidInput(f"unknown simulated protocol {protocol!r}; use modbus_tcp, modbus_rtu or ascii")
         probe = f"socket://{stand['probe_tcp']}" if probe_link == "probe_tcp" else f"serial://{stand['probe']}"
+        if probe_format:
+            probe = with_format_query(probe, probe_format)
         record = {"name": f"Simulated stand {k + 1} ({protocol.replace('_', ' ')})", "model": "TX-3S (simulated)",
                   "reference_certificate": f"SIM-REF-{stand['id']}", "reference_due_date": due,
                   "reference_uncertainty_deg": 0.05,

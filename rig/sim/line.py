@@ -16,12 +16,12 @@ import threading
 
 from rig.calibration.simprobe import SimulatedProbe
 from rig.errors import InvalidInput
-from rig.probe.probe_format import DEFAULT_FORMAT, load_probe_format
+from rig.probe.probe_format import DEFAULT_FORMAT, ProbeFormat, load_probe_format
 from rig.sim.control import ControlServer
 from rig.sim.line_servers import AsciiStandProtocol, ProbeProtocol, PtyLineServer, TcpLineServer
-from rig.sim.stream_probe import FormatProbeProtocol
+from rig.sim.stream_probe import FormatProbeProtocol, check_servable
 from rig.sim.modbus_servers import ModbusRtuServer, ModbusTcpServer
-from rig.sim.stand import SimClock, SimulatedStand
+from rig.sim.stand import PROBE_CHANNELS, PROBE_CHANNELS_MAGNETIC, SimClock, SimulatedStand
 from rig.stand.commandset import load_command_set
 from rig.stand.registermap import load_register_map
 
@@ -34,6 +34,16 @@ async def _cancel_pending() -> None:
     for task in tasks:
         task.cancel()
     await asyncio.gather(*tasks, return_exceptions=True)
+
+
+def servable_probe_format(name_or_path: str | None, magnetometer: bool = False) -> ProbeFormat | None:
+    """The format a simulated line's probes speak (None: the project's own sentences): ProbeFormatError for a
+    missing or invalid file, InvalidInput for one the simulator cannot serve; both name the file."""
+    if name_or_path in (None, "", DEFAULT_FORMAT):
+        return None
+    probe_format = load_probe_format(name_or_path)
+    check_servable(probe_format, PROBE_CHANNELS_MAGNETIC if magnetometer else PROBE_CHANNELS)
+    return probe_format
 
 
 class SimulatedLine:
@@ -59,9 +69,7 @@ class SimulatedLine:
                                       magnetometer=magnetometer, **site)
                        for k in range(stands)]
         # the probes speak the project's own sentences, or the format file's [simulator] lines (rig.sim.stream_probe)
-        self.probe_format = None if probe_format in (None, "", DEFAULT_FORMAT) else load_probe_format(probe_format)
-        if self.probe_format is not None:
-            FormatProbeProtocol(self.stands[0], self.probe_format)  # refuses a format it cannot serve, before start
+        self.probe_format = servable_probe_format(probe_format, magnetometer)  # refused before start
         self._servers: list = []
         self._per_stand: list[dict] = []
         self._bus = None

@@ -28,6 +28,22 @@ TICK_S = 0.01
 MAX_PENDING_BYTES = 64 * 1024
 
 
+def check_servable(probe_format: ProbeFormat, channels) -> None:
+    """InvalidInput, naming the file, unless the simulator can serve the format for a probe with these channels:
+    its [simulator] table has the lines needed, and simulator.frame uses only channels the probe has."""
+    templates = probe_format.simulator
+    required = ("frame", "identify") + (("end",) if probe_format.mode == "request" else ())
+    missing = [key for key in required if not templates.get(key)]
+    if missing:
+        raise InvalidInput(f"{probe_format.source}: the simulator cannot serve this format: its [simulator] table "
+                           f"needs {', '.join(f'simulator.{k}' for k in missing)} (docs/probe-formats.md)")
+    fields = {name for _, name, _, _ in string.Formatter().parse(templates["frame"]) if name}
+    lacking = sorted(fields - set(channels) - {"sequence"})
+    if lacking:
+        raise InvalidInput(f"{probe_format.source}: simulator.frame uses {', '.join(lacking)}, which the simulated "
+                           f"probe does not have (it has {', '.join(channels)}; --magnetometer adds bx, by, bz)")
+
+
 class FormatProbeProtocol:
     """The probe side of a format; one instance serves one stand's pty and TCP sessions."""
 
@@ -35,18 +51,7 @@ class FormatProbeProtocol:
         self.stand = stand
         self.format = probe_format
         self.terminator = probe_format.terminator
-        templates = probe_format.simulator
-        required = ("frame", "identify") + (("end",) if probe_format.mode == "request" else ())
-        missing = [key for key in required if not templates.get(key)]
-        if missing:
-            raise InvalidInput(f"{probe_format.source}: the simulator cannot serve this format: its [simulator] table "
-                             f"needs {', '.join(f'simulator.{k}' for k in missing)} (docs/probe-formats.md)")
-        fields = {name for _, name, _, _ in string.Formatter().parse(templates["frame"]) if name}
-        lacking = sorted(fields - set(stand.channels) - {"sequence"})
-        if lacking:
-            raise InvalidInput(f"{probe_format.source}: simulator.frame uses {', '.join(lacking)}, which the simulated "
-                             f"probe does not have (it has {', '.join(stand.channels)}; --magnetometer adds bx, by, "
-                             "bz)")
+        check_servable(probe_format, stand.channels)
         self._request = None
         if probe_format.mode == "request":
             before, _, after = probe_format.request_command.partition("{n}")
