@@ -359,6 +359,8 @@ def main(argv=None) -> int:
     floor = accuracy(IDEAL, args.probes, folder, ideal=True)
     selection = {key: accuracy(config, args.selection_probes, folder, SELECTION_PROBE_SEED)
                  for key, config in {**tails, "d30": DESIGN_30_D}.items()} if args.selection_probes else None
+    selection_floor = accuracy(IDEAL, args.selection_probes, folder, SELECTION_PROBE_SEED, ideal=True) \
+        if args.selection_probes else None
     real = None if args.no_real_speed else time_left_at_real_speed(tmp, env)
     if real:
         print(f"time left at real speed: {real}", flush=True)
@@ -426,8 +428,8 @@ def main(argv=None) -> int:
                   f"and Fig. 4b {fc['toolface_deg'] / dc['toolface_deg']:.3f} × the default's; worst "
                   f"{fc['worst_deg']:.3f}° with {fc['above']} of {calibrations} above 0.12°, where the default has "
                   f"{dc['worst_deg']:.3f}° and {dc['above']} above and the ideal calibration reaches "
-                  f"{floor_c['worst_deg']:.3f}°: read so, the count above 0.12° is mostly the draw of the sweeps' own "
-                  "pose errors."]
+                  f"{floor_c['worst_deg']:.3f}°: read so, the sweeps' own pose errors take most of the 0.12° before "
+                  "any calibration error is added, and the count above it is mostly their draw."]
 
     def tail(result: dict) -> str:
         commanded = result[AS_COMMANDED]
@@ -444,15 +446,16 @@ def main(argv=None) -> int:
         chosen = args.selection_probes * DRAWS
 
         def rate(result: dict) -> str:
-            commanded = result[AS_COMMANDED]["above"]
-            return (f"{result['above']} (worst {result['worst_deg']:.3f}°; against the commanded angles {commanded}, "
-                    f"{100 * commanded / chosen:.2f} %)")
+            commanded = result[AS_COMMANDED]
+            return (f"{result['above']} (worst {result['worst_deg']:.3f}°; against the commanded angles "
+                    f"{commanded['above']}, {100 * commanded['above'] / chosen:.2f} %, worst {commanded['worst_deg']:.3f}°)")
         lines += ["", f"The rate of that tail, on the {args.selection_probes} probes yan2017-fast-30 was chosen on "
                       f"(seeds from {SELECTION_PROBE_SEED}; neither the table nor the line above uses them), {DRAWS} "
                       f"calibrations each ({chosen} in all), probes' errors above 0.12°: the default "
                       f"{rate(selection['default'])}, yan2017-fast version 1 {rate(selection['v1'])}, 30 D-optimal "
-                      f"poses {rate(selection['d30'])}, yan2017-fast version 2 {rate(selection['fast'])}. (The design "
-                      "was chosen on this set's count against the commanded angles.)"]
+                      f"poses {rate(selection['d30'])}, yan2017-fast version 2 {rate(selection['fast'])}; the ideal "
+                      f"calibration {rate(selection_floor)}. (The design was chosen on this set's count against "
+                      "the commanded angles.)"]
     lines += ["", f"What the evaluation itself reaches: an ideal calibration (all {len(candidate_poses()[0])} "
                   f"candidate poses, read without pose error or noise; the same probes, cross-axis terms and "
                   f"sweeps) has probes' errors of {floor['inclination_deg']:.4f}° / {floor['toolface_deg']:.4f}° "
@@ -480,8 +483,9 @@ def main(argv=None) -> int:
               "calibration poses' pose error and noise, which the design and the number of poses set; toolface "
               "at ±60° doubles it) plus the unmodelled cross-axis term. Read against the commanded angles, each of "
               f"the 76 + 180 sweep poses adds its own pose error (σ {STAND_SIGMA_DEG}°, the largest of them about "
-              "3σ), the same for every procedure: it narrows the differences between them and makes the count "
-              "above 0.12° a draw of the sweeps, not a property of the calibration."]
+              "3σ), the same for every procedure: it narrows the differences between them, and it brings even the "
+              "ideal calibration within 0.01 to 0.02° of 0.12°, so that the count above 0.12° is mostly a draw "
+              "of the sweeps' pose errors."]
     if not args.no_write:
         (DOCS / "benchmarks-throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
         rebuild()
