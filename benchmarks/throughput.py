@@ -285,6 +285,14 @@ def accuracy(config: Config, probes: int, folder: Path, first_seed: int = FIRST_
             "u_inclination_deg": float(np.mean(u_inclination)), "u_toolface_deg": float(np.mean(u_toolface))}
 
 
+def tail(result: dict, calibrations: int | None = None) -> str:
+    """How many calibrations are above 0.12° and the worst, in both readings; with ``calibrations``, the rate too."""
+    commanded = result[AS_COMMANDED]
+    rate = f", {100 * commanded['above'] / calibrations:.2f} %" if calibrations else ""
+    return (f"{result['above']} (worst {result['worst_deg']:.3f}°; against the commanded angles "
+            f"{commanded['above']}{rate}, worst {commanded['worst_deg']:.3f}°)")
+
+
 def _path(name: str, folder: Path) -> str | Path:
     candidate = folder / f"{name}.toml"
     return candidate if candidate.exists() else name
@@ -431,12 +439,8 @@ def main(argv=None) -> int:
                   f"{floor_c['worst_deg']:.3f}°: read so, the sweeps' own pose errors take most of the 0.12° before "
                   "any calibration error is added, and the count above it is mostly their draw."]
 
-    def tail(result: dict) -> str:
-        commanded = result[AS_COMMANDED]
-        return (f"{result['above']} ({result['worst_deg']:.3f}°; against the commanded angles {commanded['above']}, "
-                f"{commanded['worst_deg']:.3f}°)")
     lines += ["", f"The tail once more, on {args.probes} other probes (seeds from {SECOND_PROBE_SEED}), {DRAWS} "
-                  f"calibrations each, probes' errors above 0.12° (worst): the default {tail(second['default'])}, "
+                  f"calibrations each, probes' errors above 0.12°: the default {tail(second['default'])}, "
                   f"yan2017-fast version 1 {tail(second['v1'])}, yan2017-fast version 2 {tail(second['fast'])}; "
                   f"means (Fig. 4a / 4b) {second['default']['inclination_deg']:.4f}° / "
                   f"{second['default']['toolface_deg']:.4f}°, {second['v1']['inclination_deg']:.4f}° / "
@@ -444,18 +448,13 @@ def main(argv=None) -> int:
                   f"{second['fast']['toolface_deg']:.4f}°."]
     if selection:
         chosen = args.selection_probes * DRAWS
-
-        def rate(result: dict) -> str:
-            commanded = result[AS_COMMANDED]
-            return (f"{result['above']} (worst {result['worst_deg']:.3f}°; against the commanded angles "
-                    f"{commanded['above']}, {100 * commanded['above'] / chosen:.2f} %, worst {commanded['worst_deg']:.3f}°)")
         lines += ["", f"The rate of that tail, on the {args.selection_probes} probes yan2017-fast-30 was chosen on "
                       f"(seeds from {SELECTION_PROBE_SEED}; neither the table nor the line above uses them), {DRAWS} "
                       f"calibrations each ({chosen} in all), probes' errors above 0.12°: the default "
-                      f"{rate(selection['default'])}, yan2017-fast version 1 {rate(selection['v1'])}, 30 D-optimal "
-                      f"poses {rate(selection['d30'])}, yan2017-fast version 2 {rate(selection['fast'])}; the ideal "
-                      f"calibration {rate(selection_floor)}. (The design was chosen on this set's count against "
-                      "the commanded angles.)"]
+                      f"{tail(selection['default'], chosen)}, yan2017-fast version 1 {tail(selection['v1'], chosen)}, "
+                      f"30 D-optimal poses {tail(selection['d30'], chosen)}, yan2017-fast version 2 "
+                      f"{tail(selection['fast'], chosen)}; the ideal calibration {tail(selection_floor, chosen)}. "
+                      "(The design was chosen on this set's count against the commanded angles.)"]
     lines += ["", f"What the evaluation itself reaches: an ideal calibration (all {len(candidate_poses()[0])} "
                   f"candidate poses, read without pose error or noise; the same probes, cross-axis terms and "
                   f"sweeps) has probes' errors of {floor['inclination_deg']:.4f}° / {floor['toolface_deg']:.4f}° "
