@@ -19,6 +19,8 @@ from pathlib import Path
 import httpx
 import pytest
 
+from rig.store.run_states import ACTIVE_STATES
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import line_load  # noqa: E402
 
@@ -134,7 +136,9 @@ def test_kill_9_mid_run_then_restart_resumes_every_run(tmp_path, seed):
             done = [committed(server.db, r) for r in run_ids]
             assert all(n < POSES for n in done), done  # killed mid-run
             states = latest_states(server.db)
-            assert all(states[r] in ("running", "queued") for r in run_ids), states  # unfinished, not ended
+            # unfinished, not ended: killing rig serve also ends its simulated stands, so a run whose device read
+            # failed in the moment before its engine process died is suspended, which the restart takes up too
+            assert all(states[r] in ACTIVE_STATES for r in run_ids), states
             server = line_load.start_server(tmp_path, 2, TIME_SCALE, PROTOCOLS, seed=seed, db=server.db)
             assert any("resumed unfinished runs" in line for line in server.output), server.output
             # re-registered: new ports / ptys for the same stands and the same probes
