@@ -238,14 +238,25 @@ def test_a_suspended_run_shows_one_button_and_says_why_and_when_it_retries(serve
     sign_in(page, server, "operator")
     response = server.post("/api/runs", "operator", json={"stand_id": "sim-2", "probe_serial": server.probe_serials["sim-2"]})
     run_id = response.json()["id"]
+    # The reason comes with the run's record, fetched after the state event: slow that fetch down so the
+    # page would show a suspension without its reason, if it ever did, and record every text it shows.
+    page.route(f"**/api/runs/{run_id}", lambda route: (time.sleep(0.4), route.continue_()))
     page.goto(f"{server.url}/#/run/{run_id}")
     page.wait_for_function("() => document.querySelectorAll('.tile.done').length >= 3")
+    page.evaluate("""() => {
+        window.statusTexts = [];
+        const status = document.getElementById('run-status');
+        new MutationObserver(() => window.statusTexts.push(status.textContent))
+            .observe(status, {childList: true, characterData: true, subtree: true});
+    }""")
     send(control, {"cmd": "fault", "stand": "sim-2", "fault": "probe_disconnect", "value": True})
     try:
         page.wait_for_function("() => document.getElementById('run-state').textContent === 'Suspended'", timeout=30000)
         page.wait_for_function("() => /Retrying in \\d+ s/.test(document.getElementById('run-status').textContent)")
         status = page.locator("#run-status").inner_text()
         assert "The probe on stand sim-2 does not answer" in status, status
+        shown = page.evaluate("() => window.statusTexts")
+        assert not [text for text in shown if "–" in text], shown
         assert "serial://" not in status and "/dev/" not in status and "Error" not in status
         assert page.locator("#retry").is_visible() and page.locator("#abort").is_visible()
         assert not page.locator("#pause").is_visible() and not page.locator("#resume").is_visible()

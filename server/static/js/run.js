@@ -70,6 +70,7 @@ export function runView(main, runId) {
   let current = null;
   let remaining = { known: false, value: null, at: 0 };  // remaining_s: absent until the server sends it
   let retryAt = null;
+  let recordFetches = 0;  // fetches of the run's record (its reason said for people) still under way
   let pausing = false;
   let ticker = null;
   const tiles = new Map();
@@ -127,10 +128,13 @@ export function runView(main, runId) {
     if (state === "paused") {
       text = t("run.statusPaused");
       kind = "warn";
-    } else if (state === "suspended") {
+    } else if (state === "suspended" && recordFetches === 0) {
+      // The reason comes with the run's record, fetched when the state changes: until it is here, say
+      // nothing rather than an empty reason; a record from before the suspension has none to give.
+      const reason = (run?.state === state && run?.reason_message) || "–";
       const seconds = retryAt === null ? null : Math.max(0, Math.ceil((retryAt - Date.now()) / 1000));
-      text = seconds === null ? t("run.statusSuspended", { reason: run?.reason_message || "–" })
-        : t("run.statusSuspendedRetry", { reason: run?.reason_message || "–", seconds });
+      text = seconds === null ? t("run.statusSuspended", { reason })
+        : t("run.statusSuspendedRetry", { reason, seconds });
       kind = "warn";
     } else if (pausing && state === "running") {
       text = t("toast.pausing");
@@ -172,18 +176,20 @@ export function runView(main, runId) {
       retryAt = null;
     }
     page.classList.toggle("is-terminal", TERMINAL.includes(next));
+    refresh();  // the reason said for people, and the time left, come with the run's record
     renderControls();
     renderStatus();
-    refresh();  // the reason said for people, and the time left, come with the run's record
   }
 
   async function refresh() {
+    recordFetches += 1;
     try {
       const data = await api(`/runs/${runId}`);
       run = { ...run, ...data };
       setRemaining(data);
-      renderStatus();
     } catch { /* the stream goes on; the next state refreshes again */ }
+    recordFetches -= 1;
+    renderStatus();
   }
 
   function renderPlan(plan) {
