@@ -410,6 +410,8 @@ class ProcedureSummary(BaseModel):
     version: int
     sha256: str
     description: str | None = None
+    description_zh: str | None = Field(default=None, description="the description in Chinese, where the "
+                                                                 "procedure gives one")
     calibration: str | None = None
     verification: list[str] = []
     model: str | None = None

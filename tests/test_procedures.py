@@ -63,6 +63,13 @@ def test_shipped_procedures_parse_and_fix_the_decision():
     assert len(production.sha256) == 64
 
 
+def test_a_procedure_may_describe_itself_in_chinese_too():
+    procedure = procedures.parse(QUICK_QA.replace('release = "qa"', 'release = "qa"\ndescription_zh = "简短标定"'))
+    assert procedure.summary()["description_zh"] == "简短标定"
+    assert procedure.summary()["description"] == "test: a short calibration whose certificate QA releases"
+    assert procedures.parse(QUICK_QA).description_zh == ""
+
+
 @pytest.mark.parametrize("change, message", [
     (("release = \"qa\"", "release = \"operator\""), "release must be one of"),
     (("verification = [\"verify-production\"]", "verification = [\"verify-smoke\"]"), "at least 9"),
@@ -381,6 +388,48 @@ def test_the_operator_picks_a_procedure_and_the_form_names_the_signed_in_user(ow
     run = server.wait_for_run(run_id, timeout_s=90)
     assert run["procedure"]["name"] == "yan2017-fast" and run["operator"] == "Olga Petrova"
     assert run["operator_user"] == "operator"
+
+
+def test_the_form_says_each_procedure_in_the_chosen_language(own_server):
+    """A procedure's own description where it has one in the chosen language, else what it measures, said
+    in that language: a Chinese screen never shows the shipped procedures' English-only text."""
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    from tests.ui_fixtures import chromium_available, launch, set_language, sign_in
+
+    if not chromium_available():
+        pytest.skip("no Chromium")
+    server = own_server
+    text = QUICK_QA.replace("quick-qa-release", "described-in-chinese").replace(
+        'release = "qa"', 'release = "qa"\ndescription_zh = "测试：一次简短标定，证书由质量部门放行"')
+    added = server.post("/api/procedures", "qa", json={"toml": text})
+    assert added.status_code == 201, added.text
+    assert added.json()["description_zh"] == "测试：一次简短标定，证书由质量部门放行"
+    listed = {p["name"]: p for p in server.get("/api/procedures", "operator").json()}
+    assert listed["yan2017-production"]["description_zh"] == ""
+    with playwright_api.sync_playwright() as p:
+        browser = launch(p)
+        try:
+            page = browser.new_page(viewport={"width": 1024, "height": 768})
+            sign_in(page, server, "operator")
+            page.goto(f"{server.url}/#/operator/sim-1")
+            page.wait_for_selector("#procedure option[value='described-in-chinese']", state="attached")
+            note = page.locator("#procedure-note")
+            assert note.inner_text() == listed["yan2017-production"]["description"]
+            set_language(page, "zh")
+            page.wait_for_function("() => document.getElementById('procedure-note').textContent.startsWith('标定序列')")
+            assert note.inner_text() == ("标定序列 yan2017-36，yan2017 模型；在 verify-production 验证：倾角误差不超过 0.2°，"
+                                         "工具面误差不超过 0.2°；由判定规则签发证书。")
+            page.select_option("#procedure", "yan2017-fast")
+            assert note.inner_text() == ("标定序列 yan2017-fast-30，yan2017 模型；在 verify-fast 验证：倾角误差不超过 0.2°，"
+                                         "工具面误差不超过 0.2°；自适应采样；由判定规则签发证书。")
+            page.select_option("#procedure", "described-in-chinese")
+            assert note.inner_text() == "测试：一次简短标定，证书由质量部门放行"
+            set_language(page, "en")
+            page.wait_for_function("() => document.getElementById('procedure-note').textContent.startsWith('test:')")
+            assert note.inner_text() == "test: a short calibration whose certificate QA releases"
+            assert page.locator("#procedure").input_value() == "described-in-chinese"  # kept across the switch
+        finally:
+            browser.close()
 
 
 def test_runs_are_found_by_any_part_of_the_serial_or_the_operator_in_any_case(server, finished_run):

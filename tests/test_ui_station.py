@@ -260,10 +260,14 @@ def test_a_suspended_run_shows_one_button_and_says_why_and_when_it_retries(serve
         assert "serial://" not in status and "/dev/" not in status and "Error" not in status
         assert page.locator("#retry").is_visible() and page.locator("#abort").is_visible()
         assert not page.locator("#pause").is_visible() and not page.locator("#resume").is_visible()
+        page.unroute(f"**/api/runs/{run_id}")
+        # Retry now while the probe is still away: the run asks again at once and stays suspended. (With the
+        # fault cleared first, the engine's own retry, every 0.2 s at this time scale, races the click.)
+        page.click("#retry")
+        expect_toast(page, "Asking the stand and the probe again now")
+        assert page.locator("#run-state").inner_text() == "Suspended" and page.locator("#retry").is_visible()
     finally:
         send(control, {"cmd": "clear", "stand": "sim-2"})
-    page.click("#retry")
-    expect_toast(page, "Asking the stand and the probe again now")
     page.wait_for_function("() => document.getElementById('run-state').textContent === 'Running'", timeout=30000)
     assert page.locator("#pause").is_visible() and not page.locator("#retry").is_visible()
     server.post(f"/api/runs/{run_id}/abort", "operator")

@@ -46,7 +46,7 @@ _PROCEDURE_OWN_OPTIONS = {"model", "verification", "qualification", "samples_per
 #: Every run option a procedure may fix (the line's own, time_scale and probe_model, are not among them).
 _FIXABLE_OPTIONS = frozenset(fixable_names())
 
-_TOP_KEYS = {"name", "version", "description", "calibration", "verification", "model", "samples_per_pose", "g0",
+_TOP_KEYS = {"name", "version", "description", "description_zh", "calibration", "verification", "model", "samples_per_pose", "g0",
              "release", "allow_unreferenced_stand", "block_on_out_of_control", "decision", "field_reference",
              "instructions"}
 _DECISION_KEYS = {"max_inclination_error_deg", "max_toolface_error_deg", "max_azimuth_error_deg"}
@@ -77,6 +77,8 @@ class Procedure:
     instructions: dict
     #: sequencer knobs the procedure fixes beyond the fields above (SequencerOptions names, e.g. adaptive sampling)
     run_options: dict = field(default_factory=dict)
+    #: the description in Chinese, shown in the Chinese UI (without one, the UI says what the procedure measures)
+    description_zh: str = ""
     sha256: str = ""
     text: str = ""
 
@@ -94,6 +96,7 @@ class Procedure:
 
     def summary(self) -> dict:
         return {"name": self.name, "version": self.version, "sha256": self.sha256, "description": self.description,
+                "description_zh": self.description_zh,
                 "calibration": self.calibration, "verification": list(self.verification), "model": self.model,
                 "release": self.release, "samples_per_pose": self.samples_per_pose, "decision": dict(self.decision),
                 "field_reference": self.field_reference, "allow_unreferenced_stand": self.allow_unreferenced_stand,
@@ -173,7 +176,8 @@ def _parse_cached(raw: bytes, origin: str) -> Procedure:
     if "g0" in data:
         run_options["g0"] = data["g0"]
     procedure = Procedure(
-        name=name, version=version, description=str(data.get("description", "")), calibration=calibration_name,
+        name=name, version=version, description=str(data.get("description", "")),
+        description_zh=str(data.get("description_zh", "")), calibration=calibration_name,
         verification=tuple(verification), model=model, samples_per_pose=samples, release=release,
         allow_unreferenced_stand=_bool(data, "allow_unreferenced_stand", origin),
         block_on_out_of_control=_bool(data, "block_on_out_of_control", origin), decision=decision,

@@ -10,6 +10,7 @@ import { api } from "./api.js";
 import { h, fmtTime } from "./dom.js";
 import { t } from "./i18n.js";
 import { toast, navigate, session } from "./app.js";
+import { procedureDescription } from "./procedure.js";
 
 const ROLES = ["operator", "qa", "admin"];
 
@@ -202,7 +203,7 @@ function proceduresPanel(me) {
     list.replaceChildren(procedures.length ? h("div", { class: "table-wrap" }, h("table", { class: "table compact", id: "procedures-table" },
       h("thead", {}, h("tr", {}, ...["admin.procedure", "admin.version", "admin.description", "admin.sha256"].map((k) => h("th", {}, t(k))))),
       h("tbody", {}, ...procedures.map((p) => h("tr", {}, h("td", { class: "mono" }, p.name), h("td", {}, p.version ?? "–"),
-        h("td", {}, p.description || "–"), h("td", { class: "mono muted" }, (p.sha256 || "").slice(0, 12)))))))
+        h("td", {}, procedureDescription(p) || p.problem || "–"), h("td", { class: "mono muted" }, (p.sha256 || "").slice(0, 12)))))))
       : h("p", { class: "muted", id: "procedures-empty" }, t("admin.noProcedures")));
   }
 

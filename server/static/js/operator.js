@@ -10,6 +10,7 @@ import { h, fmt, fmtDate } from "./dom.js";
 import { t } from "./i18n.js";
 import { toast, navigate, session } from "./app.js";
 import { standCardHealth } from "./stand.js";
+import { procedureDescription } from "./procedure.js";
 
 const POLL_MS = 2000;
 const SCAN_MAX_GAP_MS = 40;  // keystrokes closer than this come from a scanner, not a hand
@@ -17,6 +18,8 @@ const SERIAL_MAX_LENGTH = 64;
 const DEFAULT_PROCEDURE = "yan2017-production";
 const STAND_KEY = "rig.stand";  // this terminal's stand, remembered across visits
 const CONTROL_CHARACTERS = /[\u0000-\u001f\u007f-\u009f]/;
+// The procedure last chosen on this page: the form is made again when the language changes, and keeps it.
+let chosenProcedure = null;
 
 function stateBadge(state) {
   return h("span", { class: `badge state-${state}` }, t(`state.${state}`));
@@ -170,7 +173,7 @@ export function operatorView(main, standFromRoute = null) {
     const ids = offered.map((p) => `${p.name}@${p.version}`).join("\n");
     if (ids !== procedureIds) {
       procedureIds = ids;
-      const previous = procedureSelect.value;
+      const previous = procedureSelect.value || chosenProcedure;
       procedureSelect.replaceChildren(...offered.map((p) => h("option", { value: p.name },
         t("start.procedureOption", { name: p.name, version: p.version }))));
       const keep = offered.find((p) => p.name === previous) || offered.find((p) => p.name === DEFAULT_PROCEDURE)
@@ -178,7 +181,7 @@ export function operatorView(main, standFromRoute = null) {
       if (keep) procedureSelect.value = keep.name;
     }
     const current = offered.find((p) => p.name === procedureSelect.value);
-    procedureNote.textContent = current ? current.description || "" : t("start.noProcedure");
+    procedureNote.textContent = current ? procedureDescription(current) : t("start.noProcedure");
   }
 
   function renderHint() {
@@ -281,7 +284,7 @@ export function operatorView(main, standFromRoute = null) {
 
   if (canRun) {
     api("/procedures").then((found) => { procedures = found; render(); }).catch(() => {});
-    procedureSelect.addEventListener("change", () => { renderProcedures(); validate(); });
+    procedureSelect.addEventListener("change", () => { chosenProcedure = procedureSelect.value; renderProcedures(); validate(); });
     render();
     serial.focus();
   }
