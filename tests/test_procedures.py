@@ -292,9 +292,12 @@ def test_cli_lists_and_shows_procedures(tmp_path):
     unknown = rig("procedures", "show", "../etc/passwd", "--db", db)
     assert unknown.returncode == 1 and "unknown procedure" in unknown.stderr
     new = tmp_path / "quick.toml"
-    new.write_text(QUICK_QA)
+    new.write_text(QUICK_QA.replace('release = "qa"', 'release = "qa"\ndescription_zh = "简短标定\\u001b[31m"'),
+                   encoding="utf-8")
     added = rig("procedures", "add", str(new), "--db", db)
     assert added.returncode == 0, added.stderr
+    shown = rig("procedures", "show", "quick-qa-release", "--db", db)
+    assert shown.returncode == 0 and "简短标定" in shown.stdout and "\x1b" not in shown.stdout, shown.stdout
     with sqlite3.connect(db) as conn:
         user, action = conn.execute("SELECT user, action FROM audit_log ORDER BY id DESC LIMIT 1").fetchone()
     assert user.startswith("cli:") and action == "procedure.add"

@@ -71,6 +71,8 @@ def run_show(args) -> int:
         return 0
     print(f"{procedure.name} version {procedure.version}  sha256 {procedure.sha256}")
     print(f"  {escape(procedure.description)}")
+    if procedure.description_zh:
+        print(f"  {escape(procedure.description_zh)}")
     print(f"  calibration {procedure.calibration}; verification {', '.join(procedure.verification)}")
     print(f"  model {procedure.model}; {procedure.samples_per_pose} samples a pose; release {procedure.release}")
     print("  decision: " + ", ".join(f"{key} {value:g}" for key, value in procedure.decision.items()))
