@@ -6,6 +6,7 @@ with simulated stands, and through the CLI.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import sqlite3
@@ -362,32 +363,41 @@ def test_a_stations_entry_names_the_procedures_its_stand_runs(tmp_path):
         load_stations(stations)
 
 
-def test_the_operator_picks_a_procedure_and_the_form_names_the_signed_in_user(own_server):
+@contextlib.contextmanager
+def operator_form(server, procedure: str):
+    """Headless Chromium signed in as the operator, on sim-1's start form once it offers `procedure`."""
     playwright_api = pytest.importorskip("playwright.sync_api")
-    from tests.ui_fixtures import chromium_available, launch, sign_in, wait_idle
+    from tests.ui_fixtures import chromium_available, launch, sign_in
 
     if not chromium_available():
         pytest.skip("no Chromium")
-    server = own_server
-    server.rig("users", "set", "operator", "--full-name", "Olga Petrova")
-    wait_idle(server, "sim-1")
     with playwright_api.sync_playwright() as p:
         browser = launch(p)
         try:
             page = browser.new_page(viewport={"width": 1024, "height": 768})
             sign_in(page, server, "operator")
             page.goto(f"{server.url}/#/operator/sim-1")
-            page.wait_for_selector("#procedure option[value='yan2017-fast']", state="attached")
-            assert page.locator("input#operator").count() == 0  # not typed: it is whoever is signed in
-            assert page.locator("#operator").inner_text() == "Olga Petrova"
-            assert page.locator("#procedure").input_value() == "yan2017-production"
-            page.select_option("#procedure", "yan2017-fast")
-            page.fill("#serial", server.probe_serials["sim-1"])
-            page.click("#start")
-            page.wait_for_url("**/#/run/*")
-            run_id = int(page.url.rsplit("/", 1)[-1])
+            page.wait_for_selector(f"#procedure option[value='{procedure}']", state="attached")
+            yield page
         finally:
             browser.close()
+
+
+def test_the_operator_picks_a_procedure_and_the_form_names_the_signed_in_user(own_server):
+    from tests.ui_fixtures import wait_idle
+
+    server = own_server
+    server.rig("users", "set", "operator", "--full-name", "Olga Petrova")
+    wait_idle(server, "sim-1")
+    with operator_form(server, "yan2017-fast") as page:
+        assert page.locator("input#operator").count() == 0  # not typed: it is whoever is signed in
+        assert page.locator("#operator").inner_text() == "Olga Petrova"
+        assert page.locator("#procedure").input_value() == "yan2017-production"
+        page.select_option("#procedure", "yan2017-fast")
+        page.fill("#serial", server.probe_serials["sim-1"])
+        page.click("#start")
+        page.wait_for_url("**/#/run/*")
+        run_id = int(page.url.rsplit("/", 1)[-1])
     run = server.wait_for_run(run_id, timeout_s=90)
     assert run["procedure"]["name"] == "yan2017-fast" and run["operator"] == "Olga Petrova"
     assert run["operator_user"] == "operator"
@@ -396,11 +406,8 @@ def test_the_operator_picks_a_procedure_and_the_form_names_the_signed_in_user(ow
 def test_the_form_says_each_procedure_in_the_chosen_language(own_server):
     """A procedure's own description where it has one in the chosen language, else what it measures, said
     in that language: a Chinese screen never shows the shipped procedures' English-only text."""
-    playwright_api = pytest.importorskip("playwright.sync_api")
-    from tests.ui_fixtures import chromium_available, launch, set_language, sign_in
+    from tests.ui_fixtures import set_language
 
-    if not chromium_available():
-        pytest.skip("no Chromium")
     server = own_server
     text = QUICK_QA.replace("quick-qa-release", "described-in-chinese").replace(
         'release = "qa"', 'release = "qa"\ndescription_zh = "测试：一次简短标定，证书由质量部门放行"')
@@ -409,30 +416,22 @@ def test_the_form_says_each_procedure_in_the_chosen_language(own_server):
     assert added.json()["description_zh"] == "测试：一次简短标定，证书由质量部门放行"
     listed = {p["name"]: p for p in server.get("/api/procedures", "operator").json()}
     assert listed["yan2017-production"]["description_zh"] == ""
-    with playwright_api.sync_playwright() as p:
-        browser = launch(p)
-        try:
-            page = browser.new_page(viewport={"width": 1024, "height": 768})
-            sign_in(page, server, "operator")
-            page.goto(f"{server.url}/#/operator/sim-1")
-            page.wait_for_selector("#procedure option[value='described-in-chinese']", state="attached")
-            note = page.locator("#procedure-note")
-            assert note.inner_text() == listed["yan2017-production"]["description"]
-            set_language(page, "zh")
-            page.wait_for_function("() => document.getElementById('procedure-note').textContent.startsWith('标定序列')")
-            assert note.inner_text() == ("标定序列 yan2017-36，yan2017 模型；在 verify-production 验证：倾角误差不超过 0.2°，"
-                                         "工具面误差不超过 0.2°；由判定规则签发证书。")
-            page.select_option("#procedure", "yan2017-fast")
-            assert note.inner_text() == ("标定序列 yan2017-fast-30，yan2017 模型；在 verify-fast 验证：倾角误差不超过 0.2°，"
-                                         "工具面误差不超过 0.2°；自适应采样；由判定规则签发证书。")
-            page.select_option("#procedure", "described-in-chinese")
-            assert note.inner_text() == "测试：一次简短标定，证书由质量部门放行"
-            set_language(page, "en")
-            page.wait_for_function("() => document.getElementById('procedure-note').textContent.startsWith('test:')")
-            assert note.inner_text() == "test: a short calibration whose certificate QA releases"
-            assert page.locator("#procedure").input_value() == "described-in-chinese"  # kept across the switch
-        finally:
-            browser.close()
+    with operator_form(server, "described-in-chinese") as page:
+        note = page.locator("#procedure-note")
+        assert note.inner_text() == listed["yan2017-production"]["description"]
+        set_language(page, "zh")
+        page.wait_for_function("() => document.getElementById('procedure-note').textContent.startsWith('标定序列')")
+        assert note.inner_text() == ("标定序列 yan2017-36，yan2017 模型；在 verify-production 验证：倾角误差不超过 0.2°，"
+                                     "工具面误差不超过 0.2°；由判定规则签发证书。")
+        page.select_option("#procedure", "yan2017-fast")
+        assert note.inner_text() == ("标定序列 yan2017-fast-30，yan2017 模型；在 verify-fast 验证：倾角误差不超过 0.2°，"
+                                     "工具面误差不超过 0.2°；自适应采样；由判定规则签发证书。")
+        page.select_option("#procedure", "described-in-chinese")
+        assert note.inner_text() == "测试：一次简短标定，证书由质量部门放行"
+        set_language(page, "en")
+        page.wait_for_function("() => document.getElementById('procedure-note').textContent.startsWith('test:')")
+        assert note.inner_text() == "test: a short calibration whose certificate QA releases"
+        assert page.locator("#procedure").input_value() == "described-in-chinese"  # kept across the switch
 
 
 def test_runs_are_found_by_any_part_of_the_serial_or_the_operator_in_any_case(server, finished_run):
