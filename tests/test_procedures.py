@@ -398,7 +398,10 @@ def test_the_operator_picks_a_procedure_and_the_form_names_the_signed_in_user(ow
         page.click("#start")
         page.wait_for_url("**/#/run/*")
         run_id = int(page.url.rsplit("/", 1)[-1])
-    run = server.wait_for_run(run_id, timeout_s=90)
+        run = server.wait_for_run(run_id, timeout_s=90)
+        page.click("#next-probe")  # back to the same stand's form, with the same procedure for the next probe
+        page.wait_for_url("**/#/operator/sim-1")
+        page.wait_for_function("() => document.getElementById('procedure')?.value === 'yan2017-fast'")
     assert run["procedure"]["name"] == "yan2017-fast" and run["operator"] == "Olga Petrova"
     assert run["operator_user"] == "operator"
 
