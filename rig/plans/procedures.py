@@ -46,9 +46,9 @@ _PROCEDURE_OWN_OPTIONS = {"model", "verification", "qualification", "samples_per
 #: Every run option a procedure may fix (the line's own, time_scale and probe_model, are not among them).
 _FIXABLE_OPTIONS = frozenset(fixable_names())
 
-_TOP_KEYS = {"name", "version", "description", "description_zh", "calibration", "verification", "model", "samples_per_pose", "g0",
-             "release", "allow_unreferenced_stand", "block_on_out_of_control", "decision", "field_reference",
-             "instructions"}
+_TOP_KEYS = {"name", "version", "description", "description_zh", "calibration", "verification", "model",
+             "samples_per_pose", "g0", "release", "allow_unreferenced_stand", "block_on_out_of_control", "decision",
+             "field_reference", "instructions"}
 _DECISION_KEYS = {"max_inclination_error_deg", "max_toolface_error_deg", "max_azimuth_error_deg"}
 _FIELD_KEYS = {"field_nT", "dip_deg"}
 _INSTRUCTION_KEYS = {"pass", "fail", "pass_zh", "fail_zh"}
