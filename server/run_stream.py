@@ -3,7 +3,9 @@
 Two kinds of event reach a browser:
 - journal events ("state", "reading", "note"), each with `id:` = its journal row id. They are read
   from the database, never from memory, so a browser that connects late, or reconnects with
-  Last-Event-ID, gets exactly the rows it has not seen, in order.
+  Last-Event-ID, gets exactly the rows it has not seen, in order. A state event says its reason for
+  people too (`reason_message`, in the stream's language): the screen that shows a suspension has its
+  reason in the same event, not in a fetch that comes after it.
 - live events ("progress": moving, in position, settling, with stand angles and `remaining_s`, the
   time left as GET /api/runs/{id} gives it (rig.runner.plan.remaining_s); "retry"), without an id:
   they are the runner's live view and are not replayed.
@@ -24,7 +26,8 @@ from anyio import to_thread
 from fastapi.sse import ServerSentEvent
 
 from rig.calibration.readings import STREAM_FIELDS, PoseReading
-from rig.store import STANDLESS_STATES, all_readings, open_db, run_events
+from rig.store import STANDLESS_STATES, all_readings, get_run, open_db, run_events
+from server.messages import describe_reason
 
 QUIET_POLL_S = 1.0
 
@@ -32,15 +35,19 @@ QUIET_POLL_S = 1.0
 class _Journal:
     """Reads a run's journal rows after a given id, in a worker thread (one connection per read)."""
 
-    def __init__(self, db_path, run_id: int, after_id: int):
+    def __init__(self, db_path, run_id: int, after_id: int, lang: str):
         self.db_path = db_path
         self.run_id = run_id
         self.last_id = after_id
+        self.lang = lang
+        self.stand_id: str | None = None  # read with the first rows: the reasons for people name the stand
         self.finished: dict | None = None
         self._readings: dict[int, PoseReading] = {}
 
     def read_new(self) -> list[ServerSentEvent]:
         with closing(open_db(self.db_path)) as db:
+            if self.stand_id is None:
+                self.stand_id = get_run(db, self.run_id)["stand_id"]
             rows = run_events(db, self.run_id, self.last_id)
             if any(row["kind"] == "pose" and row["detail"].get("reading_id") not in self._readings for row in rows):
                 self._readings = {row["id"]: PoseReading.from_row(row) for row in all_readings(db, self.run_id)}
@@ -53,7 +60,8 @@ class _Journal:
         detail = row["detail"]
         data = {"run_id": self.run_id, "journal_id": row["id"], "at": row["at"]}
         if row["kind"] == "state":
-            data.update(state=row["state"], reason=row["reason"], detail=detail)
+            data.update(state=row["state"], reason=row["reason"], detail=detail,
+                        reason_message=describe_reason(row["reason"], row["state"], self.stand_id, self.lang))
             if row["state"] in STANDLESS_STATES:  # ended, or waiting for QA with the stand free
                 self.finished = {"state": row["state"], "reason": row["reason"], **detail}
             return ServerSentEvent(event="state", id=str(row["id"]), data=data)
@@ -74,10 +82,12 @@ def _live_event(event: dict) -> ServerSentEvent | None:
     return None
 
 
-async def run_event_stream(runtime, run_id: int, after_id: int = 0) -> AsyncIterator[ServerSentEvent]:
-    """The run's events from journal row after_id on, then live ones, until the run ends."""
+async def run_event_stream(runtime, run_id: int, after_id: int = 0, lang: str = "en"
+                           ) -> AsyncIterator[ServerSentEvent]:
+    """The run's events from journal row after_id on, then live ones, until the run ends; reasons for
+    people in ``lang``."""
     subscription = runtime.engine.subscribe(run_id)  # before the replay, so nothing falls between the two
-    journal = _Journal(runtime.db_path, run_id, after_id)
+    journal = _Journal(runtime.db_path, run_id, after_id, lang)
     try:
         yield ServerSentEvent(comment="journal replay", retry=2000)
         for item in await to_thread.run_sync(journal.read_new):

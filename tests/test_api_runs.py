@@ -12,14 +12,14 @@ from tests.api_fixtures import finished_run, server  # noqa: F401
 
 
 def read_events(server, run_id: int, role: str = "operator", last_event_id: str | None = None,
-                timeout_s: float = 40.0) -> list[tuple[str, str | None, dict]]:
+                timeout_s: float = 40.0, params: dict | None = None) -> list[tuple[str, str | None, dict]]:
     """(event, id, data) of a run's SSE stream until its "end" event (bounded in time)."""
     headers = {"Authorization": f"Bearer {server.tokens[role]}", "Accept": "text/event-stream"}
     if last_event_id:
         headers["Last-Event-ID"] = last_event_id
     events, current = [], {}
     deadline = time.monotonic() + timeout_s
-    with httpx.stream("GET", f"{server.url}/api/runs/{run_id}/events", headers=headers,
+    with httpx.stream("GET", f"{server.url}/api/runs/{run_id}/events", headers=headers, params=params,
                       timeout=httpx.Timeout(10, read=15)) as response:
         assert response.status_code == 200, response.read()
         assert response.headers["content-type"].startswith("text/event-stream")
@@ -117,6 +117,25 @@ def test_pause_resume_abort_a_live_run(server):
     assert server.post("/api/runs/999999/abort", "operator").status_code == 404
     actions = [e["action"] for e in server.get(f"/api/audit?target={run_id}", "qa").json()]
     assert {"run.start", "run.pause", "run.resume", "run.abort"} <= set(actions)
+
+
+def test_a_state_event_says_its_reason_for_people_in_the_streams_language(server):
+    """The run page shows a state's reason from its event (reason_message), the same words GET /api/runs/{id}
+    gives in that language; a browser's EventSource chooses the language with ?lang=."""
+    response = start(server, stand="sim-2")
+    assert response.status_code == 201, response.text
+    run_id = response.json()["id"]
+    assert server.post(f"/api/runs/{run_id}/abort", "operator", json={"reason": "探管松动"}).status_code == 200
+    server.wait_for_run(run_id)
+    messages = {}
+    for lang, header in (("zh", "zh-CN"), ("en", "en")):
+        said = server.get(f"/api/runs/{run_id}", "operator", headers={"Accept-Language": header}).json()
+        events = read_events(server, run_id, params={"lang": lang})
+        aborted = [data for kind, _, data in events if kind == "state" and data["state"] == "aborted"]
+        assert aborted and aborted[0]["reason_message"] == said["reason_message"], (lang, aborted, said)
+        messages[lang] = aborted[0]["reason_message"]
+    assert "探管松动" in messages["zh"] and "中止" in messages["zh"] and "中止" not in messages["en"]
+    assert server.get(f"/api/runs/{run_id}/events", "operator", params={"lang": "../fr"}).status_code == 422
 
 
 def test_wrong_probe_is_refused_before_the_run_is_created(server):

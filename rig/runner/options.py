@@ -66,4 +66,3 @@ class RunOptions:
     def scaled(self, seconds: float) -> float:
         """One of the runner's own waits on this line's clock."""
         return seconds / self.line.time_scale
-

@@ -25,6 +25,7 @@ from server.api.certificates import date_range
 from server.auth import Principal, record, require
 from server.db import request_db
 from server.errors import ApiError, declared
+from server.messages import language
 from server.api.run_checks import check_probe_on_stand, reason_message
 from server.api.run_procedure import check_stand_for, choose_procedure, instructions_of, printed_name
 from server.models import (AbortRequest, Run, RunCommandResult, RunDetail, RunReject, RunRelease, RunStart,
@@ -212,9 +213,13 @@ async def existing_run(request: Request, run_id: int = RunId) -> int:
 async def events(request: Request, principal: Principal = Depends(require(READ)),
                  run_id: int = Depends(existing_run),
                  last_event_id: str | None = Header(None, description="resume after this journal id"),
-                 after: int | None = Query(None, ge=0, le=2**62, description="same as Last-Event-ID")):
+                 after: int | None = Query(None, ge=0, le=2**62, description="same as Last-Event-ID"),
+                 lang: str | None = Query(None, pattern="^(zh|en)$",
+                                          description="the language of reason_message (a browser's EventSource "
+                                                      "cannot choose its Accept-Language); else Accept-Language")):
     start_after = after or 0
     if last_event_id and re.fullmatch(r"[0-9]{1,18}", last_event_id):
         start_after = int(last_event_id)
-    async for item in run_event_stream(request.app.state.runtime, run_id, start_after):
+    chosen = lang or language(request.headers.get("accept-language"))
+    async for item in run_event_stream(request.app.state.runtime, run_id, start_after, chosen):
         yield item

@@ -70,7 +70,7 @@ export function runView(main, runId) {
   let current = null;
   let remaining = { known: false, value: null, at: 0 };  // remaining_s: absent until the server sends it
   let retryAt = null;
-  let recordFetches = 0;  // fetches of the run's record (its reason said for people) still under way
+  let stateReason = null;  // the current state's reason said for people, as its state event gave it
   let pausing = false;
   let ticker = null;
   const tiles = new Map();
@@ -128,10 +128,8 @@ export function runView(main, runId) {
     if (state === "paused") {
       text = t("run.statusPaused");
       kind = "warn";
-    } else if (state === "suspended" && recordFetches === 0) {
-      // The reason comes with the run's record, fetched when the state changes: until it is here, say
-      // nothing rather than an empty reason; a record from before the suspension has none to give.
-      const reason = (run?.state === state && run?.reason_message) || "–";
+    } else if (state === "suspended") {
+      const reason = stateReason || "–";
       const seconds = retryAt === null ? null : Math.max(0, Math.ceil((retryAt - Date.now()) / 1000));
       text = seconds === null ? t("run.statusSuspended", { reason })
         : t("run.statusSuspendedRetry", { reason, seconds });
@@ -163,9 +161,10 @@ export function runView(main, runId) {
     remaining = { known: true, value: data.remaining_s, at: Date.now() };
   }
 
-  function setState(next) {
+  function setState(next, reasonMessage = null) {
     if (next === state) return;
     state = next;
+    stateReason = reasonMessage;
     stateBadge.className = `badge state-${next}`;
     stateBadge.textContent = t(`state.${next}`);
     if (next !== "running") pausing = false;
@@ -176,20 +175,18 @@ export function runView(main, runId) {
       retryAt = null;
     }
     page.classList.toggle("is-terminal", TERMINAL.includes(next));
-    refresh();  // the reason said for people, and the time left, come with the run's record
     renderControls();
     renderStatus();
+    refresh();  // the time left comes with the run's record
   }
 
   async function refresh() {
-    recordFetches += 1;
     try {
       const data = await api(`/runs/${runId}`);
       run = { ...run, ...data };
       setRemaining(data);
+      renderStatus();
     } catch { /* the stream goes on; the next state refreshes again */ }
-    recordFetches -= 1;
-    renderStatus();
   }
 
   function renderPlan(plan) {
@@ -355,8 +352,8 @@ export function runView(main, runId) {
   }
 
   function follow() {
-    source = new EventSource(`/api/runs/${runId}/events`);
-    source.addEventListener("state", (e) => setState(JSON.parse(e.data).state));
+    source = new EventSource(`/api/runs/${runId}/events?lang=${lang()}`);  // reason_message in the chosen language
+    source.addEventListener("state", (e) => { const d = JSON.parse(e.data); setState(d.state, d.reason_message); });
     source.addEventListener("reading", (e) => markDone(JSON.parse(e.data)));
     source.addEventListener("progress", (e) => showProgress(JSON.parse(e.data)));
     source.addEventListener("retry", (e) => {
@@ -406,7 +403,7 @@ export function runView(main, runId) {
       operator: run.operator, started: fmtTime(run.created_at) });
     facts.after(runHealthNote(run.stand_id, run.id));  // the QA workspace's health flag (stand.js)
     renderPlan(run.plan);
-    setState(run.state);
+    setState(run.state, run.reason_message);
     follow();
     ticker = setInterval(renderStatus, 1000);
   }).catch((error) => {
